@@ -4,7 +4,12 @@ One split of the quick profile, in one process, timed in parts:
 knowledge training, Siamese training, and the evaluation of every method x
 shot x run on the shared knowledge.  Reports
 
-* methods all / knowledge alone (target <= 1.3x), and
+* methods all / knowledge alone (target <= 1.3x), and the same over all the
+  training on the knowledge set (the classification net and the Siamese twin);
+* the protocol's floor: the ratio if NK's hyperparameter search and every
+  other method cost nothing, leaving only the work the protocol cannot skip:
+  the Siamese training, and NK's from-scratch training and prediction per
+  (n, run) with its searched hyperparameters fixed;
 * the naive plan, where every method retrains its own network, against the
   shared plan: built from the same measured parts (each knowledge-based method
   pays one knowledge training, Siamese pays its own training).
@@ -60,11 +65,21 @@ def main() -> None:
                                 seed=cfg["seed"], l2_default=cfg["l2"],
                                 epochs_finetune=cfg["finetune_steps"], nk_epochs=cfg["nk_epochs"])
 
-    per_method = {}
+    per_method, nk_hparams = {}, {}
     for name in method_names():  # each alone, as the naive plan would run it
+        ctx = context()
         t = time.perf_counter()
-        evaluate(context(), tx, ty, {**cfg, "methods": [name], "s_factors": []})
+        evaluate(ctx, tx, ty, {**cfg, "methods": [name], "s_factors": []})
         per_method[name] = time.perf_counter() - t
+        if name == "NK":
+            nk_hparams = {k: v for k, v in ctx.cache.items() if k[0] == "NK-hparams"}
+    # NK again with the hyperparameters its search chose already in the memo: what is left
+    # is the protocol's own work, a from-scratch training and a prediction per (n, run).
+    ctx = context()
+    ctx.cache.update(nk_hparams)
+    t = time.perf_counter()
+    evaluate(ctx, tx, ty, {**cfg, "methods": ["NK"], "s_factors": []})
+    t_nk_fits = time.perf_counter() - t
     t = time.perf_counter()  # all together on one shared context, as the trainable does
     evaluate(context(), tx, ty, {**cfg, "methods": method_names()})
     t_eval = time.perf_counter() - t
@@ -76,7 +91,13 @@ def main() -> None:
           f"(with the Fig. 5 strength sweep) {t_eval:.1f}s")
     for m, s in per_method.items():
         print(f"  {m:10s} alone {s:6.1f}s")
+    print(f"  NK without its search (hyperparameters fixed) {t_nk_fits:.1f}s, "
+          f"so its search {per_method['NK'] - t_nk_fits:.1f}s")
     print(f"methods all / knowledge alone: {shared / t_know:.2f}x (target <= 1.3)")
+    print(f"methods all / all knowledge-set training (knowledge net + Siamese twin): "
+          f"{shared / (t_know + t_siam):.2f}x")
+    print(f"protocol floor / knowledge alone: {(t_know + t_siam + t_nk_fits) / t_know:.2f}x "
+          f"(NK's search and every other method at zero cost)")
     print(f"naive plan (a network per method) / shared plan: {naive / shared:.2f}x")
 
 

@@ -162,7 +162,28 @@ def tensor_digest(x: Tensor) -> str:
     h = hashlib.blake2b(digest_size=12)
     h.update(repr((tuple(x.shape), str(x.dtype))).encode())
     h.update(x.detach().cpu().contiguous().numpy())  # the buffer itself, not a bytes copy
-    digest = h.hexdigest()
+    return _remember_digest(x, h.hexdigest())
+
+
+def rows_of(x: Tensor, idx: Tensor) -> Tensor:
+    """``x[idx]``, keyed by x's digest and the indices instead of a hash of its values.
+
+    A split's support and query sets are rows of the task set: hashing each
+    (a query set is ~38 MB) cost more than most methods' own work.  The
+    derived key names the content as exactly as a content hash does (the
+    same x and indices give the same rows); the same rows reached another way
+    get another key, which costs a recomputation, never a wrong answer.
+    """
+    idx = idx.detach().cpu().to(torch.int64).contiguous()
+    out = x[idx]
+    h = hashlib.blake2b(b"rows", digest_size=12)
+    h.update(tensor_digest(x).encode())
+    h.update(idx.numpy())
+    _remember_digest(out, h.hexdigest())
+    return out
+
+
+def _remember_digest(x: Tensor, digest: str) -> str:
     key = id(x)
     _DIGESTS[key] = (weakref.ref(x, lambda _ref, k=key: _forget(k, _ref)), x._version, digest)
     return digest

@@ -26,7 +26,7 @@ import torch
 from ray import tune
 
 from tactile_tune.data.materials import MaterialDataset
-from tactile_tune.methods.base import KnowledgeContext, embed_frozen, remember_features
+from tactile_tune.methods.base import KnowledgeContext, embed_frozen, remember_features, rows_of
 from tactile_tune.methods.concept_learning import ol_prior
 from tactile_tune.methods.knowledge import train_knowledge, train_siamese
 from tactile_tune.methods.registry import create_method, method_class
@@ -136,7 +136,7 @@ def evaluate(knowledge: KnowledgeContext, tx: torch.Tensor, ty: np.ndarray, cfg:
     for r, perms in enumerate(draws):
         for n in cfg["shots"]:
             s, sy, q, qy = support_query(perms, n)
-            sx, qx = tx[torch.from_numpy(s)], tx[torch.from_numpy(q)]
+            sx, qx = rows_of(tx, torch.from_numpy(s)), rows_of(tx, torch.from_numpy(q))
             for (tag, part), f in feats.items():
                 remember_features(knowledge, tag, part, sx, f[torch.from_numpy(s)])
                 remember_features(knowledge, tag, part, qx, f[torch.from_numpy(q)])

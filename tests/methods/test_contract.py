@@ -116,3 +116,18 @@ def test_a_tensor_is_hashed_once_and_again_after_an_in_place_change():
     del x
     gc.collect()
     assert not ids & set(base._DIGESTS)  # forgotten with the tensor
+
+
+def test_rows_of_keys_the_rows_by_their_parent_and_indices():
+    from tactile_tune.methods import base
+
+    x = torch.randn(9, 4)
+    a = base.rows_of(x, torch.tensor([2, 5]))
+    assert torch.equal(a, x[torch.tensor([2, 5])])
+    assert base.tensor_digest(a) == base.tensor_digest(base.rows_of(x, torch.tensor([2, 5])))
+    assert base.tensor_digest(a) != base.tensor_digest(base.rows_of(x, torch.tensor([5, 2])))
+    assert base.tensor_digest(a) != base.tensor_digest(base.rows_of(x * 2, torch.tensor([2, 5])))
+    derived = base.tensor_digest(a)
+    a.add_(1)  # changed in place: the key falls back to the content hash of the new values
+    assert base.tensor_digest(a) != derived
+    assert base.tensor_digest(a) == base.tensor_digest(a.clone())
