@@ -15,6 +15,8 @@ from collections import defaultdict
 
 from tactile_tune.search_spaces.glove_grid import STUDIES, plan
 
+from targets import check, verdict
+
 
 def main() -> None:
     p = plan("all", "paper", {})
@@ -35,6 +37,8 @@ def main() -> None:
     print(f"| curve studies ({', '.join(curve)}) | {o} | {n} | **{o / n:.3f}** |")
     o, n = sum(ours.values()), sum(naive.values())
     print(f"| whole paper grid | {o} | {n} | **{o / n:.3f}** |")
+    check("paper grid epochs / naive plan", o / n, "<=", 0.6)
+    verdict()
 
 
 if __name__ == "__main__":

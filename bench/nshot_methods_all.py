@@ -33,6 +33,8 @@ from tactile_tune.methods.registry import method_class, method_names
 from tactile_tune.search_spaces.nshot import PROFILES, draw_split, plan
 from tactile_tune.trainables.nshot import evaluate
 
+from targets import check, verdict
+
 
 def main() -> None:
     ap = argparse.ArgumentParser()
@@ -93,12 +95,14 @@ def main() -> None:
         print(f"  {m:10s} alone {s:6.1f}s")
     print(f"  NK without its search (hyperparameters fixed) {t_nk_fits:.1f}s, "
           f"so its search {per_method['NK'] - t_nk_fits:.1f}s")
-    print(f"methods all / knowledge alone: {shared / t_know:.2f}x (target <= 1.3)")
+    print(f"methods all / knowledge alone: {shared / t_know:.2f}x")
     print(f"methods all / all knowledge-set training (knowledge net + Siamese twin): "
           f"{shared / (t_know + t_siam):.2f}x")
     print(f"protocol floor / knowledge alone: {(t_know + t_siam + t_nk_fits) / t_know:.2f}x "
           f"(NK's search and every other method at zero cost)")
     print(f"naive plan (a network per method) / shared plan: {naive / shared:.2f}x")
+    check("methods all / knowledge alone", shared / t_know, "<=", 1.3)
+    verdict()
 
 
 if __name__ == "__main__":

@@ -34,6 +34,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from targets import check, verdict
+
 ENV = {"MLFLOW_DISABLE_TELEMETRY": "true", "RAY_USAGE_STATS_ENABLED": "0",
        "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
 
@@ -182,6 +184,10 @@ def main() -> None:
         u = f"{useful[k]:.0f}" if k in useful else ""
         print(f"| {k} | {w:.0f} | {w / walls['hand-written']:.3f}x | {u} | {eff} |")
     print("tactile-tune outside the trials' clocks: " + ", ".join(f"{k} {v:.2f}" for k, v in fixed.items()))
+    check("tactile-tune / hand-written wall", walls["tactile-tune"] / walls["hand-written"], "<=", 1.0)
+    check("tactile-tune sweep efficiency", useful["tactile-tune"] / (walls["tactile-tune"] * cores), ">=", 0.85)
+    check("per-trial gap at steady state, s", fixed["per_trial_gap_s"], "<", 1.0)
+    verdict()
 
 
 if __name__ == "__main__":

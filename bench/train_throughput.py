@@ -26,6 +26,8 @@ from tactile_tune.data.glove_synth import synthetic_dataset
 from tactile_tune.trainables.glove import _train_epoch, build_model
 from tactile_tune.trainables.glove_bundle import prepare_bundle
 
+from targets import check, verdict
+
 
 def main() -> None:
     ap = argparse.ArgumentParser()
@@ -75,7 +77,9 @@ def main() -> None:
     sps = {k: n / np.median(v) for k, v in times.items()}
     ratio = sps["trainable"] / sps["bare"]
     print(f"{a.arch} N={a.frames} batch={a.batch} threads={a.threads}: trainable {sps['trainable']:.1f} "
-          f"samples/s, bare loop {sps['bare']:.1f} samples/s, ratio {ratio:.3f} (target >= 0.95)")
+          f"samples/s, bare loop {sps['bare']:.1f} samples/s, ratio {ratio:.3f}")
+    check("trainable / bare loop samples/s", ratio, ">=", 0.95)
+    verdict()
 
 
 if __name__ == "__main__":
