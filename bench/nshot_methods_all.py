@@ -6,6 +6,7 @@ shot x run on the shared knowledge.  Reports
 
 * methods all / knowledge alone (target <= 1.3x), and the same over all the
   training on the knowledge set (the classification net and the Siamese twin);
+* the transfer methods alone (all but NK and Siamese) over knowledge alone;
 * the protocol's floor: the ratio if NK's hyperparameter search and every
   other method cost nothing, leaving only the work the protocol cannot skip:
   the Siamese training, and NK's from-scratch training and prediction per
@@ -86,6 +87,11 @@ def main() -> None:
     evaluate(context(), tx, ty, {**cfg, "methods": method_names()})
     t_eval = time.perf_counter() - t
     shared = t_know + t_siam + t_eval
+    # The transfer methods alone: everything but the two baselines that train nets of their own.
+    transfer = [m for m in method_names() if m != "NK" and not method_class(m).needs_siamese]
+    t = time.perf_counter()
+    evaluate(context(), tx, ty, {**cfg, "methods": transfer})
+    t_transfer = time.perf_counter() - t
     naive = sum(per_method[m] + (t_siam if method_class(m).needs_siamese else
                                  (0.0 if m == "NK" else t_know)) for m in per_method)
     print(f"profile {a.profile}, split {a.split}, {a.threads} thread(s): knowledge {t_know:.1f}s, "
@@ -98,6 +104,8 @@ def main() -> None:
     print(f"methods all / knowledge alone: {shared / t_know:.2f}x")
     print(f"methods all / all knowledge-set training (knowledge net + Siamese twin): "
           f"{shared / (t_know + t_siam):.2f}x")
+    print(f"--methods {','.join(transfer)} (no NK, no Siamese) / knowledge alone: "
+          f"{(t_know + t_transfer) / t_know:.2f}x")
     print(f"protocol floor / knowledge alone: {(t_know + t_siam + t_nk_fits) / t_know:.2f}x "
           f"(NK's search and every other method at zero cost)")
     print(f"naive plan (a network per method) / shared plan: {naive / shared:.2f}x")
