@@ -178,6 +178,7 @@ def rows_of(x: Tensor, idx: Tensor) -> Tensor:
     out = x[idx]
     h = hashlib.blake2b(b"rows", digest_size=12)
     h.update(tensor_digest(x).encode())
+    h.update(repr(tuple(idx.shape)).encode())  # (2,) and (1, 2) indices give other shapes
     h.update(idx.numpy())
     _remember_digest(out, h.hexdigest())
     return out
