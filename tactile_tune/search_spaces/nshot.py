@@ -43,10 +43,12 @@ PROFILES = {p.name: p for p in [
                  siamese_pairs=256, description="seconds; for tests"),
     # Ten knowledge epochs reach the same few-shot accuracy as twenty on the synthetic set
     # (docs/data_materials.md); the Siamese budget is two knowledge epochs' worth of samples.
-    NShotProfile("quick", splits=3, runs=5, shots=(1, 5, 10), samples_per_class=100,
+    # Four splits, a multiple of 2 and 4 trials at once: with three, one core idled for the
+    # whole second round on 2 cores, and four take the same wall time (docs/benchmarks.md).
+    NShotProfile("quick", splits=4, runs=5, shots=(1, 5, 10), samples_per_class=100,
                  knowledge_epochs=10, finetune_steps=100, nk_epochs=10, siamese_epochs=2,
                  siamese_pairs=1500,
-                 description="the default; --methods all in about 4 minutes on 2 cores"),
+                 description="the default; --methods all in about 2.5 minutes on 2 cores"),
     NShotProfile("paper", splits=100, runs=10, shots=(1, 5, 10), samples_per_class=100,
                  knowledge_epochs=30, finetune_steps=200, nk_epochs=30, siamese_epochs=10,
                  siamese_pairs=27000, description="the paper's S=100 x R=10, n in {1,5,10}"),
