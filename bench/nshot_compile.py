@@ -32,19 +32,16 @@ CACHE = ".tactile_tune"
 
 
 def _split():
-    import numpy as np
     import torch
 
     from tactile_tune.data.materials import synthetic_materials
     from tactile_tune.search_spaces.nshot import PROFILES, draw_split
+    from tactile_tune.trainables.nshot import class_rows
 
     ds = synthetic_materials(Path(CACHE) / "data", samples_per_class=PROFILES["quick"].samples_per_class)
-    task, know = draw_split(0, len(ds.classes))
-    X = torch.from_numpy(ds.X)
-    km = np.isin(ds.y, know)
-    kx, ky = X[torch.from_numpy(np.flatnonzero(km))], torch.from_numpy(np.searchsorted(know, ds.y[km]))
-    tm = np.flatnonzero(np.isin(ds.y, task))
-    return kx, ky, X[torch.from_numpy(tm)], np.searchsorted(task, ds.y[tm]), len(know)
+    _, know = draw_split(0, len(ds.classes))
+    kx, ky = class_rows(torch.from_numpy(ds.X), ds.y, know)
+    return kx, torch.from_numpy(ky), len(know)
 
 
 def one(job: str, compile_: bool, seed: int, pairs: int) -> dict:
@@ -67,7 +64,7 @@ def one(job: str, compile_: bool, seed: int, pairs: int) -> dict:
 
         knowledge.tactnet2 = compiled_tactnet2
     cfg = plan("quick").trials[0].config
-    kx, ky, _, _, n_know = _split()
+    kx, ky, n_know = _split()
     t = time.perf_counter()
     if job == "siamese":
         knowledge.train_siamese(kx, ky, 1, pairs, cfg["margin"], seed, feature_dim=cfg["feature_dim"])

@@ -24,7 +24,6 @@ import argparse
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from tactile_tune.data.materials import synthetic_materials
@@ -32,7 +31,7 @@ from tactile_tune.methods.base import KnowledgeContext
 from tactile_tune.methods.knowledge import train_knowledge, train_siamese
 from tactile_tune.methods.registry import method_class, method_names
 from tactile_tune.search_spaces.nshot import PROFILES, draw_split, plan
-from tactile_tune.trainables.nshot import evaluate
+from tactile_tune.trainables.nshot import class_rows, evaluate
 
 from targets import check, verdict
 
@@ -50,10 +49,9 @@ def main() -> None:
     cfg = plan(a.profile).trials[a.split].config
     task, know = draw_split(a.split, len(ds.classes))
     X = torch.from_numpy(ds.X)
-    km = np.isin(ds.y, know)
-    kx, ky = X[torch.from_numpy(np.flatnonzero(km))], torch.from_numpy(np.searchsorted(know, ds.y[km]))
-    tm = np.flatnonzero(np.isin(ds.y, task))
-    tx, ty = X[torch.from_numpy(tm)], np.searchsorted(task, ds.y[tm])
+    kx, ky = class_rows(X, ds.y, know)
+    ky = torch.from_numpy(ky)
+    tx, ty = class_rows(X, ds.y, task)
 
     t = time.perf_counter()
     model = train_knowledge(kx, ky, len(know), cfg["knowledge_epochs"], cfg["knowledge_lr"],

@@ -28,6 +28,7 @@ from tactile_tune.data.materials import synthetic_materials
 from tactile_tune.methods.knowledge import train_knowledge
 from tactile_tune.models.tactnet import tactnet2
 from tactile_tune.search_spaces.nshot import PROFILES, draw_split, plan
+from tactile_tune.trainables.nshot import class_rows
 
 from targets import check, verdict
 
@@ -41,9 +42,8 @@ def main() -> None:
     ds = synthetic_materials(Path(a.cache) / "data", samples_per_class=PROFILES["quick"].samples_per_class)
     cfg = plan("quick").trials[0].config
     _, know = draw_split(0, len(ds.classes))
-    km = np.flatnonzero(np.isin(ds.y, know))
-    kx = torch.from_numpy(ds.X)[torch.from_numpy(km)]
-    ky = torch.from_numpy(np.searchsorted(know, ds.y[km]))
+    kx, ky = class_rows(torch.from_numpy(ds.X), ds.y, know)
+    ky = torch.from_numpy(ky)
     n, bs = kx.shape[0], 64
 
     def trainable_epoch(r: int) -> float:

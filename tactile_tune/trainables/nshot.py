@@ -37,6 +37,12 @@ from tactile_tune.trainables.runtime import device_label, shared_tensor, trial_d
 KNOWLEDGE_FILE = "knowledge.pt"
 
 
+def class_rows(X: torch.Tensor, y: np.ndarray, classes: np.ndarray) -> tuple[torch.Tensor, np.ndarray]:
+    """The samples of ``classes`` (sorted), labelled 0..len(classes)-1 by their place in it."""
+    rows = np.flatnonzero(np.isin(y, classes))
+    return X[torch.from_numpy(rows)], np.searchsorted(classes, y[rows])
+
+
 def run_draws(y_task: np.ndarray, seed: int, split: int, runs: int) -> list[list[np.ndarray]]:
     """Per run, per task class: a permutation of that class's sample positions."""
     out = []
@@ -62,11 +68,9 @@ def train_nshot(config: dict, data: MaterialDataset, done: frozenset = frozenset
     device = trial_device(cfg)
     task, know = draw_split(cfg["split"], len(data.classes))
     X = shared_tensor(data.X)
-    kmask = np.isin(data.y, know)
-    kx = X[torch.from_numpy(np.flatnonzero(kmask))]
-    ky = torch.from_numpy(np.searchsorted(know, data.y[kmask]))
-    tmask = np.flatnonzero(np.isin(data.y, task))
-    tx, ty = X[torch.from_numpy(tmask)], np.searchsorted(task, data.y[tmask])
+    kx, ky = class_rows(X, data.y, know)
+    ky = torch.from_numpy(ky)
+    tx, ty = class_rows(X, data.y, task)
     where = {"node": ray.get_runtime_context().get_node_id(), "device": device_label(device)}
     E = cfg["knowledge_epochs"]
 

@@ -31,7 +31,7 @@ from tactile_tune.methods.knowledge import train_knowledge
 from tactile_tune.models.tactnet import tactnet2
 from tactile_tune.search_spaces.nshot_search import INNER_SEED, METRIC, inner_split
 from tactile_tune.search_spaces.search import complete_spec
-from tactile_tune.trainables.nshot import evaluate, train_nshot
+from tactile_tune.trainables.nshot import class_rows, evaluate, train_nshot
 from tactile_tune.trainables.runtime import device_label, shared_tensor, trial_device
 
 _KNOWLEDGE_KEYS = ("split", "knowledge_epochs", "knowledge_lr", "l2", "feature_dim")
@@ -60,16 +60,14 @@ def score_knobs(cfg: dict, data: MaterialDataset, inner: dict, device=torch.devi
     inner-validation episodes; the data of every other class is never read."""
     know, val = inner_split(len(data.classes), cfg["split"])
     X = shared_tensor(data.X)
-    kmask = np.isin(data.y, know)
-    vmask = np.flatnonzero(np.isin(data.y, val))
+    kx, ky = class_rows(X, data.y, know)
     model = tactnet2(len(know), feature_dim=cfg["feature_dim"])
     model.load_state_dict(inner)
     knowledge = KnowledgeContext(
-        model=model.to(device).eval(), knowledge_x=X[torch.from_numpy(np.flatnonzero(kmask))],
-        knowledge_y=torch.from_numpy(np.searchsorted(know, data.y[kmask])), device=device,
+        model=model.to(device).eval(), knowledge_x=kx, knowledge_y=torch.from_numpy(ky), device=device,
         seed=cfg["split"], l2_default=cfg["l2"], epochs_finetune=cfg["finetune_steps"],
         nk_epochs=cfg["nk_epochs"])
-    vx, vy = X[torch.from_numpy(vmask)], np.searchsorted(val, data.y[vmask])
+    vx, vy = class_rows(X, data.y, val)
     method = cfg["method"]
     hp = {k: cfg[k] for k in cfg["knobs"]}
     # The episodes: run_draws of the inner-validation classes, seeded by INNER_SEED, not the
@@ -97,10 +95,8 @@ def inner_knowledge(data: MaterialDataset, cfg: dict, cache_dir: Path) -> dict:
             pass
     print(f"training the inner-knowledge network once: {len(know)} classes of split {cfg['split']}'s "
           f"knowledge set, {cfg['knowledge_epochs']} epochs", flush=True)
-    mask = np.isin(data.y, know)
-    x = shared_tensor(data.X)[torch.from_numpy(np.flatnonzero(mask))]
-    y = torch.from_numpy(np.searchsorted(know, data.y[mask]))
-    model = train_knowledge(x, y, len(know), cfg["knowledge_epochs"], cfg["knowledge_lr"], cfg["l2"],
+    x, y = class_rows(shared_tensor(data.X), data.y, know)
+    model = train_knowledge(x, torch.from_numpy(y), len(know), cfg["knowledge_epochs"], cfg["knowledge_lr"], cfg["l2"],
                             cfg["split"], "cpu", feature_dim=cfg["feature_dim"])
     state = {k: v.detach().cpu() for k, v in model.state_dict().items()}
     path.parent.mkdir(parents=True, exist_ok=True)
