@@ -174,6 +174,8 @@ def rows_of(x: Tensor, idx: Tensor) -> Tensor:
     same x and indices give the same rows); the same rows reached another way
     get another key, which costs a recomputation, never a wrong answer.
     """
+    if idx.dtype.is_floating_point or idx.dtype.is_complex or idx.dtype == torch.bool:
+        raise ValueError(f"rows_of takes integer row indices, not {idx.dtype}")
     idx = idx.detach().cpu().to(torch.int64).contiguous()
     out = x[idx]
     h = hashlib.blake2b(b"rows", digest_size=12)

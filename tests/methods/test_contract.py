@@ -128,6 +128,8 @@ def test_rows_of_keys_the_rows_by_their_parent_and_indices():
     assert base.tensor_digest(a) != base.tensor_digest(base.rows_of(x, torch.tensor([5, 2])))
     assert base.tensor_digest(a) != base.tensor_digest(base.rows_of(x * 2, torch.tensor([2, 5])))
     assert base.tensor_digest(a) != base.tensor_digest(base.rows_of(x, torch.tensor([[2, 5]])))
+    with pytest.raises(ValueError, match="integer row indices"):
+        base.rows_of(x, torch.ones(9, dtype=torch.bool))  # a mask is not a list of rows
     derived = base.tensor_digest(a)
     a.add_(1)  # changed in place: the key falls back to the content hash of the new values
     assert base.tensor_digest(a) != derived
