@@ -61,14 +61,15 @@ def main() -> None:
     siamese = train_siamese(kx, ky, cfg["siamese_epochs"], cfg["siamese_pairs"], cfg["margin"],
                             cfg["seed"], feature_dim=cfg["feature_dim"])
     t_siam = time.perf_counter() - t
-    def context():
+    def context(model=model, siamese=siamese):
         return KnowledgeContext(model=model, knowledge_x=kx, knowledge_y=ky, siamese=siamese,
                                 seed=cfg["seed"], l2_default=cfg["l2"],
                                 epochs_finetune=cfg["finetune_steps"], nk_epochs=cfg["nk_epochs"])
 
     per_method, nk_hparams = {}, {}
-    for name in method_names():  # each alone, as the naive plan would run it
-        ctx = context()
+    for name in method_names():  # each alone, as the naive plan would run it: only its own nets
+        ctx = (context(model=None, siamese=None) if name == "NK" else
+               context(siamese=siamese if method_class(name).needs_siamese else None))
         t = time.perf_counter()
         evaluate(ctx, tx, ty, {**cfg, "methods": [name], "s_factors": []})
         per_method[name] = time.perf_counter() - t
@@ -76,7 +77,8 @@ def main() -> None:
             nk_hparams = {k: v for k, v in ctx.cache.items() if k[0] == "NK-hparams"}
     # NK again with the hyperparameters its search chose already in the memo: what is left
     # is the protocol's own work, a from-scratch training and a prediction per (n, run).
-    ctx = context()
+    # No frozen nets, so evaluate embeds nothing that NK does not use.
+    ctx = context(model=None, siamese=None)
     ctx.cache.update(nk_hparams)
     t = time.perf_counter()
     evaluate(ctx, tx, ty, {**cfg, "methods": ["NK"], "s_factors": []})
@@ -88,7 +90,7 @@ def main() -> None:
     # The transfer methods alone: everything but the two baselines that train nets of their own.
     transfer = [m for m in method_names() if m != "NK" and not method_class(m).needs_siamese]
     t = time.perf_counter()
-    evaluate(context(), tx, ty, {**cfg, "methods": transfer})
+    evaluate(context(siamese=None), tx, ty, {**cfg, "methods": transfer})
     t_transfer = time.perf_counter() - t
     naive = sum(per_method[m] + (t_siam if method_class(m).needs_siamese else
                                  (0.0 if m == "NK" else t_know)) for m in per_method)

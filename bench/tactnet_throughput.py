@@ -6,8 +6,8 @@ hits both alike.  The trainable side is the real ``train_knowledge`` for two
 epochs, timed from the end of its first epoch to the end of its second (the
 net's build and the final BatchNorm pass are left out: they happen once per
 training, not per epoch); the bare side is one epoch of
-``loss = ce(model(xb), yb); backward; step`` over the same tensor in the same
-shuffled batches.
+``loss = ce(model(xb), yb); backward; step`` over the same tensor, in shuffled
+batches of the same size.
 
     python bench/tactnet_throughput.py [--rounds 3]
 
