@@ -37,13 +37,21 @@ def connect(address: str | None, num_cpus: int | None = None) -> str:
         return ray.get_runtime_context().gcs_address
     if address:
         check_address(address)
-        try:
-            with _stderr_held():
-                # A ray:// client streams the output of the sweep's driver task on the head.
-                ray.init(address=address, log_to_driver=is_client_address(address),
-                         configure_logging=False)
-        except (ConnectionError, RuntimeError, ValueError, TimeoutError) as e:
-            raise InputError(_connect_error(address, e)) from None
+        # A Ray Client server starts a server process per client and gives up if it is not up
+        # in 30 s (RAY_CLIENT_SERVER_CHECK_CHANNEL_TIMEOUT_S, on the head): on a loaded head
+        # that is transient, and a second connection starts a fresh one.
+        attempts = CLIENT_ATTEMPTS if is_client_address(address) else 1
+        for attempt in range(1, attempts + 1):
+            try:
+                with _stderr_held():
+                    # A ray:// client streams the output of the sweep's driver task on the head.
+                    ray.init(address=address, log_to_driver=is_client_address(address),
+                             configure_logging=False)
+                break
+            except (ConnectionError, RuntimeError, ValueError, TimeoutError) as e:
+                if attempt < attempts and _CLIENT_START_FAILED in str(e):
+                    continue
+                raise InputError(_connect_error(address, e)) from None
         return ray.get_runtime_context().gcs_address
     ray.init(num_cpus=num_cpus or os.cpu_count(), include_dashboard=False,
              _node_ip_address="127.0.0.1", log_to_driver=False, configure_logging=False)
@@ -52,6 +60,10 @@ def connect(address: str | None, num_cpus: int | None = None) -> str:
         ray.shutdown()
         raise RuntimeError(f"local Ray bound to {gcs}, not loopback; refusing to run")
     return gcs
+
+
+CLIENT_ATTEMPTS = 2
+_CLIENT_START_FAILED = "Initialization failure from server"
 
 
 def is_client_address(address: str | None) -> bool:

@@ -42,7 +42,10 @@ def cluster_env():
     env.update({"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "RAY_USAGE_STATS_ENABLED": "0",
                 "MLFLOW_DISABLE_TELEMETRY": "true", "RAY_TMPDIR": tmp,
                 "RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": secrets.token_hex(32),
-                "TACTILE_TUNE_TEST_CLUSTER": marker})
+                "TACTILE_TUNE_TEST_CLUSTER": marker,
+                # The head's Ray Client server waits this long for a client's server process
+                # (Ray's default 30 s); a CI run once saw it fail on a loaded 2-core machine.
+                "RAY_CLIENT_SERVER_CHECK_CHANNEL_TIMEOUT_S": "120"})
     yield env
     _kill_marked(marker)
     shutil.rmtree(tmp, ignore_errors=True)

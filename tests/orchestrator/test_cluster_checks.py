@@ -108,3 +108,47 @@ def test_uri_storage_is_read_and_discarded_through_pyarrow(tmp_path):
     _discard(None, None, None, uri, "sweep", tmp_path / "cache")
     assert not (tmp_path / "sweep").exists()
     assert not (tmp_path / "cache" / "optuna" / "sweep.db").exists()  # a search's study goes too
+
+
+class _FakeRay:
+    """Stands in for ``ray`` in ``ray_session.connect``: ``init`` raises the queued errors."""
+
+    def __init__(self, errors):
+        self.errors, self.calls = list(errors), 0
+
+    def is_initialized(self):
+        return False
+
+    def init(self, **kw):
+        self.calls += 1
+        if self.errors:
+            raise self.errors.pop(0)
+
+    def get_runtime_context(self):
+        return type("Ctx", (), {"gcs_address": "127.0.0.1:6379"})()
+
+
+START_FAILED = ConnectionAbortedError("Initialization failure from server:\nTraceback ...\nRuntimeError")
+
+
+@pytest.mark.parametrize("address, errors, calls, ok", [
+    ("ray://127.0.0.1:10001", [START_FAILED], 2, True),  # a failed server start: one more try
+    ("ray://127.0.0.1:10001", [START_FAILED] * 5, 2, False),  # then the one-line error
+    ("ray://127.0.0.1:10001", [ConnectionError("ray client connection timeout")], 1, False),
+    ("127.0.0.1:6379", [START_FAILED], 1, False),  # not a Ray Client: nothing to retry
+])
+def test_a_ray_client_whose_server_failed_to_start_connects_once_more(monkeypatch, address, errors, calls, ok):
+    import sys
+
+    from tactile_tune.orchestrator import ray_session
+
+    fake = _FakeRay(errors)
+    monkeypatch.setitem(sys.modules, "ray", fake)
+    monkeypatch.setattr(ray_session, "check_address", lambda address: None)
+    if ok:
+        assert ray_session.connect(address) == "127.0.0.1:6379"
+    else:
+        with pytest.raises(InputError, match=r"^cannot connect to Ray at ") as e:
+            ray_session.connect(address)
+        assert "\n" not in str(e.value)
+    assert fake.calls == calls
