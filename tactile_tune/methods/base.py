@@ -174,7 +174,7 @@ def rows_of(x: Tensor, idx: Tensor) -> Tensor:
     same x and indices give the same rows); the same rows reached another way
     get another key, which costs a recomputation, never a wrong answer.
     """
-    if idx.dtype.is_floating_point or idx.dtype.is_complex or idx.dtype == torch.bool:
+    if idx.dtype not in (torch.int32, torch.int64):  # bool and uint8 index as masks
         raise ValueError(f"rows_of takes integer row indices, not {idx.dtype}")
     idx = idx.detach().cpu().to(torch.int64).contiguous()
     out = x[idx]

@@ -137,20 +137,19 @@ def evaluate(knowledge: KnowledgeContext, tx: torch.Tensor, ty: np.ndarray, cfg:
             h = embed_frozen(net, tx, "h", knowledge.device)
             with torch.no_grad():  # u = fcl(h) in eval mode: one CNN pass serves both
                 feats[(tag, "h")], feats[(tag, "u")] = h, net.eval().fcl(h)
+    s0 = ol_prior(knowledge.model.ol.weight)[2] if cfg["s_factors"] else None  # Fig. 5's computed s
     for r, perms in enumerate(draws):
         for n in cfg["shots"]:
-            s, sy, q, qy = support_query(perms, n)
-            sx, qx = rows_of(tx, torch.from_numpy(s)), rows_of(tx, torch.from_numpy(q))
+            s, sy, q, qy = (torch.from_numpy(a) for a in support_query(perms, n))
+            sx, qx = rows_of(tx, s), rows_of(tx, q)
             for (tag, part), f in feats.items():
-                remember_features(knowledge, tag, part, sx, f[torch.from_numpy(s)])
-                remember_features(knowledge, tag, part, qx, f[torch.from_numpy(q)])
-            sy_t, qy_t = torch.from_numpy(sy), torch.from_numpy(qy)
+                remember_features(knowledge, tag, part, sx, f[s])
+                remember_features(knowledge, tag, part, qx, f[q])
             for label, name, hp in scored:
-                rows.append(("method", label, n, r, 1.0, _score(name, knowledge, sx, sy_t, qx, qy_t, r, **hp)))
+                rows.append(("method", label, n, r, 1.0, _score(name, knowledge, sx, sy, qx, qy, r, **hp)))
             if cfg["s_factors"] and n == cfg["shots"][0]:
-                s0 = ol_prior(knowledge.model.ol.weight)[2]
                 for f in cfg["s_factors"]:
-                    acc = _score("OL-mean", knowledge, sx, sy_t, qx, qy_t, r, s=s0 * f)
+                    acc = _score("OL-mean", knowledge, sx, sy, qx, qy, r, s=s0 * f)
                     rows.append(("s_factor", "OL-mean", n, r, f, acc))
     metrics = {}
     for name, _, _ in scored:
