@@ -1,9 +1,15 @@
 """ResNets for 32x32 tactile-glove maps, with a shared per-frame trunk.
 
 One :class:`ResNet` class and a table of configurations, as in torchvision's
-``models/resnet.py``: ``resnet10_v1`` is the glove paper's network (PROTOCOLS.md
-section 1, "Models"), ``resnet18`` and ``resnet50`` are the torchvision stage
-layouts with the same small-input stem (3x3 conv, stride 1, then a 3x3/2 max-pool).
+``models/resnet.py`` (see ``docs/protocol_glove.md``, "Models"):
+
+- ``resnet10_v1``: the glove paper's network.  Its authors built it from ResNet18
+  by turning the 7x7 stride-2 stem into a 3x3 stride-1 one and keeping two stages.
+- ``resnet18``, ``resnet50``: the paper's baselines, the standard structures with
+  the 7x7/2 stem and a 3x3/2 max-pool (32 -> 16 -> 8), then four stages
+  (8 -> 8 -> 4 -> 2 -> 1).
+- ``resnet18_3x3``, ``resnet50_3x3``: the same depths with ResNet10-v1's small stem,
+  for the stem-versus-depth ablation.  They are not the paper's baselines.
 
 Inputs are ``(B, N, 32, 32)``: N frames of one recording.  Every frame goes
 through the same trunk (shared weights, run as one batch of ``B*N`` frames);
@@ -78,15 +84,19 @@ class ResNet(nn.Module):
         widths: base width per stage; the first stage has stride 1, the others 2.
         n_frames: N, frames per input sample.
         dropout: applied after the first stage (the paper's position, p = 0.4 best).
+        stem: ``"3x3"`` (conv 3x3/1, ResNet10-v1's) or ``"7x7"`` (conv 7x7/2, torchvision's);
+            either is followed by BN, ReLU and a 3x3/2 max-pool.
     """
 
     def __init__(self, block, layers: list[int], widths: list[int], n_classes: int = 27,
-                 n_frames: int = 1, dropout: float = 0.0):
+                 n_frames: int = 1, dropout: float = 0.0, stem: str = "3x3"):
         super().__init__()
         self.n_frames = n_frames
+        first = (conv3x3(1, 64) if stem == "3x3"
+                 else nn.Conv2d(1, 64, 7, stride=2, padding=3, bias=False))  # 32 -> 16
         self.stem = nn.Sequential(
-            conv3x3(1, 64), nn.BatchNorm2d(64), nn.ReLU(inplace=True),
-            nn.MaxPool2d(3, stride=2, padding=1),  # 32 -> 16
+            first, nn.BatchNorm2d(64), nn.ReLU(inplace=True),
+            nn.MaxPool2d(3, stride=2, padding=1),  # 3x3: 32 -> 16; 7x7: 16 -> 8
         )
         stages, cin = [], 64
         for i, (n_blocks, width) in enumerate(zip(layers, widths)):
@@ -133,9 +143,23 @@ def resnet10_v1(n_classes: int = 27, n_frames: int = 1, dropout: float = 0.4) ->
 
 @register_model("glove")
 def resnet18(n_classes: int = 27, n_frames: int = 1, dropout: float = 0.4) -> ResNet:
-    return ResNet(BasicBlock, [2, 2, 2, 2], [64, 128, 256, 512], n_classes, n_frames, dropout)
+    """The paper's ResNet18 baseline: torchvision's stem (7x7/2 + max-pool) and BasicBlock [2,2,2,2]."""
+    return ResNet(BasicBlock, [2, 2, 2, 2], [64, 128, 256, 512], n_classes, n_frames, dropout, stem="7x7")
 
 
 @register_model("glove")
 def resnet50(n_classes: int = 27, n_frames: int = 1, dropout: float = 0.4) -> ResNet:
+    """The paper's ResNet50 baseline: torchvision's stem (7x7/2 + max-pool) and Bottleneck [3,4,6,3]."""
+    return ResNet(Bottleneck, [3, 4, 6, 3], [64, 128, 256, 512], n_classes, n_frames, dropout, stem="7x7")
+
+
+@register_model("glove")
+def resnet18_3x3(n_classes: int = 27, n_frames: int = 1, dropout: float = 0.4) -> ResNet:
+    """Ablation: ResNet18's stages behind ResNet10-v1's 3x3/1 stem (depth without the stem change)."""
+    return ResNet(BasicBlock, [2, 2, 2, 2], [64, 128, 256, 512], n_classes, n_frames, dropout)
+
+
+@register_model("glove")
+def resnet50_3x3(n_classes: int = 27, n_frames: int = 1, dropout: float = 0.4) -> ResNet:
+    """Ablation: ResNet50's stages behind ResNet10-v1's 3x3/1 stem."""
     return ResNet(Bottleneck, [3, 4, 6, 3], [64, 128, 256, 512], n_classes, n_frames, dropout)
