@@ -4,12 +4,17 @@ A sample is an *anchor* (a balanced frame) plus N-1 other valid frames of the
 same recording and the same partition (train, val or test), so that a sample
 never mixes frames across the split.  Two selections:
 
-* :func:`random_selection`: the others are drawn uniformly (with replacement,
-  so a recording with fewer than N frames still works), redrawn every epoch;
-* :class:`ClusterSelection`: per recording, PCA(8) + min-max scaling + KMeans(N)
-  (scikit-learn); for each anchor, one random frame from each of the N-1
-  clusters other than the anchor's.  Fitted once per recording and N, cached on
-  disk, and kept as the "K-means cluster artifacts" that MLflow records.
+* :func:`random_selection`: the others are drawn uniformly from the recording's
+  other frames, without replacement and never the anchor again, as the STAG
+  reference code draws them (with replacement only where a recording has fewer
+  than N frames); redrawn every epoch;
+* :class:`ClusterSelection`: the STAG code's ``ObjectClusterDataset`` recipe.
+  Per recording: PCA(8) (scikit-learn), the whole embedding scaled by one global
+  minimum and maximum (not per component: that would give the last component,
+  about 1% of the variance, the weight of the first), KMeans(k=N, k-means++,
+  n_init=50); for each anchor, one random frame from each of the N-1 clusters
+  other than the anchor's, in shuffled order.  Fitted once per recording and N,
+  cached on disk, and kept as the "K-means cluster artifacts" that MLflow records.
 
 Index arrays are of shape (M, N) with the anchor in column 0.
 """
@@ -24,13 +29,15 @@ from pathlib import Path
 import numpy as np
 from sklearn.cluster import KMeans
 from sklearn.decomposition import PCA
-from sklearn.preprocessing import MinMaxScaler
 from threadpoolctl import threadpool_limits
 
 from tactile_tune.files import atomic_write
 
 PCA_COMPONENTS = 8
-KMEANS_INITS = 4
+KMEANS_INITS = 50  # the STAG code's n_init
+# Names the selection recipe in cache keys and records: a cache fitted by another recipe
+# (before 2026-12-15: per-component scaling, n_init 4, unshuffled picks) is never reused.
+SELECTION_VERSION = "stag-1"
 
 
 @dataclass(frozen=True)
@@ -45,6 +52,7 @@ class FramePools:
     pool: np.ndarray     # (P,) valid frame indices, grouped by recording
     start: np.ndarray    # (M,) offset of each anchor's recording in ``pool``
     count: np.ndarray    # (M,) size of that pool
+    own: np.ndarray      # (M,) the anchor's own offset within that pool
 
     @classmethod
     def build(cls, recording: np.ndarray, valid: np.ndarray, balanced: np.ndarray,
@@ -52,9 +60,11 @@ class FramePools:
         pool = np.flatnonzero(valid & (part == which))
         pool = pool[np.argsort(recording[pool], kind="stable")]
         recs, first, sizes = np.unique(recording[pool], return_index=True, return_counts=True)
-        anchors = np.flatnonzero(balanced & (part == which))
+        anchors = np.flatnonzero(balanced & valid & (part == which))
         slot = np.searchsorted(recs, recording[anchors])
-        return cls(anchors, pool, first[slot], sizes[slot])
+        where = np.empty(len(recording), dtype=np.int64)
+        where[pool] = np.arange(len(pool))
+        return cls(anchors, pool, first[slot], sizes[slot], where[anchors] - first[slot])
 
     def subsample(self, per_class: int | None, y: np.ndarray, seed: int) -> "FramePools":
         """Keep at most ``per_class`` anchors of each class (a fixed, seeded choice)."""
@@ -65,21 +75,43 @@ class FramePools:
             rng.permutation(np.flatnonzero(y[self.anchors] == c))[:per_class]
             for c in np.unique(y[self.anchors])])
         keep.sort()
-        return FramePools(self.anchors[keep], self.pool, self.start[keep], self.count[keep])
+        return FramePools(self.anchors[keep], self.pool, self.start[keep], self.count[keep], self.own[keep])
 
 
 def random_selection(pools: FramePools, n_frames: int, rng: np.random.Generator,
                      anchors: np.ndarray | None = None) -> np.ndarray:
-    """(M, N) frame indices: each anchor plus N-1 uniform draws from its recording's pool.
+    """(M, N) frame indices: each anchor plus N-1 other frames of its recording's pool.
 
-    ``anchors`` optionally picks positions into ``pools.anchors`` (a minibatch).
+    The others are distinct and never the anchor (a uniform (N-1)-subset of the
+    pool without the anchor, in random order), as the STAG code draws them.  A
+    recording with fewer than N frames repeats frames: then the others are drawn
+    with replacement from the pool without the anchor (the anchor alone if that is
+    all there is).  ``anchors`` optionally picks positions into ``pools.anchors``
+    (a minibatch).
     """
     pos = np.arange(len(pools.anchors)) if anchors is None else anchors
     out = np.empty((len(pos), n_frames), dtype=np.int64)
     out[:, 0] = pools.anchors[pos]
-    if n_frames > 1:
-        offsets = (rng.random((len(pos), n_frames - 1)) * pools.count[pos, None]).astype(np.int64)
-        out[:, 1:] = pools.pool[pools.start[pos, None] + offsets]
+    k = n_frames - 1
+    if k == 0:
+        return out
+    others = pools.count[pos] - 1  # frames of the recording other than the anchor
+    offsets = np.empty((len(pos), k), dtype=np.int64)
+    # Floyd's algorithm, one row per anchor: draw j from [0, top] and take top itself when j
+    # was drawn before; that gives every k-subset of [0, others) the same chance.
+    for j in range(k):
+        top = others - k + j
+        r = (rng.random(len(pos)) * (top + 1)).astype(np.int64)
+        seen = (offsets[:, :j] == r[:, None]).any(1)
+        offsets[:, j] = np.where(seen, top, r)
+    short = others < k
+    if short.any():  # fewer frames than N: with replacement
+        offsets[short] = (rng.random((short.sum(), k)) * np.maximum(others[short, None], 1)).astype(np.int64)
+    offsets = rng.permuted(offsets, axis=1)
+    offsets += offsets >= pools.own[pos, None]  # skip the anchor's own slot
+    alone = others == 0
+    offsets[alone] = pools.own[pos][alone, None]
+    out[:, 1:] = pools.pool[pools.start[pos, None] + offsets]
     return out
 
 
@@ -88,7 +120,8 @@ class ClusterSelection:
     """The cluster-selected frames of every anchor of one partition, for one N.
 
     ``chosen`` is the (M, N) index array; ``models`` holds, per recording, the
-    fitted PCA basis, scaler, centroids and cluster sizes.
+    fitted PCA basis, the embedding's global minimum and range, centroids and
+    cluster sizes.
     """
 
     n_frames: int
@@ -113,8 +146,10 @@ class ClusterSelection:
                 n_comp = max(1, min(PCA_COMPONENTS, len(frames) - 1, feats.shape[1]))
                 pca = PCA(n_components=n_comp, random_state=seed).fit(
                     np.vstack([feats, feats]) if len(frames) < 2 else feats)
-                scaler = MinMaxScaler().fit(pca.transform(feats))
-                z = scaler.transform(pca.transform(feats))
+                emb = pca.transform(feats)
+                # One global minimum and range for the whole embedding, as STAG scales it.
+                lo, span = float(emb.min()), float(emb.max() - emb.min())
+                z = (emb - lo) / (span if span > 0 else 1.0)
                 where = {f: i for i, f in enumerate(frames)}
                 for n in n_values:
                     k = min(n, len(frames))
@@ -130,13 +165,13 @@ class ClusterSelection:
                         picks = [rng.choice(members[c]) for c in range(k) if c != own and len(members[c])]
                         # Fewer frames than N in the recording: pad with random frames of the pool.
                         picks += list(rng.choice(frames, size=n - 1 - len(picks)))
-                        chosen[n][i, 1:] = picks
+                        chosen[n][i, 1:] = rng.permutation(picks)  # STAG shuffles the order
                     models[n][rec] = {
                         "pca_components": pca.components_.astype(np.float32),
                         "pca_mean": pca.mean_.astype(np.float32),
                         "explained_variance_ratio": np.nan_to_num(pca.explained_variance_ratio_).astype(np.float32),
-                        "scaler_min": scaler.min_.astype(np.float32),
-                        "scaler_scale": scaler.scale_.astype(np.float32),
+                        "scale_min": np.float32(lo),
+                        "scale_range": np.float32(span),
                         "centroids": km.cluster_centers_.astype(np.float32),
                         "cluster_sizes": np.bincount(labels, minlength=k),
                         "inertia": np.float64(km.inertia_),

@@ -1,7 +1,11 @@
+import json
+
 import numpy as np
 import pytest
+from sklearn.cluster import KMeans
+from sklearn.decomposition import PCA
 
-from tactile_tune.frames import ClusterSelection, FramePools, random_selection
+from tactile_tune.frames import KMEANS_INITS, ClusterSelection, FramePools, random_selection
 
 
 @pytest.fixture
@@ -58,7 +62,8 @@ def test_cluster_artifacts_round_trip(toy, tmp_path):
     back = ClusterSelection.load(npz)
     np.testing.assert_array_equal(back.chosen, sel.chosen)
     assert set(back.models) == set(sel.models)
-    assert js.read_text().startswith("{")
+    summary = json.loads(js.read_text())
+    assert summary["n_frames"] == 2 and set(summary["recordings"]) == {str(r) for r in sel.models}
 
 
 def test_subsample_keeps_per_class_counts(toy):
@@ -66,3 +71,63 @@ def test_subsample_keeps_per_class_counts(toy):
     y = recording % 2
     pools = FramePools.build(recording, valid, balanced, part, 0).subsample(3, y, seed=0)
     assert np.bincount(y[pools.anchors]).tolist() == [3, 3]
+
+
+def test_random_selection_draws_distinct_others_never_the_anchor(toy):
+    x, recording, valid, balanced, part, _ = toy
+    pools = FramePools.build(recording, valid, balanced, part, 0)
+    for seed in range(5):
+        idx = random_selection(pools, 8, np.random.default_rng(seed))
+        for row in idx:
+            assert len(set(row.tolist())) == 8  # anchor plus 7 distinct others
+
+
+def test_random_selection_repeats_only_when_the_recording_is_short():
+    recording = np.array([0, 0, 0, 1])  # recording 0 has 3 frames, recording 1 one
+    ones = np.ones(4, bool)
+    pools = FramePools.build(recording, ones, ones, np.zeros(4, np.int8), 0)
+    idx = random_selection(pools, 5, np.random.default_rng(0))
+    for row in idx[:3]:  # 2 other frames for 4 slots: drawn with replacement, never the anchor
+        assert row[0] not in row[1:] and set(row[1:].tolist()) <= set(range(3))
+    assert idx[3].tolist() == [3] * 5  # a one-frame recording has only its anchor
+
+
+def test_random_selection_is_uniform_over_the_others(toy):
+    x, recording, valid, balanced, part, _ = toy
+    pools = FramePools.build(recording, valid, balanced, part, 0)
+    first = np.flatnonzero(recording[pools.anchors] == 0)[0]
+    rng = np.random.default_rng(3)
+    picks = np.concatenate([random_selection(pools, 4, rng, anchors=np.array([first]))[0, 1:]
+                            for _ in range(3000)])
+    counts = np.bincount(picks, minlength=30)[np.flatnonzero(valid[:30])]
+    counts = counts[np.flatnonzero(valid[:30]) != pools.anchors[first]]
+    assert counts.min() > 0.8 * counts.mean() and counts.max() < 1.2 * counts.mean()
+
+
+def test_cluster_step_is_stags_recipe(toy):
+    """PCA(8), one global min-max scale, KMeans(k-means++, n_init 50): the same labels as sklearn run so."""
+    x, recording, valid, balanced, part, mask = toy
+    x = x.copy()
+    x[np.arange(120) % 5 == 0, 8:12] += 0.3  # a weaker mode: components of very different variance
+    pools = FramePools.build(recording, valid, balanced, part, 0)
+    sel = ClusterSelection.fit(x, recording, pools, [3], seed=0, mask=mask)[3]
+    assert KMEANS_INITS == 50
+    for rec, m in sel.models.items():
+        feats = x[m["frames"]].reshape(len(m["frames"]), -1)
+        emb = PCA(n_components=8, random_state=0).fit_transform(feats)
+        z = (emb - emb.min()) / (emb.max() - emb.min())
+        ref = KMeans(n_clusters=3, init="k-means++", n_init=50, random_state=0).fit(z).labels_
+        np.testing.assert_array_equal(m["labels"], ref)
+        assert np.isclose(m["scale_min"], emb.min(), atol=1e-4)
+
+
+def test_cluster_picks_come_in_shuffled_order(toy):
+    x, recording, valid, balanced, part, mask = toy
+    pools = FramePools.build(recording, valid, balanced, part, 0)
+    sel = ClusterSelection.fit(x, recording, pools, [3], seed=0, mask=mask)[3]
+    orders = set()
+    for rec, m in sel.models.items():
+        label = dict(zip(m["frames"].tolist(), m["labels"].tolist()))
+        for row in sel.chosen[recording[sel.chosen[:, 0]] == rec]:
+            orders.add(label[int(row[1])] < label[int(row[2])])
+    assert orders == {True, False}  # both orders of the two other clusters occur

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from tactile_tune.data.stag import TEST, TRAIN, VAL, GloveDataset, partition
-from tactile_tune.frames import ClusterSelection, FramePools
+from tactile_tune.frames import SELECTION_VERSION, ClusterSelection, FramePools
 
 EVAL_PARTS = {"val": VAL, "test": TEST}
 
@@ -57,7 +57,9 @@ def prepare_bundle(ds: GloveDataset, split: str, n_values: set[int], seed: int,
 
 def cluster_artifact_path(cache_dir: Path, ds: GloveDataset, split: str, name: str,
                           n: int, seed: int, n_anchors: int) -> Path:
-    return cache_dir / "kmeans" / f"{ds.fingerprint}-{split}-s{seed}-a{n_anchors}" / f"{name}_N{n}.npz"
+    norm = "" if ds.normalization == "stag" else f"-{ds.normalization}"
+    return (cache_dir / "kmeans" / f"{ds.fingerprint}{norm}-{split}-s{seed}-a{n_anchors}-{SELECTION_VERSION}"
+            / f"{name}_N{n}.npz")
 
 
 def cluster_selections(ds: GloveDataset, pools: FramePools, n_values: list[int], name: str,
