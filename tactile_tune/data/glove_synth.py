@@ -410,7 +410,8 @@ def _write(path: Path, fields: dict[str, np.ndarray]) -> None:
         f.write(f"MATLAB 5.0 MAT-file, tactile_tune glove_synth v{GENERATOR_VERSION}".ljust(116).encode("ascii"))
 
 
-def synthetic_dataset(cache_dir: Path, profile: str = "quick", seed: int = 0) -> GloveDataset:
+def synthetic_dataset(cache_dir: Path, profile: str = "quick", seed: int = 0,
+                      normalization: str = "stag") -> GloveDataset:
     """The synthetic set of size ``profile`` (a key of :data:`SIZES`), generated once and cached.
 
     Raises:
@@ -429,4 +430,4 @@ def synthetic_dataset(cache_dir: Path, profile: str = "quick", seed: int = 0) ->
             os.replace(tmp, path)
         finally:
             tmp.unlink(missing_ok=True)
-    return load_stag(path, source="synthetic")
+    return load_stag(path, source="synthetic", normalization=normalization)

@@ -22,8 +22,10 @@ import scipy.io
 
 from tactile_tune.errors import InputError
 
-# Reference-code normalisation: clip((p - 500) / (650 - 500), 0, 1).
-P_LOW, P_HIGH = 500.0, 650.0
+# Pressure -> [0, 1]: clip((p - low) / (high - low), 0, 1).  "stag" is the reference code's
+# (the default); "paper" is the glove paper's text, which maps 500..1024 to 0..1.
+NORMALIZATIONS = {"stag": (500.0, 650.0), "paper": (500.0, 1024.0)}
+P_LOW, P_HIGH = NORMALIZATIONS["stag"]
 MAP_SHAPE = (32, 32)
 
 TRAIN, VAL, TEST = 0, 1, 2
@@ -40,7 +42,8 @@ class GloveDataset:
     """All frames of one glove file, normalised, with their labels.
 
     Attributes:
-        x: (F, 32, 32) float32, ``clip((p - 500) / 150, 0, 1)``; cells outside ``mask`` are 0.
+        x: (F, 32, 32) float32, ``clip((p - low) / (high - low), 0, 1)`` with ``(low, high)``
+            from :data:`NORMALIZATIONS`; cells outside ``mask`` are 0.
         y: (F,) int64 object id, 0 is ``empty_hand``.
         recording: (F,) int64 recording id.
         split: (F,) int8 from the file: 0 train, 1 test.
@@ -51,6 +54,7 @@ class GloveDataset:
         mask: (32, 32) bool, the active sensor cells (those whose value varies over the file).
         source: "synthetic" or the file's base name.
         fingerprint: short sha1 hex of the file content, for cache keys.
+        normalization: the key of :data:`NORMALIZATIONS` that made ``x``.
     """
 
     x: np.ndarray
@@ -64,23 +68,27 @@ class GloveDataset:
     mask: np.ndarray
     source: str
     fingerprint: str
+    normalization: str = "stag"
 
     @property
     def n_classes(self) -> int:
         return len(self.classes)
 
 
-def load_stag(path: str | Path, source: str | None = None) -> GloveDataset:
+def load_stag(path: str | Path, source: str | None = None, normalization: str = "stag") -> GloveDataset:
     """Load a STAG ``metadata.mat`` (real or synthetic) and validate it.
 
     Args:
         path: the ``.mat`` file.
         source: the name recorded in ``GloveDataset.source``; default the file's base name.
+        normalization: a key of :data:`NORMALIZATIONS`.
 
     Raises:
         InputError: the file is missing, unreadable, lacks a field, or has bad shapes or ids.
     """
     path = Path(path)
+    if normalization not in NORMALIZATIONS:
+        raise InputError(f"unknown normalization {normalization!r}; known: {', '.join(NORMALIZATIONS)}")
     if not path.is_file():
         raise InputError(f"data file {path} does not exist")
     try:
@@ -108,9 +116,10 @@ def load_stag(path: str | Path, source: str | None = None) -> GloveDataset:
 
     # A cell is a sensor iff its reading ever changes; padding is constant (510 in the real file).
     mask = pressure.min(0) != pressure.max(0)
+    low, high = NORMALIZATIONS[normalization]
     x = pressure.astype(np.float32)  # in place from here: the real file is 135k frames
-    x -= P_LOW
-    x /= P_HIGH - P_LOW
+    x -= low
+    x /= high - low
     np.clip(x, 0.0, 1.0, out=x)
     x *= mask
     valid = vec["hasValidLabel"].astype(bool)
@@ -126,6 +135,7 @@ def load_stag(path: str | Path, source: str | None = None) -> GloveDataset:
         mask=mask,
         source=source if source is not None else path.name,
         fingerprint=_fingerprint(path),
+        normalization=normalization,
     )
 
 

@@ -66,6 +66,17 @@ def test_hand_made_file_loads(tmp_path):
     np.testing.assert_allclose(ds.x[:, 4:8, 4:8], np.clip((raw - 500) / 150, 0, 1))
 
 
+def test_the_papers_normalisation_is_an_option(tmp_path):
+    path = tmp_path / "metadata.mat"
+    scipy.io.savemat(path, _hand_made_fields())
+    ds = load_stag(path, normalization="paper")
+    raw = _hand_made_fields()["pressure"][:, 4:8, 4:8].astype(np.float32)
+    np.testing.assert_allclose(ds.x[:, 4:8, 4:8], np.clip((raw - 500) / 524, 0, 1))
+    assert ds.normalization == "paper" and load_stag(path).normalization == "stag"
+    with pytest.raises(InputError, match="unknown normalization 'linear'"):
+        load_stag(path, normalization="linear")
+
+
 def test_synthetic_file_format(synth_path, synth):
     raw = scipy.io.loadmat(synth_path, struct_as_record=False, squeeze_me=True)
     assert raw["pressure"].dtype == np.int16
