@@ -63,7 +63,10 @@ def main() -> None:
 @click.option("--cpus-per-trial", type=float, default=1.0, show_default=True)
 @click.option("--gpus-per-trial", type=float, default=0.0, show_default=True)
 @click.option("--max-concurrent", type=int, help="cap on trials running at once")
-@click.option("--amp", is_flag=True, help="glove_grid: mixed-precision training on CUDA (needs --gpus-per-trial)")
+@click.option("--precision", type=click.Choice(["auto", "fp32", "bf16", "fp16"]),
+              help="glove_grid: arithmetic of training and scoring; auto (the default) is bf16 where "
+                   "the CPU or GPU has it natively, else fp32; fp16 needs CUDA")
+@click.option("--amp", is_flag=True, help="the same as --precision fp16 (CUDA mixed precision)")
 @click.option("--max-failures", type=int, default=2, show_default=True,
               help="retries of a failed trial from its last checkpoint (a lost node, or a crash)")
 @click.option("--search", type=click.Choice(["grid", "optuna"]), default="grid", show_default=True,
@@ -73,8 +76,8 @@ def main() -> None:
 @click.option("--sampler", default="tpe", show_default=True, help="--search optuna: tpe, random or qmc")
 @click.option("--scheduler", default="fifo", show_default=True, help="fifo, or asha to stop bad trials early")
 def run(space, profile, study, data, sets, methods, shots, splits, runs, name, resume, retry_errored, overwrite,
-        tracking_uri, storage, address, cpus_per_trial, gpus_per_trial, max_concurrent, amp, max_failures,
-        search, trials, sampler, scheduler):
+        tracking_uri, storage, address, cpus_per_trial, gpus_per_trial, max_concurrent, precision, amp,
+        max_failures, search, trials, sampler, scheduler):
     """Run a sweep of SPACE (glove_grid or nshot), or of a space file (my_space.yaml)."""
     from tactile_tune.orchestrator.sweep import RunOptions, resume_hint, run_sweep
     from tactile_tune.search_spaces.base import parse_sets
@@ -87,16 +90,26 @@ def run(space, profile, study, data, sets, methods, shots, splits, runs, name, r
         raise InputError(f"--max-concurrent={max_concurrent} is out of range: must be >= 1")
     if max_failures < 0:
         raise InputError(f"--max-failures={max_failures} is out of range: must be >= 0")
-    sp, plan = _plan(space, profile, study, parse_sets(list(sets)), max(1, int(cpus_per_trial)), search,
+    if amp and precision not in (None, "fp16"):
+        raise InputError(f"--amp is --precision fp16; it contradicts --precision {precision}")
+    precision = "fp16" if amp else precision
+    set_pairs = parse_sets(list(sets))
+    if precision is not None:
+        if "precision" in set_pairs:
+            raise InputError("give the precision once: --precision or --set precision, not both")
+        set_pairs["precision"] = precision
+    if set_pairs.get("precision") == "fp16" and gpus_per_trial <= 0:
+        raise InputError("precision fp16 runs on CUDA only: add --gpus-per-trial, or use bf16 or fp32")
+    is_glove = space == "glove_grid" or (space.endswith((".yaml", ".yml", ".toml")))
+    if precision is not None and not is_glove:
+        raise InputError(f"--precision applies to glove_grid; {space} trains in fp32")
+    sp, plan = _plan(space, profile, study, set_pairs, max(1, int(cpus_per_trial)), search,
                      trials, sampler, scheduler, methods=methods, shots=shots, splits=splits, runs=runs)
-    if amp and (sp.name != "glove_grid" or gpus_per_trial <= 0):
-        raise InputError("--amp applies to glove_grid trials on a GPU (--gpus-per-trial > 0): "
-                         "mixed precision runs on CUDA only")
     click.echo(f"{plan.description}")
     opts = RunOptions(name=name, data=data, tracking_uri=tracking_uri, storage=storage,
                       address=address, cpus_per_trial=cpus_per_trial,
                       gpus_per_trial=gpus_per_trial, max_concurrent=max_concurrent,
-                      amp=amp, max_failures=max_failures,
+                      max_failures=max_failures,
                       resume=resume, retry_errored=retry_errored, overwrite=overwrite)
     out = run_sweep(sp, plan, opts)
     _print_summary(out)
@@ -150,7 +163,8 @@ def _print_summary(out) -> None:
 
     console = Console()
     if out.summary:
-        table = Table(title=f"sweep {out.name}: mean ±95% CI half-width (full tables on the parent run)")
+        table = Table(title=f"sweep {out.name}: mean ±95% CI half-width (full tables on the parent run)",
+                      caption=out.caption or None)
         for col in out.columns:
             table.add_column(col)
         for row in out.summary:

@@ -39,7 +39,6 @@ class RunOptions:
     cpus_per_trial: float = 1.0
     gpus_per_trial: float = 0.0
     max_concurrent: int | None = None
-    amp: bool = False
     max_failures: int = 2  # retries of a trial from its last checkpoint (see docs/cluster.md)
     resume: bool = False
     retry_errored: bool = True
@@ -60,6 +59,7 @@ class Outcome:
     tracking_uri: str
     write_errors: list[str]
     space: str = ""
+    caption: str = ""
 
 
 def run_sweep(space: Space, plan: SweepPlan, opts: RunOptions) -> Outcome:
@@ -128,7 +128,7 @@ def _run_sweep(space: Space, plan: SweepPlan, opts: RunOptions) -> Outcome:
             f"{TAG}role": "sweep", f"{TAG}sweep": name, f"{TAG}data": prepared.data_tag,
             f"{TAG}profile": plan.profile, f"{TAG}study": plan.study, f"{TAG}space": plan.space,
             f"{TAG}trials": str(plan.total), "mlflow.note.content": _description(plan, name),
-            f"{TAG}plan": _plan_digest(plan, opts.amp),
+            f"{TAG}plan": _plan_digest(plan),
             **({f"{TAG}search": plan.search.to_json()} if plan.search else {}),
             f"{TAG}options": json.dumps({k: v for k, v in plan.options.items() if k != "space_file"},
                                         sort_keys=True, default=str),
@@ -136,7 +136,7 @@ def _run_sweep(space: Space, plan: SweepPlan, opts: RunOptions) -> Outcome:
         if plan.options.get("space_file"):  # a user-defined space: rerunnable from its record
             client.log_text(parent.info.run_id, plan.options["space_file"], "space.yaml")
     else:
-        digest = _plan_digest(plan, opts.amp)
+        digest = _plan_digest(plan)
         if parent.data.tags.get(f"{TAG}plan", digest) != digest:
             raise InputError(f"--resume of {name!r} with a different plan (trials or their "
                              f"settings changed); resume with the original options, or use a new --name")
@@ -198,7 +198,7 @@ def _finish(plan, prepared, name, client, exp_id, parent_id, loggers, uri) -> Ou
     summary = publish(record_of(uri, client, parent_id))
     client.set_terminated(parent_id, store.KILLED if interrupted else store.FINISHED)
     return Outcome(name, parent_id, plan.total, finished, failed, interrupted,
-                   summary, prepared.summary_columns, uri, errors, plan.space)
+                   summary, prepared.summary_columns, uri, errors, plan.space, prepared.summary_caption)
 
 
 def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id, resume: bool):
@@ -253,9 +253,8 @@ def _space(plan: SweepPlan, opts: RunOptions, name: str, metric: str) -> tuple[d
     Optuna search (persisted in ``<cache>/optuna/<name>.db``) with an optional ASHA."""
     from ray import tune
 
-    amp = {"amp": True} if opts.amp else {}
     if plan.search is None:
-        return ({"trial": tune.grid_search([{**t.config, "key": t.key, "run_name": t.run_name, **amp}
+        return ({"trial": tune.grid_search([{**t.config, "key": t.key, "run_name": t.run_name}
                                             for t in plan.trials])},
                 {"max_concurrent_trials": opts.max_concurrent})
     import optuna
@@ -277,15 +276,15 @@ def _space(plan: SweepPlan, opts: RunOptions, name: str, metric: str) -> tuple[d
                  if s.scheduler == "asha" else None)
     # A diverged trial's last result has no metric: Optuna records it as pruned.
     os.environ["TUNE_DISABLE_STRICT_METRIC_CHECKING"] = "1"
-    space = {"trial": {**s.base, **amp, **{k: d.to_tune() for k, d in s.params.items()}}}
+    space = {"trial": {**s.base, **{k: d.to_tune() for k, d in s.params.items()}}}
     return space, {"search_alg": ConcurrencyLimiter(searcher, max_concurrent=slots),
                    "num_samples": s.trials, "scheduler": scheduler, "metric": metric, "mode": "max"}
 
 
-def _plan_digest(plan: SweepPlan, amp: bool = False) -> str:
-    """What a resume must match: every trial's key and config, the search, mixed precision."""
+def _plan_digest(plan: SweepPlan) -> str:
+    """What a resume must match: every trial's key and config (precision included), the search."""
     rows = [[t.key, {k: v for k, v in t.config.items() if k != "threads"}] for t in plan.trials]
-    text = json.dumps(rows + (["amp"] if amp else []), sort_keys=True, default=str)
+    text = json.dumps(rows, sort_keys=True, default=str)
     if plan.search is not None:
         text += plan.search.to_json()
     return hashlib.sha1(text.encode()).hexdigest()[:16]

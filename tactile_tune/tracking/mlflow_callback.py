@@ -182,7 +182,7 @@ class MlflowSweepLogger(Callback):
                    and math.isfinite(float(v))]
         metrics.append(Metric("epoch_seconds", float(result.get("time_this_iter_s", 0.0)), now, step))
         # Where the trial ran (its latest attempt): the trainable reports both once per start.
-        tags = [RunTag(f"{TAG}{k}", result[k]) for k in ("node", "device")
+        tags = [RunTag(f"{TAG}{k}", result[k]) for k in ("node", "device", "precision")
                 if isinstance(result.get(k), str)]
         if result.get("diverged") == 1.0:  # (a NaN from a progress.csv gap is not 1)
             tags.append(RunTag(f"{TAG}outcome", "diverged"))

@@ -10,10 +10,15 @@ confusion matrix and per-class accuracy, which the tracking callback records.
 Every epoch draws from generators seeded by ``(seed, epoch)``, so a resumed run
 replays exactly the epochs a straight run would have.
 
-On a GPU, ``amp`` (``--amp``) trains in mixed precision: the forward pass under
-``torch.autocast`` in float16 and the loss scaled by a ``GradScaler``, whose
-state is checkpointed with the rest.  Evaluation stays in float32, so the
-metrics of an AMP run are scored the same way as any other.
+``precision`` (``--precision``, a recorded parameter) picks the arithmetic:
+``fp32``; ``bf16``, the forward pass under ``torch.autocast`` in bfloat16 with no
+loss scaling (bf16 has fp32's exponent range), on a CPU or GPU with native bf16;
+``fp16``, CUDA only, with a ``GradScaler`` whose state is checkpointed with the
+rest; ``auto``, bf16 where the device has it natively, else fp32.  The precision a
+trial resolved to is tagged on its run.  Evaluation runs in the training
+precision (``docs/benchmarks.md``, "Precision", measured it as faithful as fp32
+scoring: the same predictions up to ties).  Trials recorded before the option
+existed have no ``precision`` and ran in fp32 (or fp16 with the old ``amp``).
 """
 
 from __future__ import annotations
@@ -32,15 +37,16 @@ from ray import tune
 from tactile_tune.frames import random_selection
 from tactile_tune.models.registry import create_model
 from tactile_tune.search_spaces.search import complete_spec
-from tactile_tune.trainables.runtime import device_label, shared_tensor, trial_device
+from tactile_tune.trainables.runtime import (autocast, device_label, resolve_precision, shared_tensor,
+                                             trial_device)
 from tactile_tune.trainables.glove_bundle import EVAL_PARTS, GloveBundle
 
 AUGMENT_STD = 0.015  # the reference code's N(0, 0.015) training noise
 STATE_FILE = "state.pt"
 PRECISE_BN_SAMPLES = 256
-# On a CPU, ResNet10-v1 trains 1.2x faster in channels_last; ResNet18 runs slower in it and
-# ResNet50 gains 3-6% (bench/step_flops.py, bench/channels_last.py, docs/benchmarks.md).
-CHANNELS_LAST_ON_CPU = frozenset({"resnet10_v1"})
+# Measured per network and precision (bench/channels_last.py, docs/benchmarks.md): on a CPU,
+# channels_last pays for ResNet10-v1 in fp32 and in bf16, where oneDNN's bf16 kernels want it.
+CHANNELS_LAST_ON_CPU = {"fp32": frozenset({"resnet10_v1"}), "bf16": frozenset({"resnet10_v1"})}
 
 
 def lr_factor(epoch: int, period: float) -> float:
@@ -58,13 +64,16 @@ def train_glove(config: dict, bundle: GloveBundle, done: frozenset = frozenset()
     if cfg["key"] in done:  # recorded as finished already: nothing to compute
         return
     device = trial_device(cfg)
-    amp = bool(cfg.get("amp")) and device.type == "cuda"
+    precision = resolve_precision(trial_precision(cfg), device)
     torch.manual_seed(cfg["seed"])
     model = build_model(cfg, bundle.n_classes).to(device)
-    if device.type == "cpu" and cfg["arch"] in CHANNELS_LAST_ON_CPU:
+    if device.type == "cpu" and cfg["arch"] in CHANNELS_LAST_ON_CPU.get(precision, ()):
         model = model.to(memory_format=torch.channels_last)
-    opt = torch.optim.Adam(model.parameters(), lr=cfg["lr"])
+    # The fused kernel: the same update, one pass over the weights (ResNet18/50 at batch 32
+    # spend a quarter to a third of a CPU step in the unfused one; docs/benchmarks.md).
+    opt = torch.optim.Adam(model.parameters(), lr=cfg["lr"], fused=True)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda e: lr_factor(e, cfg["lr_period"]))
+    amp = precision == "fp16"
     scaler = torch.amp.GradScaler("cuda", enabled=amp)  # a pass-through when disabled
     start = _restore(model, opt, sched, scaler, device)
 
@@ -74,19 +83,25 @@ def train_glove(config: dict, bundle: GloveBundle, done: frozenset = frozenset()
         if cfg.get("fail_at_epoch") == epoch + 1:
             raise RuntimeError(f"fault injected at epoch {epoch + 1} (--set fail_at_epoch)")
         lr = opt.param_groups[0]["lr"]  # this epoch's rate, base_lr * lr_factor(epoch)
-        loss = _train_epoch(model, opt, scaler, bundle, x, cfg, epoch, device)
+        loss = _train_epoch(model, opt, scaler, bundle, x, cfg, epoch, device, precision)
         sched.step()
         metrics = {"epoch": epoch + 1, "train_loss": loss, "lr": lr}
         if epoch == start:  # where this attempt runs: tags of the child run
             metrics["node"] = ray.get_runtime_context().get_node_id()
             metrics["device"] = device_label(device)
+            metrics["precision"] = precision
         if not math.isfinite(loss):
             # A diverged run is a legitimate (bad) result, not a crash: report it and stop.
             tune.report({**metrics, "diverged": 1.0, "train_loss": float("nan")})
             return
         last = epoch + 1 == cfg["epochs"]
-        precise_bn(model, bundle, x, cfg, epoch, device)
-        evals = _evaluate(model, bundle, x, cfg, device, keep_confusion=last)
+        # Every epoch scores val (random selection), the learning curve a scheduler reads; the
+        # epochs a study reads (and the last) score all eight metrics on val and test.
+        full = last or epoch + 1 in cfg.get("read_at", ())
+        with autocast(device, precision):
+            precise_bn(model, bundle, x, cfg, epoch, device)
+            evals = _evaluate(model, bundle, x, cfg, device, keep_confusion=last,
+                              parts=EVAL_PARTS if full else ("val",), cluster=full)
         metrics.update({k: v for k, v in evals.items() if not k.startswith("_")})
         with tempfile.TemporaryDirectory() as d:
             torch.save({"model": model.state_dict(), "optim": opt.state_dict(),
@@ -95,6 +110,12 @@ def train_glove(config: dict, bundle: GloveBundle, done: frozenset = frozenset()
             if last:
                 _write_final(Path(d), evals["_confusion"], bundle.classes)
             tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(d))
+
+
+def trial_precision(cfg: dict) -> str:
+    """The precision a trial asked for; a record from before ``precision`` existed ran fp32,
+    or fp16 when it had the old ``amp`` flag."""
+    return cfg.get("precision") or ("fp16" if cfg.get("amp") else "fp32")
 
 
 def _restore(model, opt, sched, scaler, device) -> int:
@@ -112,7 +133,7 @@ def _restore(model, opt, sched, scaler, device) -> int:
 
 
 def _train_epoch(model, opt, scaler, bundle: GloveBundle, x: torch.Tensor, cfg: dict, epoch: int,
-                 device) -> float:
+                 device, precision: str) -> float:
     model.train()
     rng = np.random.default_rng([cfg["seed"], epoch])
     torch.manual_seed(cfg["seed"] * 100_003 + epoch)  # dropout and noise, per epoch
@@ -127,8 +148,8 @@ def _train_epoch(model, opt, scaler, bundle: GloveBundle, x: torch.Tensor, cfg: 
         xb = x[torch.from_numpy(idx[b: b + cfg["batch_size"]])]
         xb = (xb + AUGMENT_STD * torch.randn_like(xb)).to(device)
         yb = labels[b: b + cfg["batch_size"]].to(device)
-        with torch.autocast(torch.device(device).type, dtype=torch.float16, enabled=scaler.is_enabled()):
-            loss = F.cross_entropy(model(xb), yb)
+        with autocast(device, precision):
+            loss = F.cross_entropy(model(xb).float(), yb)
         opt.zero_grad(set_to_none=True)
         scaler.scale(loss).backward()
         scaler.step(opt)
@@ -179,15 +200,17 @@ def predict(model, x: torch.Tensor, idx: np.ndarray, device, batch: int = 256) -
     return torch.cat(out)
 
 
-def _evaluate(model, bundle: GloveBundle, x, cfg: dict, device, keep_confusion: bool) -> dict:
+def _evaluate(model, bundle: GloveBundle, x, cfg: dict, device, keep_confusion: bool,
+              parts=EVAL_PARTS, cluster: bool = True) -> dict:
+    """Top-1 and top-3 of every anchor of ``parts``, with random and (``cluster``) K-means frames."""
     n = cfg["n_frames"]
     metrics: dict = {}
-    for name in EVAL_PARTS:
+    for name in parts:
         pools = bundle.pools[name]
         # Fixed draws per trial, so every epoch is scored on the same samples.
         rnd = random_selection(pools, n, np.random.default_rng([cfg["seed"], 7919]))
         labels = torch.from_numpy(bundle.y[pools.anchors])
-        for prefix, idx in (("", rnd), ("cluster_", bundle.clusters[(n, name)])):
+        for prefix, idx in (("", rnd), ("cluster_", bundle.clusters[(n, name)]))[: 2 if cluster else 1]:
             if prefix and n == 1:  # one frame: both selections are the anchor alone
                 metrics[f"{name}_cluster_top1"] = metrics[f"{name}_top1"]
                 metrics[f"{name}_cluster_top3"] = metrics[f"{name}_top3"]

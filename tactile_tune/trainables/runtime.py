@@ -1,7 +1,9 @@
-"""Where a trial computes: the GPU Ray gave it, else the CPU with its share of threads."""
+"""Where a trial computes: the GPU Ray gave it, else the CPU with its share of threads,
+and in which precision."""
 
 from __future__ import annotations
 
+import contextlib
 import warnings
 
 import numpy as np
@@ -60,3 +62,44 @@ def _cpus(cfg: dict) -> int:
         if cpus:
             return max(1, int(cpus))
     return max(1, int(cfg.get("threads", 1)))
+
+
+PRECISIONS = ("auto", "fp32", "bf16", "fp16")
+
+
+def native_bf16(device: torch.device) -> bool:
+    """Whether ``device`` multiplies bf16 matrices in hardware.
+
+    On CUDA, ``torch.cuda.is_bf16_supported()``.  On a CPU, what torch's own CPU
+    probe reports: AVX512-BF16 or AMX tiles (``torch.cpu``'s capability checks,
+    the ones oneDNN's bf16 kernels depend on).  Without either, bf16 is emulated
+    and slower than fp32.
+    """
+    if device.type == "cuda":
+        return torch.cuda.is_bf16_supported()
+    cpu = torch.cpu
+    return any(getattr(cpu, probe, lambda: False)()
+               for probe in ("_is_avx512_bf16_supported", "_is_amx_tile_supported"))
+
+
+def resolve_precision(requested: str, device: torch.device) -> str:
+    """``auto`` -> ``bf16`` where the device has it natively, else ``fp32``; the others are checked.
+
+    Raises:
+        RuntimeError: fp16 off CUDA, or bf16 on a device without native bf16 (a trial
+            scheduled on such a node fails with this message instead of crawling).
+    """
+    if requested == "auto":
+        return "bf16" if native_bf16(device) else "fp32"
+    if requested == "fp16" and device.type != "cuda":
+        raise RuntimeError("precision fp16 needs a CUDA GPU; use bf16 or fp32 on a CPU")
+    if requested == "bf16" and not native_bf16(device):
+        raise RuntimeError(f"precision bf16: this {device.type} has no native bf16; use fp32")
+    return requested
+
+
+def autocast(device: torch.device, precision: str):
+    """The forward pass's context: ``torch.autocast`` in bf16 or fp16, nothing for fp32."""
+    if precision == "fp32":
+        return contextlib.nullcontext()
+    return torch.autocast(device.type, dtype=torch.bfloat16 if precision == "bf16" else torch.float16)
