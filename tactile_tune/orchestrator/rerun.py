@@ -54,10 +54,13 @@ def rerun(run_id: str, tracking_uri: str | None, data: Path | None, tolerance: f
     if data is not None and not data.is_file():
         raise InputError(f"data file {data} does not exist")
     spec = json.loads(tags[f"{TAG}config"])
+    space_name = parent.get(f"{TAG}space", "glove_grid")
+    if space_name == "glove_grid":
+        _check_protocol(run_id, spec)
     options = json.loads(parent.get(f"{TAG}options", "{}"))
     if "n_values" in options:
         options["n_values"] = [spec["n_frames"]]
-    space = get_space(parent.get(f"{TAG}space", "glove_grid"))
+    space = get_space(space_name)
     plan = SweepPlan(space.name, spec["study"], parent.get(f"{TAG}profile", "quick"),
                      [TrialSpec(spec["key"], spec["study"], spec["repeat"], spec["run_name"], spec)],
                      description=f"rerun of {run_id}", options=options)
@@ -68,6 +71,25 @@ def rerun(run_id: str, tracking_uri: str | None, data: Path | None, tolerance: f
             if m in final and m != "epoch_seconds" and isinstance(final[m], (int, float))
             and not isinstance(final[m], bool) and math.isfinite(float(final[m])) and not m.startswith("time")]
     return Rerun(run.info.run_name, rows, tolerance)
+
+
+# What each glove protocol version changed, for the refusal to name.
+GLOVE_PROTOCOL_CHANGES = {
+    2: "ResNet18/ResNet50 with the paper's 7x7/2 stem, STAG's K-means step (one global scale, "
+       "n_init 50) and random frames without replacement",
+}
+
+
+def _check_protocol(run_id: str, spec: dict) -> None:
+    """A trial recorded under another glove protocol would train a different network or score
+    other frames: refuse, naming the change, rather than compare the two."""
+    from tactile_tune.search_spaces.glove_grid import PROTOCOL
+
+    recorded = int(spec.get("protocol", 1))
+    if recorded != PROTOCOL:
+        change = GLOVE_PROTOCOL_CHANGES.get(max(recorded, PROTOCOL), "")
+        raise InputError(f"run {run_id} was recorded under glove protocol {recorded}; this version runs "
+                         f"protocol {PROTOCOL} ({change}), so it cannot reproduce that trial")
 
 
 def _run_once(prepared, spec: dict) -> dict:

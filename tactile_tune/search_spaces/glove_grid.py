@@ -11,14 +11,19 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from tactile_tune.data.stag import SPLITS
+from tactile_tune.data.stag import NORMALIZATIONS, SPLITS
 from tactile_tune.errors import InputError
 from tactile_tune.models.registry import model_names
 from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, fmt, typed
 from tactile_tune.search_spaces.glove_profiles import PROFILES, GloveProfile
 
+# The glove protocol's version, recorded on every trial: 2 since 2026-12-15 (ResNet18/50 with
+# the 7x7/2 stem, STAG's K-means step, random frames without replacement).  A rerun of a
+# trial recorded under another version is refused (orchestrator/rerun.py).
+PROTOCOL = 2
+PRECISIONS = ("auto", "fp32", "bf16", "fp16")
 BASE = {"arch": "resnet10_v1", "lr": 1e-3, "epochs": 30, "batch_size": 32, "dropout": 0.4,
-        "n_frames": 1, "lr_period": 1000.0}
+        "n_frames": 1, "lr_period": 1000.0, "precision": "auto", "protocol": PROTOCOL}
 
 
 @dataclass(frozen=True)
@@ -46,12 +51,16 @@ STUDIES = {s.name: s for s in [
     Study("arch", "arch", ("resnet50", "resnet18", "resnet10_v1"),
           {"lr": 1e-3, "batch_size": 64, "dropout": 0.4, "n_frames": 7, "epochs": 200},
           curve=(1, 30, 50, 100, 200), summary="architectures by epochs (Tables 2 and 3)"),
-    # **choice**: "before" is the untuned start of the lr study's neighbours (batch 32,
-    # 30 epochs, no dropout, one frame); "after" is the paper's optimised configuration.
+    # **choice**: "before" is the STAG reference code's defaults (Sundaram et al. 2019):
+    # batch 32, 30 epochs, lr 1e-3 decaying with period 100, dropout 0.2 between the two
+    # stages, and N = 5, its network's default frame count (its script's own default, N = 1,
+    # cannot be the paper's "before": there cluster and random top-1 would be equal).
+    # "after" is the paper's optimised configuration.
     Study("optimized", "config", ("before", "after"), {}, summary="Table 1: before vs after"),
 ]}
 OPTIMIZED = {
-    "before": {"lr": 1e-3, "batch_size": 32, "epochs": 30, "dropout": 0.0, "n_frames": 1},
+    "before": {"lr": 1e-3, "batch_size": 32, "epochs": 30, "dropout": 0.2, "n_frames": 5,
+               "lr_period": 100.0},
     "after": {"lr": 1e-3, "batch_size": 64, "epochs": 200, "dropout": 0.4, "n_frames": 7},
 }
 SETTABLE = {  # key -> (type, low, high, low is open)
@@ -60,6 +69,7 @@ SETTABLE = {  # key -> (type, low, high, low is open)
     "dropout": (float, 0.0, 0.99, False), "n_frames": (int, 1, 8, False),
     "lr_period": (float, 0.0, None, True), "repeats": (int, 1, 1000, False),
     "samples_per_epoch": (int, 1, None, False), "split": (str, None, None, False),
+    "precision": (str, None, None, False), "normalization": (str, None, None, False),
     # Fault injection, for testing a sweep's resilience: every trial raises at this epoch.
     "fail_at_epoch": (int, 1, None, False),
 }
@@ -78,9 +88,15 @@ def parse_overrides(sets: dict[str, str]) -> dict:
         out[key] = typed(key, raw, kind, lo, hi, lo_open) if kind is not str else raw
     if "arch" in out and out["arch"] not in model_names("glove"):
         raise InputError(f"unknown model {out['arch']!r}; known: {', '.join(model_names('glove'))}")
-    if "split" in out and out["split"] not in SPLITS:
-        raise InputError(f"unknown split {out['split']!r}; known: {', '.join(SPLITS)}")
+    for key, known in (("split", SPLITS), ("precision", PRECISIONS), ("normalization", NORMALIZATIONS)):
+        if key in out and out[key] not in known:
+            raise InputError(f"unknown {key} {out[key]!r}; known: {', '.join(known)}")
     return out
+
+
+def data_options(over: dict) -> dict:
+    """The sweep-wide data settings: they shape the bundle every trial shares."""
+    return {"split": over.get("split", "by_recording"), "normalization": over.get("normalization", "stag")}
 
 
 def plan(study: str, profile: str, sets: dict[str, str], threads: int = 1) -> SweepPlan:
@@ -100,7 +116,7 @@ def plan(study: str, profile: str, sets: dict[str, str], threads: int = 1) -> Sw
     trials = _shared([t for name in chosen for t in _study_trials(STUDIES[name], prof, over, threads)])
     return SweepPlan("glove_grid", study, profile, trials,
                      description=_describe(study, prof, len(trials), over.get("repeats", prof.repeats)),
-                     options={"split": over.get("split", "by_recording"),
+                     options={**data_options(over),
                               "n_values": sorted({t.config["n_frames"] for t in trials})})
 
 
@@ -131,7 +147,8 @@ def _shared(trials: list[TrialSpec]) -> list[TrialSpec]:
 
 
 def _study_trials(study: Study, prof: GloveProfile, over: dict, threads: int) -> list[TrialSpec]:
-    values = study.values[: prof.values_per_study] if prof.values_per_study else study.values
+    values = prof.study_values.get(study.name, study.values)
+    values = values[: prof.values_per_study] if prof.values_per_study else values
     if study.vary == "n_frames":
         values = tuple(v for v in values if v <= prof.max_frames)
     curve: tuple[int, ...] = ()
@@ -142,6 +159,7 @@ def _study_trials(study: Study, prof: GloveProfile, over: dict, threads: int) ->
             values = (max(curve),)
     repeats = over.get("repeats", prof.repeats)
     fixed = {k: v for k, v in over.items() if k in BASE}
+    data = {"normalization": over["normalization"]} if "normalization" in over else {}
     trials = []
     for value in values:
         cfg = {**BASE, **study.fixed, **prof.study_fixed.get(study.name, {})}
@@ -157,7 +175,7 @@ def _study_trials(study: Study, prof: GloveProfile, over: dict, threads: int) ->
             trials.append(TrialSpec(
                 key=f"glove_grid/{study.name}/{label}/repeat={r}", study=study.name, repeat=r,
                 run_name=f"{cfg['arch']} {label} rep={r}" if study.vary != "arch" else f"{value} rep={r}",
-                config={**cfg, "study": study.name, "value": fmt(value), "repeat": r, "seed": r,
+                config={**cfg, **data, "study": study.name, "value": fmt(value), "repeat": r, "seed": r,
                         "samples_per_epoch": over.get("samples_per_epoch", prof.samples_per_epoch),
                         **({"fail_at_epoch": over["fail_at_epoch"]} if "fail_at_epoch" in over else {}),
                         "threads": threads, "read_at": list(read_at)},
@@ -191,7 +209,8 @@ def search_plan(profile: str, sets: dict[str, str], threads: int, trials: int, s
     over = {**(fixed or {}), **parse_overrides(sets)}
     dists = {k: d for k, d in (dists if dists is not None else search_dists(prof)).items() if k not in over}
     for k in dists:
-        if k not in SETTABLE or k in ("repeats", "fail_at_epoch", "split", "samples_per_epoch"):
+        if k not in SETTABLE or k in ("repeats", "fail_at_epoch", "split", "samples_per_epoch", "precision",
+                                      "normalization"):
             raise InputError(f"cannot search {k!r}; searchable: lr, batch_size, dropout, n_frames, epochs, "
                              f"lr_period, arch")
     base = {**BASE, "epochs": prof.epochs(BASE["epochs"]), "n_frames": 1,
@@ -204,8 +223,9 @@ def search_plan(profile: str, sets: dict[str, str], threads: int, trials: int, s
                     repeats=over.get("repeats", prof.repeats))
     n_values = sorted({int(v) for v in _n_values(dists.get("n_frames"), base["n_frames"])})
     what = ", ".join(f"{k} {d.describe()}" for k, d in sorted(dists.items()))
-    return SweepPlan("glove_grid", name, profile, [], options={"split": over.get("split", "by_recording"),
-                                                                "n_values": n_values},
+    if "normalization" in over:
+        base["normalization"] = over["normalization"]
+    return SweepPlan("glove_grid", name, profile, [], options={**data_options(over), "n_values": n_values},
                      description=(f"Glove paper parameters searched by Optuna ({sampler}, scheduler {scheduler}) "
                                   f"on the {prof.name} profile: {trials} trials over {what}, then the best "
                                   f"configuration {search.repeats} time(s) with fresh seeds."),

@@ -103,6 +103,16 @@ def test_a_user_yaml_space_runs_is_recorded_and_a_trial_reruns_exactly(cli, ray_
     assert again.exit_code == 0, again.output
     assert "reproduced:" in again.output and "test_top1" in again.output
 
+    # A trial recorded before the glove protocol changed (its config has no protocol): refused.
+    config = json.loads(kids[1].data.tags["tactile_tune.config"])
+    assert config["protocol"] == 2
+    del config["protocol"]
+    client.set_tag(kids[1].info.run_id, "tactile_tune.config", json.dumps(config))
+    old = cli("rerun", kids[1].info.run_id)
+    assert old.exit_code == 2, old.output
+    lines = old.output.strip().splitlines()
+    assert len(lines) == 1 and "recorded under glove protocol 1" in lines[0] and "7x7/2 stem" in lines[0]
+
 
 @pytest.mark.parametrize("text, message", [
     (SPACE + "colour: blue\n", "unknown key 'colour' in bad.yaml"),
