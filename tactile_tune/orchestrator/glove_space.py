@@ -9,6 +9,8 @@ from tactile_tune.data.glove_synth import synthetic_dataset
 from tactile_tune.data.stag import load_stag
 from tactile_tune.errors import InputError
 from tactile_tune.orchestrator.spaces import Prepared, Space
+from tactile_tune.reports.findings import COLUMNS
+from tactile_tune.reports.glove import split_note
 from tactile_tune.search_spaces import glove_grid
 from tactile_tune.search_spaces.base import SweepPlan
 from tactile_tune.search_spaces.glove_profiles import PROFILES
@@ -19,12 +21,13 @@ from tactile_tune.trainables.glove_bundle import prepare_bundle
 
 def prepare(plan: SweepPlan, data: Path | None, cache_dir: Path) -> Prepared:
     prof = PROFILES[plan.profile]
+    norm = plan.options.get("normalization", "stag")
     if data is None:
-        ds = synthetic_dataset(cache_dir / "data", profile=prof.synth_size, seed=0)
+        ds = synthetic_dataset(cache_dir / "data", profile=prof.synth_size, seed=0, normalization=norm)
     else:
         if data.suffix.lower() != ".mat":
             raise InputError(f"glove data must be a STAG metadata .mat file, got {data}")
-        ds = load_stag(data)
+        ds = load_stag(data, normalization=norm)
     bundle = prepare_bundle(ds, plan.options["split"], set(plan.options["n_values"]), seed=0,
                             eval_per_class=prof.eval_per_class, cache_dir=cache_dir)
     return Prepared(
@@ -33,7 +36,8 @@ def prepare(plan: SweepPlan, data: Path | None, cache_dir: Path) -> Prepared:
         data_tag=ds.source,
         artifact_hook=GloveArtifacts(bundle.classes, bundle.cluster_files),
         metric="val_top1",
-        summary_columns=("study", "value", "epoch", "test top-1 %", "test cluster top-1 %"),
+        summary_columns=COLUMNS,
+        summary_caption=split_note(plan.options["split"]),
     )
 
 

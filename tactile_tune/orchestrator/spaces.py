@@ -21,6 +21,7 @@ class Prepared:
     artifact_hook: Callable | None   # logs a finished trial's files (see MlflowSweepLogger)
     metric: str                      # the metric the live view calls "best"
     summary_columns: tuple[str, ...] = ()  # headers of the report's console summary rows
+    summary_caption: str = ""               # a line under the console summary
 
 
 @dataclass(frozen=True)

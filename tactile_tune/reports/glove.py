@@ -21,6 +21,7 @@ import numpy as np  # noqa: E402
 
 from tactile_tune.reports import paper  # noqa: E402
 from tactile_tune.reports.document import Report, Section, Table  # noqa: E402
+from tactile_tune.reports.findings import COLUMNS as FINDING_COLUMNS, glove_findings  # noqa: E402
 from tactile_tune.tracking.glove_tables import METRICS, collect, table_rows  # noqa: E402
 from tactile_tune.tracking.record import SweepRecord  # noqa: E402
 from tactile_tune.tracking.stats import fmt_cell, summarize  # noqa: E402
@@ -48,7 +49,11 @@ def build(rec: SweepRecord, out: Path, timing: bool = True) -> tuple[Report, lis
         return report, []
     epoch_of = _epoch_map(rec.tag("profile"))
     by = {(r["study"], r["value"], r["epoch"]): r for r in rows}
+    split = json.loads(rec.tag("options", "{}")).get("split", "by_recording")
+    findings = glove_findings(groups)
     s = report.sections
+    if findings:
+        s.append(_findings(findings, split))
     s += [_study(study, [r for r in rows if r["study"] == study], images)
           for study in STUDY_TITLES if any(r["study"] == study for r in rows)]
     custom = [st for st in dict.fromkeys(r["study"] for r in rows) if st not in _KNOWN]
@@ -56,14 +61,37 @@ def build(rec: SweepRecord, out: Path, timing: bool = True) -> tuple[Report, lis
     from tactile_tune.reports.search import sections as search_sections
 
     s += search_sections(rec, images)
-    s += [x for x in (_table_1(by), _table_2(by), _table_3(by, epoch_of)) if x is not None]
+    s += [x for x in (_table_1(by, split), _table_2(by, split), _table_3(by, epoch_of, split)) if x is not None]
     s += [x for x in (_random_vs_cluster(groups, images), _best(rec, rows, images)) if x is not None]
     if timing:
         s.append(_inference(rec, rows))
     s.append(_appendix(rows))
-    summary = [(r["study"], r["value"], str(r["epoch"]), _short(r, "test_top1"),
-                _short(r, "test_cluster_top1")) for r in rows]
-    return report, summary
+    return report, [f.row() for f in findings]
+
+
+SPLIT_NAMES = {"by_recording": "by recording (STAG's: test recordings are never trained on)",
+               "random_712": "random 7:1:2 of frames (the paper's, which leaks near-duplicate frames)"}
+
+
+def split_note(split: str) -> str:
+    """What a reader must know before putting our numbers beside the paper's."""
+    return (f"Split: {SPLIT_NAMES.get(split, split)}. The paper's numbers come from a random 7:1:2 "
+            f"split of frames, which puts near-duplicates of test frames in training. Validation "
+            f"frames are the tail of the training recordings, so a configuration chosen on "
+            f"validation reads optimistic on test.")
+
+
+def _findings(findings, split: str) -> Section:
+    return Section("Findings: what this sweep resolves", [
+        "A difference is resolved when the two 95% confidence intervals (Student t over repeats) "
+        "do not overlap; cluster against random frames is a paired difference (both score the "
+        "same trained model), resolved when its interval excludes zero. 'Best' and 'worst' are "
+        "chosen on validation top-1 and compared on test top-1. Where a difference is not "
+        "resolved, the repeats that would resolve it assume the observed means and spreads.",
+        split_note(split)],
+        [Table("findings", list(FINDING_COLUMNS), [list(f.row()) for f in findings],
+               data=[{"study": f.study, "comparison": f.comparison, "difference": f.difference,
+                      "resolved": f.resolved, "repeats_needed": f.needed} for f in findings])])
 
 
 def _epoch_map(profile: str) -> dict[int, int]:
@@ -115,7 +143,7 @@ def _final(by: dict, study: str, value: str) -> dict | None:
     return max(found, key=lambda r: r["epoch"]) if found else None
 
 
-def _table_1(by: dict) -> Section | None:
+def _table_1(by: dict, split: str) -> Section | None:
     cols = ("test_top1", "test_cluster_top1", "test_top3", "test_cluster_top3")
     rows = []
     for config in ("before", "after"):
@@ -123,33 +151,55 @@ def _table_1(by: dict) -> Section | None:
         if r is None:
             continue
         rows.append([config, str(r["epoch"]), str(r["n"])]
-                    + [f"{r[f'_{m}']} / {p:.1f}" for m, p in zip(cols, paper.GLOVE_TABLE_1[config])])
+                    + [_vs_paper(r, m, p) for m, p in zip(cols, paper.GLOVE_TABLE_1[config])])
     if not rows:
         return None
-    return Section("Table 1: before vs after optimisation",
-                   ["'before' is the untuned start (batch 32, no dropout, one frame); 'after' is the "
-                    "paper's optimised configuration (batch 64, dropout 0.4, N 7, 200 epochs, "
-                    "shortened by the profile)."],
+    text = ["'before' is the STAG reference code's defaults (batch 32, 30 epochs, dropout 0.2, "
+            "N 5, learning-rate period 100); 'after' is the paper's optimised configuration "
+            "(batch 64, dropout 0.4, N 7, 200 epochs). The profile shortens training and caps N.",
+            split_note(split)]
+    if any(r[0] for r in rows if by_n1(by, "optimized", r[0])):
+        text.append(_N1_NOTE)
+    return Section("Table 1: before vs after optimisation", text,
                    [Table("table1", ["config", "epochs", "n", *(f"{_LABEL[m]}: ours / paper" for m in cols)],
                           rows)])
 
 
-def _table_2(by: dict) -> Section | None:
+def _vs_paper(r: dict, m: str, paper_value: float) -> str:
+    """``ours / paper``; a cluster cell at N = 1 says it is top-1 again, not a measurement."""
+    ours = "= top-1 (N=1)" if "cluster" in m and r.get("_n1") else r[f"_{m}"]
+    return f"{ours} / {paper_value:.1f}"
+
+
+def by_n1(by: dict, study: str, value: str) -> bool:
+    r = _final(by, study, value)
+    return bool(r and r.get("_n1"))
+
+
+_N1_NOTE = ("At N = 1 the cluster columns equal top-1 by construction (one frame: both selections "
+            "are the anchor alone); they are not a second measurement.")
+
+
+def _table_2(by: dict, split: str) -> Section | None:
     rows = []
     for arch in paper.GLOVE_TABLE_3_ARCHS:
         r = _final(by, "arch", arch)
         if r is not None:
             rows.append([arch, str(r["epoch"]), str(r["n"])]
-                        + [f"{r[f'_{m}']} / {p:.1f}" for m, p in zip(TEST4, paper.GLOVE_TABLE_2[arch])])
+                        + [_vs_paper(r, m, p) for m, p in zip(TEST4, paper.GLOVE_TABLE_2[arch])])
     if not rows:
         return None
-    return Section("Table 2: architectures on the four test metrics",
-                   ["Read at the end of each architecture's longest run (the paper: 200 epochs)."],
+    text = ["Read at the end of each architecture's longest run (the paper: 200 epochs). ResNet18 and "
+            "ResNet50 are the standard structures (7x7/2 stem); the paper's ResNet10-v1 has a 3x3/1 "
+            "stem and two stages.", split_note(split)]
+    if any(by_n1(by, "arch", r[0]) for r in rows):
+        text.append(_N1_NOTE)
+    return Section("Table 2: architectures on the four test metrics", text,
                    [Table("table2", ["arch", "epoch", "n", *(f"{_LABEL[m]}: ours / paper" for m in TEST4)],
                           rows)])
 
 
-def _table_3(by: dict, epoch_of: dict[int, int]) -> Section | None:
+def _table_3(by: dict, epoch_of: dict[int, int], split: str) -> Section | None:
     archs = [a for a in paper.GLOVE_TABLE_3_ARCHS if any(k[0] == "arch" and k[1] == a for k in by)]
     if not archs:
         return None
@@ -163,7 +213,7 @@ def _table_3(by: dict, epoch_of: dict[int, int]) -> Section | None:
                                             for a, c in zip(archs, cells)])
     return Section("Table 3: test top-1 by epochs",
                    ["Read off each run's learning curve; 'epoch run' is the epoch this profile reads "
-                    "for the paper's epoch count."],
+                    "for the paper's epoch count.", split_note(split)],
                    [Table("table3", ["paper epochs", "epoch run", *(f"{a}: ours / paper" for a in archs)], rows)])
 
 

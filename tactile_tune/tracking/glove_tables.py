@@ -44,14 +44,18 @@ def collect(client: MlflowClient, runs: list) -> dict[tuple[str, str, int], dict
                 row = groups[(study, value, e)]
                 for m in METRICS:
                     row[m].append(values[m].get(e))
+                row["n_frames"].append(int(p.get("n_frames", 0)))
     return groups
 
 
 def table_rows(groups) -> list[dict]:
     rows = []
     for (study, value, epoch), metrics in sorted(groups.items(), key=lambda kv: (kv[0][0], _order(kv[0][1]), kv[0][2])):
-        row = {"study": study, "value": value, "epoch": epoch}
-        for m, vals in metrics.items():
+        # One frame: cluster selection is the anchor alone, so its columns copy top-1.
+        row = {"study": study, "value": value, "epoch": epoch,
+               "_n1": set(metrics.get("n_frames", ())) == {1}}
+        for m in METRICS:
+            vals = metrics[m]
             s = summarize(vals)
             row["n"] = s["n"]
             row.update({f"{m}_mean": s["mean"], f"{m}_std": s["std"], f"{m}_ci95": s["ci95"]})

@@ -69,7 +69,8 @@ def test_glove_report_tables_equal_a_recomputation_from_mlflow(store, tmp_path):
     assert r.exit_code == 0, r.output
     assert "logged on parent run" in r.output
     tables = {p.stem for p in (tmp_path / "csv" / "tables").glob("*.csv")}
-    assert tables == {"study_nframes", "random_vs_cluster", "best_per_class", "inference", "glove_grid"}
+    assert tables == {"findings", "study_nframes", "random_vs_cluster", "best_per_class", "inference",
+                      "glove_grid"}
 
     truth = _final_metrics(store, "nframes")
     rows = _rows(tmp_path / "csv" / "tables" / "study_nframes.csv")
@@ -86,6 +87,15 @@ def test_glove_report_tables_equal_a_recomputation_from_mlflow(store, tmp_path):
     for row in pairs:  # paired per repeat: the mean difference is the difference of the means
         t = truth[str(row["n_frames"])]
         assert float(row["diff_mean"]) == pytest.approx(np.mean(t["test_cluster_top1"]) - np.mean(t["test_top1"]))
+    found = {x["comparison"]: x for x in _rows(tmp_path / "csv" / "tables" / "findings.csv")}
+    t1, t2 = truth["1"]["test_top1"], truth["2"]["test_top1"]
+    n2 = found["N=2 vs N=1"]
+    assert float(n2["difference"]) == pytest.approx(np.mean(t2) - np.mean(t1))
+    apart = abs(np.mean(t2) - np.mean(t1)) > summarize(t1)["ci95"] + summarize(t2)["ci95"]
+    assert n2["resolved"] == str(apart)
+    paired = found["N=2: cluster − random, paired"]
+    assert float(paired["difference"]) == pytest.approx(
+        np.mean(truth["2"]["test_cluster_top1"]) - np.mean(t2))
     per_class = _rows(tmp_path / "csv" / "tables" / "best_per_class.csv")
     assert len(per_class) == 27 and all(x["n"] == "2" for x in per_class)
     timing = _rows(tmp_path / "csv" / "tables" / "inference.csv")
@@ -105,6 +115,8 @@ def test_glove_report_markdown_and_html_with_images(store, tmp_path):
     assert "## Table 1: before vs after optimisation" in md
     table1 = [ln for ln in md.splitlines() if ln.startswith(("| before", "| after"))]
     assert len(table1) == 2 and "/ 76.0" in table1[0] and "/ 80.1" in table1[1]  # the paper beside
+    assert "Split: by recording" in md and "random 7:1:2" in md  # named beside the paper's numbers
+    assert "## Findings: what this sweep resolves" in md
     html = (tmp_path / "out" / "report.html").read_text()
     images = sorted((tmp_path / "out" / "images").iterdir())
     assert images and all(p.read_bytes()[:8] == PNG for p in images)
