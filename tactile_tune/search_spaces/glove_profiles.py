@@ -18,6 +18,7 @@ class GloveProfile:
     values_per_study: int | None = None   # keep only the first k values of each study
     description: str = ""
     study_fixed: dict[str, dict] = field(default_factory=dict)  # per-study fixed values of this profile
+    study_values: dict[str, tuple] = field(default_factory=dict)  # per-study values, a subset of the paper's
 
     def epochs(self, paper_epochs: int) -> int:
         return self.epoch_map.get(paper_epochs, paper_epochs)
@@ -27,18 +28,24 @@ PROFILES = {
     p.name: p for p in [
         GloveProfile(
             "smoke", repeats=1, synth_size="smoke", samples_per_epoch=54,
-            eval_per_class={"val": 2, "test": 3},
+            eval_per_class={"val": None, "test": None},
             epoch_map={1: 1, 30: 1, 50: 2, 100: 2, 200: 2}, max_frames=2, values_per_study=2,
             description="seconds; for tests"),
-        # Sized so that --study all (46 trials) takes about 7 minutes on 2 cores (397 s measured);
-        # the architecture study runs on one frame there, ResNet50 at N=3 alone would
-        # take longer than the rest of the sweep.
+        # The default: every study at 3 repeats, scored on the whole val and test partitions,
+        # sized to finish --study all inside 15 minutes on 2 cores (docs/benchmarks.md has the
+        # measured time).  Fewer values per study than the paper (its full lists are the paper
+        # profile's), each chosen to test one of the paper's findings: the lr range's two ends
+        # and its usual best; the batch sizes' ends and middle; dropout's 0.1 against the paper's
+        # best 0.4.  The architecture study runs on one frame and without ResNet50 (at 35
+        # samples/s on a CPU core it alone would take longer than the rest of the sweep).
         GloveProfile(
-            "quick", repeats=2, synth_size="quick", samples_per_epoch=384,
-            eval_per_class={"val": 3, "test": 6},
-            epoch_map={1: 1, 30: 2, 50: 3, 100: 4, 200: 5}, max_frames=3,
+            "quick", repeats=3, synth_size="quick", samples_per_epoch=None,
+            eval_per_class={"val": None, "test": None},
+            epoch_map={1: 1, 30: 3, 50: 4, 100: 5, 200: 6}, max_frames=3,
             study_fixed={"arch": {"n_frames": 1}},
-            description="the default; --study all in about 7 minutes on 2 cores"),
+            study_values={"lr": (1e-1, 1e-3, 1e-6), "batch_size": (16, 64, 256), "dropout": (0.1, 0.4),
+                          "arch": ("resnet18", "resnet10_v1")},
+            description="the default; --study all in about 14 minutes on 2 cores"),
         GloveProfile(
             "paper", repeats=10, synth_size="paper", samples_per_epoch=None,
             eval_per_class={"val": None, "test": None},
