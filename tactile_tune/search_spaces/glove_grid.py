@@ -1,4 +1,4 @@
-"""The glove paper's one-factor-at-a-time grids (PROTOCOLS.md section 1, "The grids").
+"""The glove paper's one-factor-at-a-time grids (``docs/protocol_glove.md``, "The grids").
 
 Each study varies one parameter over the paper's values with the others fixed,
 and every value is repeated (repeat index = seed).  The epochs study and the
@@ -114,10 +114,23 @@ def plan(study: str, profile: str, sets: dict[str, str], threads: int = 1) -> Sw
         if clash and (study != "all" or name != "optimized"):
             raise InputError(f"--set {clash[0]} conflicts with study {name!r}, which varies it")
     trials = _shared([t for name in chosen for t in _study_trials(STUDIES[name], prof, over, threads)])
+    # Longest first: the last trials to start are then the short ones, and no slot idles through a
+    # long tail (on 2 slots the quick grid's last 200-epoch run used to run alone for a minute).
+    trials.sort(key=lambda t: -relative_cost(t.config))
     return SweepPlan("glove_grid", study, profile, trials,
                      description=_describe(study, prof, len(trials), over.get("repeats", prof.repeats)),
                      options={**data_options(over),
                               "n_values": sorted({t.config["n_frames"] for t in trials})})
+
+
+# Seconds per training sample relative to ResNet10-v1 at N = 1, measured on a CPU core in bf16
+# (docs/benchmarks.md, "Precision"); only their order matters here.
+ARCH_COST = {"resnet10_v1": 1.0, "resnet18": 2.0, "resnet50": 6.0, "resnet18_3x3": 3.0, "resnet50_3x3": 10.0}
+
+
+def relative_cost(cfg: dict) -> float:
+    """A trial's expected cost, in units of one ResNet10-v1 epoch at N = 1 (plus one for its start)."""
+    return (cfg["epochs"] + 1) * cfg["n_frames"] * ARCH_COST.get(cfg["arch"], 1.0)
 
 
 def _shared(trials: list[TrialSpec]) -> list[TrialSpec]:

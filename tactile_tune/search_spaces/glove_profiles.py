@@ -36,13 +36,14 @@ PROFILES = {
         # measured time).  Fewer values per study than the paper (its full lists are the paper
         # profile's), each chosen to test one of the paper's findings: the lr range's two ends
         # and its usual best; the batch sizes' ends and middle; dropout's 0.1 against the paper's
-        # best 0.4.  The architecture study runs on one frame and without ResNet50 (at 35
-        # samples/s on a CPU core it alone would take longer than the rest of the sweep).
+        # best 0.4.  The architecture study runs on one frame and without ResNet50 (at 60
+        # samples/s on a CPU core it alone would take longer than the rest of the sweep); the
+        # epochs study runs on one frame too (at N = 3 it was a sixth of the sweep).
         GloveProfile(
             "quick", repeats=3, synth_size="quick", samples_per_epoch=None,
             eval_per_class={"val": None, "test": None},
             epoch_map={1: 1, 30: 3, 50: 4, 100: 5, 200: 6}, max_frames=3,
-            study_fixed={"arch": {"n_frames": 1}},
+            study_fixed={"arch": {"n_frames": 1}, "epochs": {"n_frames": 1}},
             study_values={"lr": (1e-1, 1e-3, 1e-6), "batch_size": (16, 64, 256), "dropout": (0.1, 0.4),
                           "arch": ("resnet18", "resnet10_v1")},
             description="the default; --study all in about 14 minutes on 2 cores"),
