@@ -235,22 +235,22 @@ def report(space, sweep, fmt, out, tracking_uri, log):
 @click.argument("sweep_b")
 @click.option("--tracking-uri", help="MLflow tracking URI (default sqlite:///mlflow.db here)")
 def compare(sweep_a, sweep_b, tracking_uri):
-    """Two sweeps side by side: means with 95% CIs, the difference, and whether the CIs overlap."""
+    """Two sweeps side by side: means with 95% CIs, the difference, and whether it is resolved."""
     from rich.console import Console
     from rich.table import Table
 
-    from tactile_tune.reports.compare import cell, compare as compare_records, label, overlap
+    from tactile_tune.reports.compare import cell, compare as compare_records, label, verdict
     from tactile_tune.tracking.record import open_sweep
 
     with open_sweep(tracking_uri, sweep_a) as a, open_sweep(tracking_uri, sweep_b) as b:
         cmp = compare_records(a, b)
     table = Table(title=f"{sweep_a} (A) vs {sweep_b} (B): accuracy %, mean [95% CI]")
-    for col in ("configuration", "metric", "A", "B", "B − A", "CIs overlap"):
+    for col in ("configuration", "metric", "A", "B", "B − A", "verdict (CIs apart)"):
         table.add_column(col)
     for key, metric, sa, sb in cmp.rows:
         diff = "—" if sa["n"] == 0 or sb["n"] == 0 else f"{100 * (sb['mean'] - sa['mean']):+.1f}"
         table.add_row(label(cmp.key_names, key), metric.removeprefix("test_"), cell(sa), cell(sb),
-                      diff, overlap(sa, sb))
+                      diff, verdict(sa, sb))
     Console().print(table)
     for what, keys in (("only in A", cmp.only_a), ("only in B", cmp.only_b)):
         if keys:

@@ -1,5 +1,6 @@
 """Two sweeps side by side: per configuration, each mean with its 95% CI, the
-difference, and whether the two intervals overlap."""
+difference, and whether it is resolved (the two intervals apart), with the
+repeats that would resolve it otherwise (``reports/findings.py``)."""
 
 from __future__ import annotations
 
@@ -60,12 +61,19 @@ def compare(a: SweepRecord, b: SweepRecord) -> Comparison:
                       sorted(cb.keys() - ca.keys(), key=_order), notes)
 
 
-def overlap(sa: dict, sb: dict) -> str:
-    """``yes``/``no`` when both 95% CIs exist, else ``n/a`` (one repeat has no interval)."""
+def verdict(sa: dict, sb: dict) -> str:
+    """``resolved`` when the two 95% CIs are apart; else how many repeats each side would need,
+    from the observed spreads; ``n/a`` when a side has no interval (one repeat)."""
+    from tactile_tune.reports.findings import MAX_REPEATS, separated_summaries
+
     if any(math.isnan(s["ci95"]) for s in (sa, sb)):
         return "n/a"
-    lo, hi = max(sa["mean"] - sa["ci95"], sb["mean"] - sb["ci95"]), min(sa["mean"] + sa["ci95"], sb["mean"] + sb["ci95"])
-    return "yes" if lo <= hi else "no"
+    _, resolved, needed = separated_summaries(sb, sa)
+    if resolved:
+        return "resolved"
+    if needed is None:
+        return "not resolved"
+    return f"not resolved; {'>' + str(MAX_REPEATS) if needed > MAX_REPEATS else f'~{needed}'} repeats would"
 
 
 def cell(s: dict) -> str:

@@ -68,7 +68,11 @@ def repeats_needed(diff: float, spread: float) -> int | None:
 
 def separated(a: list[float], b: list[float]) -> tuple[float, bool, int | None]:
     """(mean a - mean b, whether the two 95% CIs are apart, repeats that would part them)."""
-    sa, sb = summarize(a), summarize(b)
+    return separated_summaries(summarize(a), summarize(b))
+
+
+def separated_summaries(sa: dict, sb: dict) -> tuple[float, bool, int | None]:
+    """:func:`separated` from two ``summarize`` results."""
     diff = sa["mean"] - sb["mean"]
     if sa["n"] < 2 or sb["n"] < 2:
         return diff, False, None

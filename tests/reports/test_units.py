@@ -1,11 +1,11 @@
-"""Pure parts of reports and searches: rendering, CI overlap, distributions, trial identity."""
+"""Pure parts of reports and searches: rendering, compare's verdict, distributions, trial identity."""
 
 import math
 
 import pytest
 
 from tactile_tune.errors import InputError
-from tactile_tune.reports.compare import overlap
+from tactile_tune.reports.compare import verdict
 from tactile_tune.reports.document import Report, Section, Table, table_csv, to_html, to_markdown
 from tactile_tune.search_spaces.search import Dist, complete_spec
 
@@ -30,12 +30,13 @@ def test_csv_prefers_numeric_rows():
 
 
 @pytest.mark.parametrize("a, b, want", [
-    ((0.5, 0.1), (0.65, 0.1), "yes"), ((0.5, 0.1), (0.75, 0.1), "no"), ((0.5, math.nan), (0.5, 0.1), "n/a")])
-def test_ci_overlap(a, b, want):
-    def s(m, ci):
-        return {"n": 2, "mean": m, "std": 0.1, "ci95": ci}
+    ((0.5, 0.1), (0.65, 0.1), "not resolved; ~3 repeats would"), ((0.5, 0.1), (0.75, 0.1), "resolved"),
+    ((0.5, math.nan), (0.5, 0.1), "n/a"), ((0.5, 0.1), (0.5, 0.1), "not resolved")])
+def test_compare_verdict(a, b, want):
+    def s(m, ci):  # two repeats with std 0.02: t(0.975, 1) * 0.02 / sqrt(2) = 0.18, given as ci
+        return {"n": 2, "mean": m, "std": 0.02, "ci95": ci}
 
-    assert overlap(s(*a), s(*b)) == want
+    assert verdict(s(*a), s(*b)) == want
 
 
 @pytest.mark.parametrize("kind, args, message", [
