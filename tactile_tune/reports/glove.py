@@ -22,9 +22,10 @@ import numpy as np  # noqa: E402
 from tactile_tune.reports import paper  # noqa: E402
 from tactile_tune.reports.document import Report, Section, Table  # noqa: E402
 from tactile_tune.reports.findings import COLUMNS as FINDING_COLUMNS, glove_findings  # noqa: E402
-from tactile_tune.tracking.glove_tables import METRICS, collect, table_rows  # noqa: E402
+from tactile_tune.tracking.glove_tables import METRICS, _order, collect, table_rows  # noqa: E402
 from tactile_tune.tracking.record import SweepRecord  # noqa: E402
 from tactile_tune.tracking.stats import fmt_cell, summarize  # noqa: E402
+from tactile_tune.tracking.store import TAG  # noqa: E402
 
 _KNOWN = {"lr", "epochs", "batch_size", "dropout", "nframes", "arch", "optimized", "best", "search"}
 TEST4 = ("test_top1", "test_top3", "test_cluster_top1", "test_cluster_top3")
@@ -62,7 +63,8 @@ def build(rec: SweepRecord, out: Path, timing: bool = True) -> tuple[Report, lis
 
     s += search_sections(rec, images)
     s += [x for x in (_table_1(by, split), _table_2(by, split), _table_3(by, epoch_of, split)) if x is not None]
-    s += [x for x in (_random_vs_cluster(groups, images), _best(rec, rows, images)) if x is not None]
+    s += [x for x in (_random_vs_cluster(groups, images), _curves(rec, images), _best(rec, rows, images))
+          if x is not None]
     if timing:
         s.append(_inference(rec, rows))
     s.append(_appendix(rows))
@@ -240,6 +242,53 @@ def _random_vs_cluster(groups: dict, images: Path) -> Section | None:
                    [Table("random_vs_cluster", ["N", "epoch", "n", "random top-1", "cluster top-1",
                                                 "cluster − random"], rows, data=data)],
                    [(png, "test top-1 by N, random vs cluster selection (95% CI)")])
+
+
+def _curves(rec: SweepRecord, images: Path) -> Section | None:
+    """Validation top-1 by epoch of every configuration, and how far from flat it ends."""
+    curves: dict[tuple[str, str], dict[int, list[float]]] = defaultdict(lambda: defaultdict(list))
+    for run in rec.finished:
+        p = run.data.params
+        if run.data.tags.get(f"{TAG}outcome") != "completed" or "study" not in p:
+            continue
+        for h in rec.client.get_metric_history(run.info.run_id, "val_top1"):
+            curves[(p["study"], p["value"])][h.step].append(h.value)
+    curves = {k: v for k, v in curves.items() if len(v) > 1}
+    if not curves:
+        return None
+    rows, data = [], []
+    for (study, value), by_epoch in sorted(curves.items(), key=lambda kv: (kv[0][0], _order(kv[0][1]))):
+        epochs = sorted(by_epoch)
+        last, before = by_epoch[epochs[-1]], by_epoch[epochs[-2]]
+        gain = summarize([a - b for a, b in zip(last, before)])
+        means = [100 * summarize(by_epoch[e])["mean"] for e in epochs]
+        rows.append([study, value, str(len(last)), " ".join(f"{m:.0f}" for m in means), fmt_cell(gain)])
+        data.append({"study": study, "value": value, "n": len(last), "epochs": len(epochs),
+                     **{f"val_top1_epoch{e}": summarize(by_epoch[e])["mean"] for e in epochs},
+                     **{f"last_gain_{k}": gain[k] for k in ("mean", "std", "ci95")}})
+    png = "learning_curves.png"
+    _plot_curves(curves, images / png)
+    return Section("Learning curves: validation top-1 by epoch", [
+        "Mean over repeats at every epoch; the last column is the change over the final epoch "
+        "(paired per repeat), which says how far from flat each curve ends. Validation is the tail "
+        "of the training recordings, so these read higher than test."],
+        [Table("learning_curves", ["study", "value", "n", "val top-1 % by epoch", "last epoch's change"],
+               rows, data=data)], [(png, "validation top-1 by epoch, mean over repeats")])
+
+
+def _plot_curves(curves: dict, path: Path) -> None:
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for (study, value), by_epoch in sorted(curves.items()):
+        epochs = sorted(by_epoch)
+        ax.plot(epochs, [100 * summarize(by_epoch[e])["mean"] for e in epochs], "-o", ms=3,
+                label=f"{study} {value}")
+    _axes(ax, 100)
+    ax.set_xlabel("epoch")
+    ax.set_title("validation top-1 by epoch")
+    ax.legend(fontsize=6, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
 
 
 def _best(rec: SweepRecord, rows: list[dict], images: Path) -> Section | None:
