@@ -15,7 +15,7 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from mlflow.tracking import MlflowClient  # noqa: E402
 
-from tactile_tune.tracking.model_logging import log_torch_model  # noqa: E402
+from tactile_tune.tracking.model_logging import log_torch_model, model_name  # noqa: E402
 from tactile_tune.trainables.glove import STATE_FILE, build_model  # noqa: E402
 
 
@@ -62,7 +62,8 @@ def log_model(run_id: str, cfg: dict, ckpt_dir: Path, n_classes: int) -> None:
     model = build_model(cfg, n_classes)
     state = torch.load(ckpt_dir / STATE_FILE, map_location="cpu", weights_only=True)
     model.load_state_dict(state["model"])
-    log_torch_model(run_id, model, "model", np.zeros((1, cfg["n_frames"], 32, 32), np.float32))
+    name = model_name(cfg["arch"], f"N{cfg['n_frames']}", cfg.get("key", run_id))
+    log_torch_model(run_id, model, name, (cfg["n_frames"], 32, 32))
 
 
 def plot_confusion(cm: np.ndarray, classes, path: Path, title: str = "") -> None:

@@ -7,12 +7,11 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import torch
 from mlflow.tracking import MlflowClient
 
 from tactile_tune.models.tactnet import tactnet2
-from tactile_tune.tracking.model_logging import log_torch_model
+from tactile_tune.tracking.model_logging import log_torch_model, model_name
 from tactile_tune.trainables.nshot import KNOWLEDGE_FILE
 
 
@@ -33,5 +32,5 @@ class NShotArtifacts:
         n_know = state["model"]["ol.weight"].shape[0]
         model = tactnet2(n_know, feature_dim=cfg["feature_dim"])
         model.load_state_dict(state["model"])
-        log_torch_model(run_id, model, "knowledge_model",
-                        np.zeros((1, self.length, 4, 4), dtype=np.float32))
+        log_torch_model(run_id, model, model_name("tactnet2-knowledge", cfg.get("key", run_id)),
+                        (self.length, 4, 4))

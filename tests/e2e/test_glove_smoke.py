@@ -2,7 +2,9 @@
 
 import json
 
+import mlflow.pytorch
 import numpy as np
+import torch
 from mlflow.tracking import MlflowClient
 
 from tactile_tune.tracking.glove_tables import METRICS
@@ -57,7 +59,11 @@ def test_glove_smoke_sweep_records_everything(cli, ray_address, tmp_path):
         assert len(cm["classes"]) == 27 and np.asarray(cm["matrix"]).sum() > 0
         models = client.search_logged_models([exp.experiment_id],
                                              filter_string=f"source_run_id = '{kid.info.run_id}'")
-        assert len(models) == 1 and models[0].name == "model"
+        assert len(models) == 1
+        assert models[0].name == f"{p['arch']}-N{n}-" + kid.data.tags["tactile_tune.trial_key"].replace("/", "-").replace("=", "-")
+        net = mlflow.pytorch.load_model(models[0].model_uri)  # any batch, not only the example's
+        assert net(torch.rand(1, int(n), 32, 32)).shape == (1, 27)
+        assert net(torch.rand(7, int(n), 32, 32)).shape == (7, 27)
     assert keys == {"glove_grid/nframes/n_frames=1/repeat=0", "glove_grid/nframes/n_frames=2/repeat=0"}
 
     parent_art = {a.path for a in client.list_artifacts(parent.info.run_id, "report")}

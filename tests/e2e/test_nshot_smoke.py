@@ -44,7 +44,7 @@ def test_nshot_smoke_all_methods(cli, ray_address, tmp_path):
         assert any(r["kind"] == "s_factor" for r in rows)
         models = client.search_logged_models([exp.experiment_id],
                                              filter_string=f"source_run_id = '{kid.info.run_id}'")
-        assert [x.name for x in models] == ["knowledge_model"]
+        assert [x.name for x in models] == ["tactnet2-knowledge-" + kid.data.tags["tactile_tune.trial_key"].replace("/", "-").replace("=", "-")]
     assert len(task_sets) == 2  # two different class splits
 
     tables = {a.path for a in client.list_artifacts(parent.info.run_id, "report/tables")}
