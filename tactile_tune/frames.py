@@ -1,4 +1,4 @@
-"""Choosing the N input frames of a sample (PROTOCOLS.md section 1, "Input frames").
+"""Choosing the N input frames of a sample (``docs/protocol_glove.md``, "Input samples").
 
 A sample is an *anchor* (a balanced frame) plus N-1 other valid frames of the
 same recording and the same partition (train, val or test), so that a sample

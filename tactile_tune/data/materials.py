@@ -5,7 +5,7 @@ The n-shot paper (Bäuml & Tulbure, seed 001) uses 36 household materials with
 array of shape (1000, 4, 4), recorded while a robot finger slides over the
 material at about 3 cm/s with about 1 N.
 
-No public file format is known, so (PROTOCOLS.md section 2, **choice**) the
+No public file format is known, so (``docs/data_materials.md``, **choice**) the
 loader reads ``.npz`` (``np.load(allow_pickle=False)``) or ``.mat``
 (``scipy.io.loadmat``) files holding ``X`` (N, T, 4, 4), ``y`` (N,) and
 ``classes`` (K,).

@@ -1,6 +1,6 @@
 """The MIT STAG tactile-glove set: loader of ``metadata.mat`` and its splits.
 
-The file format is described in ``docs/data_glove.md`` and PROTOCOLS.md section 1.
+The file format is described in ``docs/data_glove.md`` and ``docs/protocol_glove.md``.
 :func:`load_stag` reads a real file or a synthetic one written by
 :mod:`tactile_tune.data.glove_synth`; both have the same fields.
 

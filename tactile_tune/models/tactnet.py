@@ -4,7 +4,7 @@ The n-shot paper (Bäuml & Tulbure, seed 001, Fig. 3a) describes TactNet-II
 only as "hierarchical feature extraction layers" followed by a "classification
 perceptron": a fully connected layer (FCL) producing the feature u = phi(x)
 and the output layer (OL).  It gives no layer list, so this is a documented
-reconstruction (PROTOCOLS.md section 2, **choice**):
+reconstruction (``docs/data_materials.md``, **choice**):
 
 1. ``features``: a 1-D CNN over time with the 16 taxels as input channels.
    It sees the signal with each taxel's temporal mean removed (AC coupling):

@@ -1,4 +1,4 @@
-"""The papers' own numbers (PROTOCOLS.md), shown beside ours: their data, not ours."""
+"""The papers' own numbers (Zhang et al., Entropy 2021; Bäuml & Tulbure, ICRA 2019), shown beside ours: their data, not ours."""
 
 # Glove paper (000), accuracy in %.
 GLOVE_TABLE_1 = {  # config -> test top1, cluster top1, top3, cluster top3

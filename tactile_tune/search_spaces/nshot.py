@@ -1,4 +1,4 @@
-"""The material paper's double cross-validation (PROTOCOLS.md section 2).
+"""The material paper's double cross-validation (Bäuml & Tulbure, ICRA 2019; ``docs/data_materials.md``).
 
 A trial is one class split: C = 6 task classes and the rest as knowledge
 classes, drawn once from a seed, the same for every method.  Inside it the

@@ -1,6 +1,6 @@
 """The one function trainable behind every glove_grid study.
 
-It trains one configuration (PROTOCOLS.md section 1, "Training") and reports,
+It trains one configuration (``docs/protocol_glove.md``, "Training") and reports,
 once per epoch, ``train_loss`` and the eight metrics
 ``{val,test}_{top1,top3,cluster_top1,cluster_top3}`` as fractions in [0, 1].
 Each report carries a checkpoint (model, optimiser, epoch) so an interrupted

@@ -1,6 +1,6 @@
 """The function trainable of the n-shot protocol: one class split per trial.
 
-Per split (PROTOCOLS.md section 2): train the knowledge network once on the
+Per split (``docs/data_materials.md``): train the knowledge network once on the
 knowledge classes (and the Siamese twin once, only if asked for), then for each
 of R runs draw the support samples of every task class once, and score every
 method x shot on that same draw.  The support set of n shots is the first n of
