@@ -155,13 +155,13 @@ def _grid_plan(name: str, profile: str, grid: dict, fixed: dict, threads: int, w
                 run_name=f"{cfg['arch']} {label.replace(',', ' ')} rep={r}",
                 config={**cfg, "study": name, "value": label, "repeat": r, "seed": r,
                         "samples_per_epoch": fixed.get("samples_per_epoch", prof.samples_per_epoch),
-                        **({"fail_at_epoch": fixed["fail_at_epoch"]} if "fail_at_epoch" in fixed else {}),
+                        **{k: fixed[k] for k in ("fail_at_epoch", "normalization") if k in fixed},
                         "threads": threads, "read_at": [cfg["epochs"]]}))
     return SweepPlan("glove_grid", name, profile, trials,
                      description=(f"User-defined space {name} ({where}): a grid over "
                                   f"{', '.join(axes)} on the {prof.name} profile, {len(trials)} trials, "
                                   f"{repeats} repeat(s) per point."),
-                     options={"split": fixed.get("split", "by_recording"),
+                     options={**glove_grid.data_options(fixed),
                               "n_values": sorted({t.config["n_frames"] for t in trials})})
 
 

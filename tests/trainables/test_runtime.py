@@ -1,0 +1,43 @@
+import pytest
+import torch
+
+from tactile_tune.trainables import runtime
+from tactile_tune.trainables.glove import trial_precision
+from tactile_tune.trainables.runtime import autocast, native_bf16, resolve_precision
+
+CPU = torch.device("cpu")
+
+
+def test_auto_follows_what_torch_reports_for_this_cpu():
+    probes = (torch.cpu._is_avx512_bf16_supported(), torch.cpu._is_amx_tile_supported())
+    assert native_bf16(CPU) == any(probes)
+    assert resolve_precision("auto", CPU) == ("bf16" if any(probes) else "fp32")
+    assert resolve_precision("fp32", CPU) == "fp32"
+
+
+def test_a_cpu_without_bf16_units_gets_fp32_from_auto_and_refuses_bf16(monkeypatch):
+    monkeypatch.setattr(runtime.torch.cpu, "_is_avx512_bf16_supported", lambda: False)
+    monkeypatch.setattr(runtime.torch.cpu, "_is_amx_tile_supported", lambda: False)
+    assert resolve_precision("auto", CPU) == "fp32"
+    with pytest.raises(RuntimeError, match="no native bf16"):
+        resolve_precision("bf16", CPU)
+
+
+def test_fp16_needs_cuda():
+    with pytest.raises(RuntimeError, match="needs a CUDA GPU"):
+        resolve_precision("fp16", CPU)
+
+
+def test_autocast_computes_in_the_asked_precision():
+    conv = torch.nn.Conv2d(1, 2, 3)
+    x = torch.rand(1, 1, 8, 8)
+    with autocast(CPU, "fp32"):
+        assert conv(x).dtype == torch.float32
+    with autocast(CPU, "bf16"):
+        assert conv(x).dtype == torch.bfloat16
+
+
+def test_records_from_before_the_option_ran_fp32_or_fp16():
+    assert trial_precision({}) == "fp32"
+    assert trial_precision({"amp": True}) == "fp16"
+    assert trial_precision({"precision": "bf16", "amp": True}) == "bf16"
