@@ -36,7 +36,7 @@ def train(bundle, x, cfg: dict, channels_last: bool) -> tuple[float, float]:
     spent = 0.0
     for epoch in range(cfg["epochs"]):
         t = time.perf_counter()
-        _train_epoch(model, opt, scaler, bundle, x, cfg, epoch, "cpu")
+        _train_epoch(model, opt, scaler, bundle, x, cfg, epoch, torch.device("cpu"), "fp32")
         spent += time.perf_counter() - t
         precise_bn(model, bundle, x, cfg, epoch, "cpu")
     return spent / cfg["epochs"], _evaluate(model, bundle, x, cfg, "cpu", keep_confusion=False)["test_top1"]
@@ -52,7 +52,7 @@ def main() -> None:
     a = ap.parse_args()
     torch.set_num_threads(1)
     ds = synthetic_dataset(Path(a.cache) / "data", profile="quick")
-    bundle = prepare_bundle(ds, "by_recording", {a.frames}, 0, {"val": 3, "test": 6}, Path(a.cache))
+    bundle = prepare_bundle(ds, "by_recording", {a.frames}, 0, {"val": None, "test": None}, Path(a.cache))
     x = torch.from_numpy(bundle.x)
     times = {False: [], True: []}
     top1 = {False: [], True: []}

@@ -78,18 +78,28 @@ def plain(study: str, profile: str, work: Path) -> None:
     torch.set_num_threads(os.cpu_count() or 1)
     plan, bundle = _plan_and_bundle(study, profile, work / ".tactile_tune")
     x = torch.from_numpy(bundle.x)
+    from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU, EVAL_PARTS
+    from tactile_tune.trainables.runtime import autocast, resolve_precision
+
     scaler = torch.amp.GradScaler("cuda", enabled=False)
+    cpu = torch.device("cpu")
     for t in plan.trials:
         cfg = {**t.config, "key": t.key}
+        precision = resolve_precision(cfg.get("precision", "fp32"), cpu)  # as the trainable resolves it
         torch.manual_seed(cfg["seed"])
         model = build_model(cfg, bundle.n_classes)
-        opt = torch.optim.Adam(model.parameters(), lr=cfg["lr"])
+        if cfg["arch"] in CHANNELS_LAST_ON_CPU.get(precision, ()):
+            model = model.to(memory_format=torch.channels_last)
+        opt = torch.optim.Adam(model.parameters(), lr=cfg["lr"], fused=True)
         sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda e, p=cfg["lr_period"]: lr_factor(e, p))
         for epoch in range(cfg["epochs"]):
-            _train_epoch(model, opt, scaler, bundle, x, cfg, epoch, "cpu")
+            _train_epoch(model, opt, scaler, bundle, x, cfg, epoch, cpu, precision)
             sched.step()
-            precise_bn(model, bundle, x, cfg, epoch, "cpu")
-            _evaluate(model, bundle, x, cfg, "cpu", keep_confusion=epoch + 1 == cfg["epochs"])
+            full = epoch + 1 == cfg["epochs"] or epoch + 1 in cfg.get("read_at", ())
+            with autocast(cpu, precision):
+                precise_bn(model, bundle, x, cfg, epoch, cpu)
+                _evaluate(model, bundle, x, cfg, cpu, keep_confusion=epoch + 1 == cfg["epochs"],
+                          parts=EVAL_PARTS if full else ("val",), cluster=full)
             torch.save({"model": model.state_dict(), "optim": opt.state_dict()}, work / "state.pt")
 
 

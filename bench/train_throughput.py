@@ -5,9 +5,10 @@ thread count, in the same process, alternating rounds so that machine noise
 hits both alike.  The trainable side is the real ``_train_epoch`` (frame
 selection, indexing, noise augmentation, loss bookkeeping); the bare side is
 ``for xb, yb in batches: loss = ce(model(xb), yb); backward; step`` over
-pre-built tensors.
+pre-built tensors.  Both run in the same precision (``--precision fp32|bf16``:
+bf16 is the trainable's autocast) and memory format, with the same fused Adam.
 
-    python bench/train_throughput.py [--arch resnet10_v1] [--frames 1] [--rounds 3]
+    python bench/train_throughput.py [--arch resnet10_v1] [--frames 1] [--precision bf16] [--rounds 3]
 
 Target: trainable >= 0.95x the bare loop.
 """
@@ -23,8 +24,9 @@ import torch
 import torch.nn.functional as F
 
 from tactile_tune.data.glove_synth import synthetic_dataset
-from tactile_tune.trainables.glove import _train_epoch, build_model
+from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU, _train_epoch, build_model
 from tactile_tune.trainables.glove_bundle import prepare_bundle
+from tactile_tune.trainables.runtime import autocast
 
 from targets import check, verdict
 
@@ -37,11 +39,12 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=384)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--precision", choices=("fp32", "bf16"), default="fp32")
     ap.add_argument("--cache", default=".tactile_tune")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     ds = synthetic_dataset(Path(a.cache) / "data", profile="quick")
-    bundle = prepare_bundle(ds, "by_recording", {a.frames}, 0, {"val": 3, "test": 6}, Path(a.cache))
+    bundle = prepare_bundle(ds, "by_recording", {a.frames}, 0, {"val": None, "test": None}, Path(a.cache))
     x = torch.from_numpy(bundle.x)
     cfg = {"arch": a.arch, "n_frames": a.frames, "dropout": 0.4, "batch_size": a.batch,
            "seed": 0, "samples_per_epoch": a.samples}
@@ -49,15 +52,17 @@ def main() -> None:
     bare_x = torch.rand(n, a.frames, 32, 32)
     bare_y = torch.randint(0, 27, (n,))
 
-    scaler = torch.amp.GradScaler("cuda", enabled=False)  # fp32, as on a CPU trial
+    scaler = torch.amp.GradScaler("cuda", enabled=False)  # no loss scaling: fp32 or bf16
+    cpu = torch.device("cpu")
 
     def trainable_round(model, opt, epoch):
-        _train_epoch(model, opt, scaler, bundle, x, cfg, epoch, "cpu")
+        _train_epoch(model, opt, scaler, bundle, x, cfg, epoch, cpu, a.precision)
 
     def bare_round(model, opt, epoch):
         model.train()
         for b in range(0, n, a.batch):
-            loss = F.cross_entropy(model(bare_x[b: b + a.batch]), bare_y[b: b + a.batch])
+            with autocast(cpu, a.precision):
+                loss = F.cross_entropy(model(bare_x[b: b + a.batch]).float(), bare_y[b: b + a.batch])
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -67,7 +72,9 @@ def main() -> None:
     for side in times:
         torch.manual_seed(0)
         m = build_model(cfg, 27)
-        models[side] = (m, torch.optim.Adam(m.parameters(), lr=1e-3))
+        if a.arch in CHANNELS_LAST_ON_CPU.get(a.precision, ()):
+            m = m.to(memory_format=torch.channels_last)
+        models[side] = (m, torch.optim.Adam(m.parameters(), lr=1e-3, fused=True))
     for r in range(a.rounds + 1):  # round 0 warms both up and is not counted
         for side, fn in (("trainable", trainable_round), ("bare", bare_round)):
             t = time.perf_counter()
@@ -76,7 +83,7 @@ def main() -> None:
                 times[side].append(time.perf_counter() - t)
     sps = {k: n / np.median(v) for k, v in times.items()}
     ratio = sps["trainable"] / sps["bare"]
-    print(f"{a.arch} N={a.frames} batch={a.batch} threads={a.threads}: trainable {sps['trainable']:.1f} "
+    print(f"{a.arch} N={a.frames} batch={a.batch} threads={a.threads} {a.precision}: trainable {sps['trainable']:.1f} "
           f"samples/s, bare loop {sps['bare']:.1f} samples/s, ratio {ratio:.3f}")
     check("trainable / bare loop samples/s", ratio, ">=", 0.95)
     verdict()
