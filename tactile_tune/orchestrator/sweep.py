@@ -19,6 +19,7 @@ from pathlib import Path
 
 from tactile_tune.errors import InputError, SweepFailure
 from tactile_tune.orchestrator import storage_uri
+from tactile_tune.orchestrator.interrupt import sigint_watch
 from tactile_tune.orchestrator.spaces import Space
 from tactile_tune.reports import publish
 from tactile_tune.search_spaces.base import SweepPlan
@@ -146,7 +147,7 @@ def _run_sweep(space: Space, plan: SweepPlan, opts: RunOptions) -> Outcome:
 
     fit = functools.partial(fit_on_head, _fit) if via_client else _fit
     loggers = [fit(plan, prepared, opts, name, storage, uri, exp_id, parent_id, resume=opts.resume)]
-    if plan.search is not None:
+    if plan.search is not None and not getattr(loggers[0], "interrupted", False):
         confirm = _confirmation(space, plan, client, exp_id, parent_id)
         if confirm is not None:
             print(f"search done; the best configuration now runs as {confirm.total} confirmation trial(s)",
@@ -192,7 +193,7 @@ def _finish(plan, prepared, name, client, exp_id, parent_id, loggers, uri) -> Ou
     finished = len(done & expected)
     failed = {k: v for lg in loggers for k, v in lg.failed.items()}
     errors = [e for lg in loggers for e in lg.write_errors]
-    interrupted = finished + len(failed) < plan.total
+    interrupted = finished + len(failed) < plan.total or any(getattr(lg, "interrupted", False) for lg in loggers)
     client.set_tag(parent_id, f"{TAG}coverage", f"{finished} of {plan.total} trials")
     client.set_tag(parent_id, f"{TAG}state", "interrupted" if interrupted else "finished")
     summary = publish(record_of(uri, client, parent_id))
@@ -235,9 +236,11 @@ def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id
                 checkpoint_config=tune.CheckpointConfig(num_to_keep=1),
                 failure_config=tune.FailureConfig(max_failures=opts.max_failures)))
     try:
-        results = tuner.fit()
+        with sigint_watch() as watch:
+            results = tuner.fit()
     finally:
         logger.flush()
+    logger.interrupted = watch.interrupted
     try:
         repaired = logger.reconcile(results)
     except Exception as e:

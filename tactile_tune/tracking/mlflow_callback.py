@@ -53,6 +53,7 @@ class MlflowSweepLogger(Callback):
         self.failed: dict[str, str] = {}
         self.diverged: set[str] = set()
         self.write_errors: list[str] = []
+        self.interrupted = False  # set by the driver: Ray Tune stopped on Ctrl-C
         self.down = False  # the store failed a write after all retries: try once, not 5 times
         self._queue: queue.Queue = queue.Queue()
         self.terminated: set[str] = set()  # keys Ray Tune holds as finished, at the end
