@@ -33,18 +33,10 @@ from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU, _train_epoch, bu
 from tactile_tune.trainables.glove_bundle import prepare_bundle
 from tactile_tune.trainables.runtime import autocast
 
+from step_flops import matmul_rate
+
 CPU = torch.device("cpu")
 CASES = [("resnet10_v1", 1), ("resnet10_v1", 3), ("resnet18", 1), ("resnet50", 1)]
-
-
-def matmul_rate(dtype: torch.dtype, n: int = 2048, seconds: float = 2.0) -> float:
-    a, b = torch.randn(n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
-    a @ b
-    reps, t = 0, time.perf_counter()
-    while time.perf_counter() - t < seconds:
-        a @ b
-        reps += 1
-    return 2 * n ** 3 * reps / (time.perf_counter() - t)
 
 
 def _model(arch: str, n: int, precision: str) -> torch.nn.Module:
@@ -128,7 +120,7 @@ def main() -> None:
     ap.add_argument("--cache", default=".tactile_tune")
     a = ap.parse_args()
     torch.set_num_threads(1)
-    ceiling = {"fp32": matmul_rate(torch.float32), "bf16": matmul_rate(torch.bfloat16)}
+    ceiling = {p: matmul_rate(dtype=d) for p, d in (("fp32", torch.float32), ("bf16", torch.bfloat16))}
     print(f"matmul 2048^2, 1 thread: fp32 {ceiling['fp32'] / 1e9:.1f} GFLOP/s, bf16 "
           f"{ceiling['bf16'] / 1e9:.1f} GFLOP/s ({ceiling['bf16'] / ceiling['fp32']:.2f}x)")
     print("| network | N | fp32 samples/s | bf16 samples/s | bf16 / fp32 | fp32 of ceiling | "

@@ -37,8 +37,9 @@ CASES = [("resnet10_v1", 1), ("resnet10_v1", 7), ("resnet18", 1), ("resnet18", 7
          ("resnet50", 1), ("resnet50", 7), ("tactnet2", 1)]
 
 
-def matmul_rate(n: int = 2048, seconds: float = 2.0) -> float:
-    a, b = torch.randn(n, n), torch.randn(n, n)
+def matmul_rate(n: int = 2048, seconds: float = 2.0, dtype: torch.dtype = torch.float32) -> float:
+    """FLOP/s of an n x n matrix product in ``dtype`` on this thread."""
+    a, b = torch.randn(n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
     a @ b
     reps, t = 0, time.perf_counter()
     while time.perf_counter() - t < seconds:
