@@ -10,6 +10,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+import logging
 import os
 import re
 import shutil
@@ -235,6 +236,9 @@ def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id
                 name=name, storage_path=storage, callbacks=callbacks, verbose=0,
                 checkpoint_config=tune.CheckpointConfig(num_to_keep=1),
                 failure_config=tune.FailureConfig(max_failures=opts.max_failures)))
+    # After a Ctrl-C, Ray warns once per trial that never started (it has no result file):
+    # forty lines of noise under the resume command. The MLflow record says what ran.
+    logging.getLogger("ray.tune.analysis.experiment_analysis").setLevel(logging.ERROR)
     try:
         with sigint_watch() as watch:
             results = tuner.fit()

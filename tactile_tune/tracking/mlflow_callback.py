@@ -204,6 +204,8 @@ class MlflowSweepLogger(Callback):
                   for r in children(self.client, self.exp_id, self.parent_id)}
         fixed = []
         for res in results:
+            if not res.config:  # a trial that never started (Ctrl-C before it): Ray has no config
+                continue
             spec = complete_spec(res.config.get("trial", {}), str(res.metrics.get("trial_id", "")))
             key = spec.get("key")
             # Only trials Ray ended normally: an interrupted one has results too.

@@ -125,3 +125,11 @@ def test_a_trial_that_reports_once_is_completed_whatever_its_epochs_knob(tmp_pat
         [exp], f"tags.`mlflow.parentRunId` = '{parent}'")}
     assert runs["k/once"].data.tags["tactile_tune.outcome"] == "completed"
     assert runs["k/short"].data.tags["tactile_tune.outcome"] == "stopped"
+
+
+def test_reconcile_skips_trials_that_never_started(tmp_path):
+    """After a Ctrl-C, Ray's results hold config=None for trials that had not started."""
+    log, client, exp, parent = _logger(tmp_path)
+    log.terminated = set()
+    never = SimpleNamespace(config=None, metrics={}, error=None, metrics_dataframe=None, checkpoint=None)
+    assert log.reconcile([never]) == []
