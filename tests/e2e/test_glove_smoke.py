@@ -7,7 +7,10 @@ import numpy as np
 import torch
 from mlflow.tracking import MlflowClient
 
+from tactile_tune.data.glove_synth import synthetic_dataset
+from tactile_tune.frames import random_selection
 from tactile_tune.tracking.glove_tables import METRICS
+from tactile_tune.trainables.glove_bundle import prepare_bundle
 
 
 def test_glove_smoke_sweep_records_everything(cli, ray_address, tmp_path):
@@ -23,6 +26,9 @@ def test_glove_smoke_sweep_records_everything(cli, ray_address, tmp_path):
     parents = [r for r in runs if r.data.tags.get("tactile_tune.role") == "sweep"]
     kids = [r for r in runs if r.data.tags.get("tactile_tune.role") == "trial"]
     assert len(parents) == 1 and len(kids) == 2
+    cache = tmp_path / ".tactile_tune"  # the sweep's own data and partitions, rebuilt
+    bundle = prepare_bundle(synthetic_dataset(cache / "data", profile="smoke"), "by_recording", {1, 2}, 0,
+                            {"val": None, "test": None}, cache)
     parent = parents[0]
     assert parent.info.run_name == "glove_grid-nframes-smoke"
     assert parent.info.status == "FINISHED"
@@ -64,6 +70,14 @@ def test_glove_smoke_sweep_records_everything(cli, ray_address, tmp_path):
         net = mlflow.pytorch.load_model(models[0].model_uri)  # any batch, not only the example's
         assert net(torch.rand(1, int(n), 32, 32)).shape == (1, 27)
         assert net(torch.rand(7, int(n), 32, 32)).shape == (7, 27)
+        # The whole test partition, drawn as the trial drew it (random frames, its seed): the
+        # logged model scores it in fp32, the trial scored it in bf16 (auto on this CPU), which
+        # flips about 0.2% of predictions (docs/benchmarks.md, "Precision"); 2 samples of slack.
+        idx = random_selection(bundle.pools["test"], int(n), np.random.default_rng([int(p["seed"]), 7919]))
+        with torch.no_grad():
+            pred = net(torch.from_numpy(bundle.x[idx])).argmax(1).numpy()
+        acc = float((pred == bundle.y[idx[:, 0]]).mean())
+        assert abs(acc - kid.data.metrics["test_top1"]) <= 2 / len(idx) + 1e-9
     assert keys == {"glove_grid/nframes/n_frames=1/repeat=0", "glove_grid/nframes/n_frames=2/repeat=0"}
 
     parent_art = {a.path for a in client.list_artifacts(parent.info.run_id, "report")}

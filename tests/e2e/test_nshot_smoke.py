@@ -2,8 +2,11 @@
 
 import csv
 
+import mlflow.models
+import mlflow.pytorch
 import numpy as np
 import pytest
+import torch
 from mlflow.tracking import MlflowClient
 
 from tactile_tune.methods.registry import method_names
@@ -45,6 +48,11 @@ def test_nshot_smoke_all_methods(cli, ray_address, tmp_path):
         models = client.search_logged_models([exp.experiment_id],
                                              filter_string=f"source_run_id = '{kid.info.run_id}'")
         assert [x.name for x in models] == ["tactnet2-knowledge-" + kid.data.tags["tactile_tune.trial_key"].replace("/", "-").replace("=", "-")]
+        shape = mlflow.models.get_model_info(models[0].model_uri).signature.inputs.inputs[0].shape
+        assert shape[0] == -1  # exported with a dynamic batch
+        net = mlflow.pytorch.load_model(models[0].model_uri)
+        for b in (1, 7):
+            assert net(torch.rand(b, *shape[1:])).shape[0] == b
     assert len(task_sets) == 2  # two different class splits
 
     tables = {a.path for a in client.list_artifacts(parent.info.run_id, "report/tables")}
