@@ -145,9 +145,10 @@ def test_losing_a_worker_node_mid_sweep_costs_only_its_epochs(
     assert sorted(Counter(k.data.tags["tactile_tune.trial_key"] for k in kids).values()) == [1, 1]
     for k in kids:
         assert k.info.status == "FINISHED"
-        for metric in ("train_loss", "test_top1", "epoch_seconds"):
+        for metric, want in (("train_loss", [1, 2, 3, 4]), ("val_top1", [1, 2, 3, 4]),
+                             ("epoch_seconds", [1, 2, 3, 4]), ("test_top1", [4])):  # test: at the read epoch
             steps = [m.step for m in client.get_metric_history(k.info.run_id, metric)]
-            assert sorted(steps) == [1, 2, 3, 4], (k.info.run_name, metric, steps)
+            assert sorted(steps) == want, (k.info.run_name, metric, steps)
     moved = next(k for k in kids if k.info.run_id == victim)
     assert moved.data.tags["tactile_tune.node"] == cluster["head"]  # finished on the survivor
 

@@ -65,9 +65,11 @@ def _check_exactly_once(tmp_path, name, total, before):
     assert len(keys) == total and set(keys.values()) == {1}  # one child per trial
     for k in kids:
         assert k.info.status == "FINISHED"
-        for metric in ("train_loss", "test_top1", "val_cluster_top1"):
+        # Every epoch reports train_loss and val; the eight metrics come at the epoch a study reads.
+        for metric, want in (("train_loss", [1, 2, 3]), ("val_top1", [1, 2, 3]), ("test_top1", [3]),
+                             ("val_cluster_top1", [3])):
             steps = [m.step for m in client.get_metric_history(k.info.run_id, metric)]
-            assert sorted(steps) == [1, 2, 3], (k.info.run_name, metric, steps)
+            assert sorted(steps) == want, (k.info.run_name, metric, steps)
         if k.info.run_id in before:  # finished before the interruption: not rerun
             assert k.info.end_time == before[k.info.run_id]
         models = client.search_logged_models([exp.experiment_id],
@@ -124,8 +126,8 @@ def test_resume_records_what_ray_finished_but_mlflow_missed(cli, ray_address, tm
         "glove_grid/lr/lr=0.01/repeat=0", "glove_grid/lr/lr=0.1/repeat=0"]
     back = next(k for k in kids if k.data.tags["tactile_tune.trial_key"].endswith("lr=0.01/repeat=0"))
     assert back.info.run_id != lost.info.run_id and back.info.status == "FINISHED"
-    for metric in ("train_loss", "test_top1", "val_cluster_top3"):
-        assert [m.step for m in client.get_metric_history(back.info.run_id, metric)] == [1, 2]
+    for metric, want in (("train_loss", [1, 2]), ("val_top1", [1, 2]), ("test_top1", [2]), ("val_cluster_top3", [2])):
+        assert [m.step for m in client.get_metric_history(back.info.run_id, metric)] == want
     assert back.data.metrics["test_top1"] == lost.data.metrics["test_top1"]  # the same result
     models = client.search_logged_models([exp.experiment_id],
                                          filter_string=f"source_run_id = '{back.info.run_id}'")
