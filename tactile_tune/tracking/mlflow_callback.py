@@ -57,6 +57,10 @@ class MlflowSweepLogger(Callback):
         self.down = False  # the store failed a write after all retries: try once, not 5 times
         self._queue: queue.Queue = queue.Queue()
         self.terminated: set[str] = set()  # keys Ray Tune holds as finished, at the end
+        # Trials this session saw start and saw complete: one started and never completed was
+        # stopped by the experiment's end (Ctrl-C), even though Ray then calls it TERMINATED.
+        self._started: set[str] = set()
+        self._completed: set[str] = set()
         self._writer: threading.Thread | None = None
 
     def __getstate__(self):
@@ -103,7 +107,9 @@ class MlflowSweepLogger(Callback):
             self._writer = None
 
     def on_experiment_end(self, trials, **info) -> None:
-        self.terminated = {trial_spec(t)["key"] for t in trials if t.status == "TERMINATED"}
+        cut = self._started - self._completed
+        self.terminated = {trial_spec(t)["key"] for t in trials
+                           if t.status == "TERMINATED" and t.trial_id not in cut}
         self.flush()
 
     def _last_step(self, run_id: str) -> int:
@@ -123,6 +129,7 @@ class MlflowSweepLogger(Callback):
 
     # -- trial lifecycle ------------------------------------------------------
     def on_trial_start(self, iteration, trials, trial, **info) -> None:
+        self._started.add(trial.trial_id)
         spec = trial_spec(trial)
         if spec["key"] in self.finished:  # recorded before an interruption: leave it be
             self.run_of[trial.trial_id] = self.by_key[spec["key"]]
@@ -228,6 +235,7 @@ class MlflowSweepLogger(Callback):
         self.checkpoints[trial.trial_id] = checkpoint
 
     def on_trial_complete(self, iteration, trials, trial, **info) -> None:
+        self._completed.add(trial.trial_id)
         spec = trial_spec(trial)
         if spec["key"] in self.finished:
             return

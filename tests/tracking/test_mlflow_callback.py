@@ -133,3 +133,19 @@ def test_reconcile_skips_trials_that_never_started(tmp_path):
     log.terminated = set()
     never = SimpleNamespace(config=None, metrics={}, error=None, metrics_dataframe=None, checkpoint=None)
     assert log.reconcile([never]) == []
+
+
+def test_trials_stopped_by_ctrl_c_are_not_taken_as_finished(tmp_path):
+    """Ray calls every trial it stops at the experiment's end TERMINATED; only those that
+    completed (or were restored finished) may be reconciled as done."""
+    log, client, exp, parent = _logger(tmp_path)
+    done, cut, restored = (_trial("a", "k/a", tmp_path), _trial("b", "k/b", tmp_path),
+                           _trial("c", "k/c", tmp_path))
+    for t in (done, cut):
+        log.on_trial_start(0, [], t)
+    log.on_trial_result(0, [], cut, {"epoch": 1, "train_loss": 1.0})
+    log.on_trial_complete(0, [], done)
+    for t in (done, cut, restored):
+        t.status = "TERMINATED"
+    log.on_experiment_end([done, cut, restored])
+    assert log.terminated == {"k/a", "k/c"}
