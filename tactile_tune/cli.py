@@ -245,7 +245,7 @@ def compare(sweep_a, sweep_b, tracking_uri):
     with open_sweep(tracking_uri, sweep_a) as a, open_sweep(tracking_uri, sweep_b) as b:
         cmp = compare_records(a, b)
     table = Table(title=f"{sweep_a} (A) vs {sweep_b} (B): accuracy %, mean [95% CI]")
-    for col in ("configuration", "metric", "A", "B", "B − A", "verdict (CIs apart)"):
+    for col in ("configuration", "metric", "A", "B", "B − A", "resolved?"):
         table.add_column(col)
     for key, metric, sa, sb in cmp.rows:
         diff = "—" if sa["n"] == 0 or sb["n"] == 0 else f"{100 * (sb['mean'] - sa['mean']):+.1f}"

@@ -62,18 +62,19 @@ def compare(a: SweepRecord, b: SweepRecord) -> Comparison:
 
 
 def verdict(sa: dict, sb: dict) -> str:
-    """``resolved`` when the two 95% CIs are apart; else how many repeats each side would need,
-    from the observed spreads; ``n/a`` when a side has no interval (one repeat)."""
+    """``yes`` (resolved) when the two 95% CIs are apart; else ``no`` with how many repeats each
+    side would need, from the observed spreads; ``n/a`` when a side has no interval (one repeat).
+    Short, so the cell fits an 80-column terminal."""
     from tactile_tune.reports.findings import MAX_REPEATS, separated_summaries
 
     if any(math.isnan(s["ci95"]) for s in (sa, sb)):
         return "n/a"
     _, resolved, needed = separated_summaries(sb, sa)
     if resolved:
-        return "resolved"
+        return "yes"
     if needed is None:
-        return "not resolved"
-    return f"not resolved; {'>' + str(MAX_REPEATS) if needed > MAX_REPEATS else f'~{needed}'} repeats would"
+        return "no"
+    return f"no (~{'>' + str(MAX_REPEATS) if needed > MAX_REPEATS else needed} repeats)"
 
 
 def cell(s: dict) -> str:

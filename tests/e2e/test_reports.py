@@ -169,7 +169,7 @@ def test_compare_lines_up_two_sweeps(store):
     assert r.exit_code == 0, r.output
     body = [ln for ln in r.output.splitlines() if "nframes 1" in ln or "nframes 2" in ln]
     assert len(body) == 2 * 4  # two configurations x four test metrics
-    assert all("+0.0" in ln and "not resolved" in ln for ln in body)  # a sweep against itself
+    assert all("+0.0" in ln and ln.rstrip(" │").endswith(" no") for ln in body), r.output  # against itself
 
 
 def test_report_errors_are_one_line(store, tmp_path):
