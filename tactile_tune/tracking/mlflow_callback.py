@@ -62,6 +62,8 @@ class MlflowSweepLogger(Callback):
         self._started: set[str] = set()
         self._completed: set[str] = set()
         self._writer: threading.Thread | None = None
+        self._created: set[str] = set()  # child runs this session created
+        self._logged: set[str] = set()   # child runs whose artifacts this session logged
 
     def __getstate__(self):
         # Ray Tune pickles its callbacks into the experiment state: keep only the settings.
@@ -80,17 +82,60 @@ class MlflowSweepLogger(Callback):
 
     def _drain(self) -> None:
         while True:
-            fn, args = self._queue.get()
-            if fn is None:
-                self._queue.task_done()
-                return
+            items = [self._queue.get()]
+            # Whatever else is queued now, to coalesce; the stop mark is always the last.
+            while items[-1][0] is not None and len(items) < _MAX_DRAIN:
+                try:
+                    items.append(self._queue.get_nowait())
+                except queue.Empty:
+                    break
             try:
-                _with_retries(fn, args, () if self.down else RETRY_DELAYS_S)
-                self.down = False
-            except Exception as e:  # keep going; resume records what was missed
-                self._write_failed(fn, e)
+                for fn, args in self._coalesce(items):
+                    if fn is None:
+                        return
+                    try:
+                        _with_retries(fn, args, () if self.down else RETRY_DELAYS_S)
+                        self.down = False
+                    except Exception as e:  # keep going; resume records what was missed
+                        self._write_failed(fn, e)
             finally:
-                self._queue.task_done()
+                for _ in items:
+                    self._queue.task_done()
+
+    def _coalesce(self, items: list) -> list:
+        """The queued writes with each run's epoch batches merged into one call per run.
+
+        One ``log_batch`` per run instead of one per reported epoch: a round trip to a
+        tracking server costs tens of milliseconds whatever the batch holds, so a writer
+        that fell behind catches up by writing more per call.  Each run's writes keep
+        their order: any other write to a run (its completion, an error) first sends the
+        epochs queued for it before; a write that names no run sends everything before it.
+        """
+        out, pending = [], {}  # run id -> [metrics, tags by key]
+
+        def send(run_id):
+            metrics, tags = pending.pop(run_id)
+            out.append((self.client.log_batch, (run_id, metrics, [], list(tags.values()))))
+
+        for fn, args in items:
+            run_id = args[0] if args and isinstance(args[0], str) else None
+            if fn == self.client.log_batch and not args[2]:  # metrics and tags, no params
+                _, metrics, _, tags = args
+                held = pending.get(run_id)
+                if held is not None and (len(held[0]) + len(metrics) > _MLFLOW_MAX_METRICS
+                                         or len(held[1]) + len(tags) > _MLFLOW_MAX_TAGS):
+                    send(run_id)
+                held = pending.setdefault(run_id, [[], {}])
+                held[0].extend(metrics)
+                held[1].update({t.key: t for t in tags})  # the latest value of a tag wins
+                continue
+            for queued in ([run_id] if run_id is not None else list(pending)):
+                if queued in pending:
+                    send(queued)
+            out.append((fn, args))
+        for run_id in list(pending):
+            send(run_id)
+        return out
 
     def _write_failed(self, what, e: Exception) -> None:
         if not self.down:
@@ -161,6 +206,7 @@ class MlflowSweepLogger(Callback):
                     **self.run_tags}
             run = self.client.create_run(self.exp_id, run_name=spec.get("run_name"), tags=tags)
             run_id = run.info.run_id
+            self._created.add(run_id)
             params = [Param(k, _param(v)) for k, v in spec.items() if k not in ("run_name",)]
             self.client.log_batch(run_id, params=params)
             self.by_key[spec["key"]] = run_id
@@ -245,13 +291,19 @@ class MlflowSweepLogger(Callback):
             self.finished.add(spec["key"])
 
     def _complete(self, run_id: str, spec: dict, ckpt) -> None:
+        # Artifacts are logged once, even when this is retried or a resume repeats it: a run
+        # created by this session has none until we log them; an older one says so in a tag.
         done_tag = f"{TAG}artifacts"
-        logged = self.client.get_run(run_id).data.tags.get(done_tag) == "logged"
-        if self.hook is not None and ckpt is not None and not logged:  # once, even when retried
+        logged = run_id in self._logged or (
+            run_id not in self._created
+            and self.client.get_run(run_id).data.tags.get(done_tag) == "logged")
+        if self.hook is not None and ckpt is not None and not logged:
             with ckpt.as_directory() as d:
                 self.hook(self.client, run_id, spec, Path(d))
-            self.client.set_tag(run_id, done_tag, "logged")
-        self.client.set_tag(run_id, f"{TAG}outcome", self._outcome(run_id, spec))
+            self._logged.add(run_id)
+            logged = True
+        tags = [RunTag(f"{TAG}outcome", self._outcome(run_id, spec))]
+        self.client.log_batch(run_id, tags=tags + [RunTag(done_tag, "logged")] * logged)
         self.client.set_terminated(run_id, FINISHED)
 
     def _outcome(self, run_id: str, spec: dict) -> str:
@@ -276,6 +328,9 @@ class MlflowSweepLogger(Callback):
             self._submit(self.client.set_terminated, run_id, FAILED)
 
 
+# MLflow's limits for one log_batch call (1,000 metrics, 100 tags); the most writes taken
+# off the queue per round.
+_MLFLOW_MAX_METRICS, _MLFLOW_MAX_TAGS, _MAX_DRAIN = 1000, 100, 2000
 RETRY_DELAYS_S = (0.5, 1.0, 2.0, 4.0, 8.0)  # a tracking server restart of ~15 s is ridden out
 
 

@@ -1,6 +1,7 @@
 """The single-writer callback against a real sqlite store; Ray's Trial objects are stand-ins."""
 
 import json
+import threading
 from types import SimpleNamespace
 
 from mlflow.tracking import MlflowClient
@@ -149,3 +150,37 @@ def test_trials_stopped_by_ctrl_c_are_not_taken_as_finished(tmp_path):
         t.status = "TERMINATED"
     log.on_experiment_end([done, cut, restored])
     assert log.terminated == {"k/a", "k/c"}
+
+
+def test_a_writer_behind_catches_up_with_one_call_per_run(tmp_path):
+    log, client, exp, parent = _logger(tmp_path)
+    a, b = _trial("a", "k/a", tmp_path), _trial("b", "k/b", tmp_path)
+    for t in (a, b):
+        log.on_trial_start(0, [], t)
+    calls = []
+    log_batch = log.client.log_batch
+    def counted(run_id, *a, **k):  # the calls that carry epochs' metrics
+        if a and a[0]:
+            calls.append(run_id)
+        return log_batch(run_id, *a, **k)
+    log.client.log_batch = counted
+    gate = threading.Event()
+    log._submit(gate.wait)  # the writer is busy: the next 40 results queue up behind it
+    for step in range(1, 21):
+        for t in (a, b):
+            log.on_trial_result(0, [], t, {"epoch": step, "train_loss": 1.0 / step,
+                                           "node": f"n{step}"})
+    log.on_trial_complete(0, [], a)
+    log.on_trial_result(0, [], b, {"epoch": 21, "train_loss": 0.01})
+    gate.set()
+    log.flush()
+    runs = {r.data.tags["tactile_tune.trial_key"]: r for r in client.search_runs(
+        [exp], f"tags.`mlflow.parentRunId` = '{parent}'")}
+    for key, last in (("k/a", 20), ("k/b", 21)):
+        hist = client.get_metric_history(runs[key].info.run_id, "train_loss")
+        assert sorted(m.step for m in hist) == list(range(1, last + 1))
+        assert runs[key].data.tags["tactile_tune.node"] == "n20"  # the latest tag value
+    assert runs["k/a"].info.status == "FINISHED"
+    # 41 reported epochs in 2 calls: a's 20 before a's completion, and b's 21 (b's writes do
+    # not wait for a's completion).
+    assert sorted(calls) == sorted({runs["k/a"].info.run_id, runs["k/b"].info.run_id})
