@@ -43,6 +43,7 @@ import sys
 import tempfile
 import threading
 import time
+import tracemalloc
 import urllib.request
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -362,9 +363,13 @@ def sweep(args, uri: str, work: Path, server_sid: int) -> dict:
     ru0, wall0 = resource.getrusage(resource.RUSAGE_SELF), time.time()
     sampler.start()
     poller.start()
+    if args.tracemalloc:
+        tracemalloc.start(8)
+        before = tracemalloc.take_snapshot()
     with open(work / "progress.log", "w") as out, contextlib.redirect_stdout(out):
         logger = sw._fit(plan, prepared, opts, name, str(work / "ray_results"), uri, exp_id, parent_id,
                          resume=False)
+    heap = heap_growth(before, tracemalloc.take_snapshot()) if args.tracemalloc else None
     wall, ru1 = time.time() - wall0, resource.getrusage(resource.RUSAGE_SELF)
     srv1, rss1 = session_cpu_s(server_sid), rss()
     for t in (sampler, poller):
@@ -393,8 +398,16 @@ def sweep(args, uri: str, work: Path, server_sid: int) -> dict:
         "maxrss_mb": ru1.ru_maxrss / 1024, **growth(sampler.rows, n),
         "by_decile": deciles(poller.samples, sampler.rows, n),
         "write_errors": len(logger.write_errors), "repaired": len(PROBE.repaired),
+        **({"heap_growth": heap} if heap is not None else {}),
         **verify(client, exp_id, parent_id, n, args.epochs),
     }
+
+
+def heap_growth(before, after, top: int = 12) -> list[dict]:
+    """Where the driver's Python heap grew over the sweep, by file (tracemalloc)."""
+    stats = after.compare_to(before, "filename")
+    return [{"file": str(st.traceback[0].filename).split("site-packages/")[-1],
+             "kb": st.size_diff / 1024, "blocks": st.count_diff} for st in stats[:top]]
 
 
 def spread(values: list[float]) -> dict:
@@ -529,6 +542,8 @@ def main() -> None:
     ap.add_argument("--poll", type=float, default=0.25, help="seconds between the lag poller's rounds")
     ap.add_argument("--sampled", type=int, default=50, help="trials whose lag the poller follows")
     ap.add_argument("--log-model", action="store_true", help="log a tiny torch model per trial too")
+    ap.add_argument("--tracemalloc", action="store_true",
+                    help="also trace the driver's Python heap and say where it grew (slower)")
     ap.add_argument("--json", type=Path, help="save the results here")
     ap.add_argument("--keep", action="store_true", help="keep the temp folder (logs, sqlite store)")
     ap.add_argument("--table", type=Path, nargs="+", help="print the table of saved results and stop")
