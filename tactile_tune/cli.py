@@ -37,6 +37,31 @@ def _fail(msg: str, code: int = 2):
     sys.exit(code)
 
 
+def entry() -> None:
+    """The ``tactile-tune`` console script: :func:`main`, then a quick exit.
+
+    Once the command is done and its exit handlers have run (Ray's shutdown, MLflow's,
+    temp-file clean-up), the process ends without tearing the interpreter down module by
+    module: with torch, Ray and MLflow loaded that teardown took 1.9 s after every command
+    (``bench/fixed_costs.py``), and nothing is written in it.
+    """
+    import atexit
+    import os
+
+    code: int | str | None = 0
+    try:
+        main()
+    except SystemExit as e:
+        code = e.code
+    if isinstance(code, str):  # sys.exit("message"), as Python itself prints it
+        print(code, file=sys.stderr)
+        code = 1
+    atexit._run_exitfuncs()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code or 0)
+
+
 @click.group(cls=Cli)
 def main() -> None:
     """Reproduce the tactile glove and n-shot papers as Ray Tune sweeps recorded in MLflow."""
@@ -316,4 +341,4 @@ def list_() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    entry()

@@ -95,3 +95,16 @@ def test_bad_input_from_a_real_process_has_no_traceback(tmp_path):
     assert proc.stderr.strip().splitlines() == [
         "error: unknown study 'colour'; known: lr, epochs, batch_size, dropout, nframes, arch, optimized, all"]
     assert os.listdir(tmp_path) == []
+
+
+def test_the_console_script_keeps_exit_codes_and_runs_exit_handlers(tmp_path):
+    """``entry`` ends the process with os._exit: the code and the exit handlers must survive."""
+    marker = tmp_path / "handler-ran"
+    code = ("import atexit, pathlib, sys; from tactile_tune.cli import entry; "
+            f"atexit.register(pathlib.Path({str(marker)!r}).touch); "
+            "sys.argv = ['tactile-tune', 'run', 'no_such_space']; entry()")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == [
+        "error: unknown search space 'no_such_space'; known: glove_grid, nshot"]
+    assert marker.exists()

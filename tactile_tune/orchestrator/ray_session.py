@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import os
 import socket
 import tempfile
@@ -53,6 +54,9 @@ def connect(address: str | None, num_cpus: int | None = None) -> str:
                     continue
                 raise InputError(_connect_error(address, e)) from None
         return ray.get_runtime_context().gcs_address
+    # Ray 2.60 turns its token authentication on for a local instance and says so in a
+    # warning on every start; it is the safe default, not a problem to report.
+    logging.getLogger("ray._private.authentication.authentication_token_setup").setLevel(logging.ERROR)
     ray.init(num_cpus=num_cpus or os.cpu_count(), include_dashboard=False,
              _node_ip_address="127.0.0.1", log_to_driver=False, configure_logging=False)
     gcs = ray.get_runtime_context().gcs_address

@@ -105,7 +105,9 @@ def _run_sweep(space: Space, plan: SweepPlan, opts: RunOptions) -> Outcome:
     if address:  # join the cluster now: what it needs is checked before anything is written
         connect(address)
         check_cluster(uri, storage, via_client, opts.cpus_per_trial, opts.gpus_per_trial)
-    prepared = space.prepare(plan, opts.data, opts.cache_dir)  # data errors surface here
+        prepared = space.prepare(plan, opts.data, opts.cache_dir)  # data errors surface here
+    else:
+        prepared = _prepare_while_ray_starts(space, plan, opts)
 
     import mlflow
     from mlflow.tracking import MlflowClient
@@ -160,6 +162,26 @@ def _run_sweep(space: Space, plan: SweepPlan, opts: RunOptions) -> Outcome:
     except Exception as e:  # the store went away during the sweep
         raise SweepFailure(f"the tracking store {uri} failed: {str(e).splitlines()[0][:200]}; "
                            f"the results are kept in Ray Tune's state") from None
+
+
+def _prepare_while_ray_starts(space: Space, plan: SweepPlan, opts: RunOptions):
+    """The data (torch's import, the cache or its generation, the K-means fits), readied on a
+    thread while the local Ray starts on this one: Ray's start is seconds of waiting on its
+    own processes.  Only Ray starts meanwhile, nothing of the sweep is written: a data error
+    still surfaces before the MLflow store is opened.  (Ray must start on the main thread:
+    a Ray started from another thread hangs in its shutdown.)"""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from tactile_tune.orchestrator.ray_session import connect
+
+    with ThreadPoolExecutor(1, thread_name_prefix="prepare") as pool:
+        pending = pool.submit(space.prepare, plan, opts.data, opts.cache_dir)
+        try:
+            connect(None)
+        except BaseException:
+            pending.cancel()
+            raise
+        return pending.result()  # data errors surface here
 
 
 def _description(plan: SweepPlan, name: str) -> str:
