@@ -89,8 +89,8 @@ def main() -> None:
 @click.option("--gpus-per-trial", type=float, default=0.0, show_default=True)
 @click.option("--max-concurrent", type=int, help="cap on trials running at once")
 @click.option("--precision", type=click.Choice(["auto", "fp32", "bf16", "fp16"]),
-              help="glove_grid: arithmetic of training and scoring; auto (the default) is bf16 where "
-                   "the CPU or GPU has it natively, else fp32; fp16 needs CUDA")
+              help="arithmetic of training (glove_grid: and scoring); auto (the default) is bf16 "
+                   "where the CPU or GPU has it natively, else fp32; fp16 needs CUDA and glove_grid")
 @click.option("--amp", is_flag=True, help="the same as --precision fp16 (CUDA mixed precision)")
 @click.option("--max-failures", type=int, default=2, show_default=True,
               help="retries of a failed trial from its last checkpoint (a lost node, or a crash)")
@@ -123,11 +123,11 @@ def run(space, profile, study, data, sets, methods, shots, splits, runs, name, r
         if "precision" in set_pairs:
             raise InputError("give the precision once: --precision or --set precision, not both")
         set_pairs["precision"] = precision
+    is_glove = space == "glove_grid" or (space.endswith((".yaml", ".yml", ".toml")))
+    if set_pairs.get("precision") == "fp16" and not is_glove:
+        raise InputError(f"precision fp16 applies to glove_grid (on CUDA); {space} trains in auto, fp32 or bf16")
     if set_pairs.get("precision") == "fp16" and gpus_per_trial <= 0:
         raise InputError("precision fp16 runs on CUDA only: add --gpus-per-trial, or use bf16 or fp32")
-    is_glove = space == "glove_grid" or (space.endswith((".yaml", ".yml", ".toml")))
-    if precision is not None and not is_glove:
-        raise InputError(f"--precision applies to glove_grid; {space} trains in fp32")
     sp, plan = _plan(space, profile, study, set_pairs, max(1, int(cpus_per_trial)), search,
                      trials, sampler, scheduler, methods=methods, shots=shots, splits=splits, runs=runs)
     click.echo(f"{plan.description}")

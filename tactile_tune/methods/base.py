@@ -38,6 +38,7 @@ class KnowledgeContext:
         siamese: the Siamese twin network (a TactNet-II whose ``embed`` is the
             twin mapping), or None when no method needs it.
         device: where the methods compute.
+        precision: what NK trains in (``fp32`` or ``bf16``); features and fine-tuning are fp32.
         seed: the trial's seed; every method is deterministic given it.
         l2_default: the weight decay of the knowledge training (OL's L2 strength).
         epochs_finetune: optimisation steps for fine-tuning the output layers.
@@ -52,6 +53,7 @@ class KnowledgeContext:
     siamese: nn.Module | None = None
     device: torch.device = field(default_factory=lambda: torch.device("cpu"))
     seed: int = 0
+    precision: str = "fp32"  # of NK's training from scratch: fp32 or bf16
     l2_default: float = 1e-4
     epochs_finetune: int = 100
     nk_epochs: int = 30

@@ -23,6 +23,7 @@ from torch import Tensor
 
 from tactile_tune.methods.base import seeded
 from tactile_tune.models.tactnet import TactNet2, tactnet2
+from tactile_tune.trainables.runtime import autocast
 
 EpochCallback = Callable[[int, float], None]
 
@@ -39,6 +40,7 @@ def train_knowledge(
     batch_size: int = 64,
     feature_dim: int = 64,
     on_epoch: EpochCallback | None = None,
+    precision: str = "fp32",
 ) -> TactNet2:
     """Train TactNet-II with Adam and cross entropy in shuffled minibatches.
 
@@ -51,6 +53,7 @@ def train_knowledge(
         epochs, lr: the Adam budget; ``l2`` is its weight decay.
         seed: seeds the initialisation, dropout and the shuffling.
         on_epoch: called as ``on_epoch(epoch, mean_loss)`` after each epoch.
+        precision: ``fp32`` or ``bf16`` (autocast of the forward pass and the loss).
 
     Returns:
         the trained net in eval mode on ``device``, BatchNorm statistics
@@ -73,7 +76,8 @@ def train_knowledge(
             for i in range(0, n, bs):
                 idx = order[i : i + bs]
                 xb, yb = x[idx].to(device), y[idx].to(device)
-                loss = F.cross_entropy(net(xb), yb)
+                with autocast(device, precision):
+                    loss = F.cross_entropy(net(xb), yb)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()
@@ -97,6 +101,7 @@ def train_siamese(
     batch_size: int = 64,
     feature_dim: int = 64,
     on_epoch: EpochCallback | None = None,
+    precision: str = "fp32",
 ) -> TactNet2:
     """Train the Siamese twin (one TactNet-II, shared weights) with the contrastive loss.
 
@@ -123,8 +128,9 @@ def train_siamese(
                 idx = order[i : i + bs]
                 k = idx.numel()
                 # One forward pass over both sides keeps the BatchNorm statistics shared.
-                u = net.embed(torch.cat([x[left[idx]], x[right[idx]]]).to(device))
-                loss = contrastive_loss(u[:k], u[k:], t[idx].to(device), margin)
+                with autocast(device, precision):
+                    u = net.embed(torch.cat([x[left[idx]], x[right[idx]]]).to(device))
+                loss = contrastive_loss(u[:k].float(), u[k:].float(), t[idx].to(device), margin)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()

@@ -58,9 +58,12 @@ SETTABLE = {  # key -> (type, low, high, low is open)
     "l2": (float, 0.0, 1.0, False), "finetune_steps": (int, 1, 100_000, False),
     "nk_epochs": (int, 1, 10_000, False), "siamese_epochs": (int, 1, 10_000, False),
     "siamese_pairs": (int, 2, 10_000_000, False), "margin": (float, 0.0, None, True),
-    "feature_dim": (int, 2, 4096, False),
+    "feature_dim": (int, 2, 4096, False), "precision": (str, None, None, False),
 }
-DEFAULTS = {"knowledge_lr": 1e-3, "l2": 1e-4, "margin": 1.0, "feature_dim": 64}
+# TactNet-II's training loops (knowledge, Siamese, NK) in fp32 or under bf16 autocast;
+# auto is bf16 where the device has it natively (docs/benchmarks.md, "nshot in bf16").
+NSHOT_PRECISIONS = ("auto", "fp32", "bf16")
+DEFAULTS = {"knowledge_lr": 1e-3, "l2": 1e-4, "margin": 1.0, "feature_dim": 64, "precision": "auto"}
 
 
 def parse_shots(spec: str | None, default: tuple[int, ...]) -> tuple[int, ...]:
@@ -104,7 +107,10 @@ def plan(profile: str = "quick", methods: str | None = None, shots: str | None =
         if key not in SETTABLE:
             raise InputError(f"unknown --set key {key!r} for nshot; known: {', '.join(SETTABLE)}")
         kind, lo, hi, lo_open = SETTABLE[key]
-        over[key] = typed(key, raw, kind, lo, hi, lo_open)
+        over[key] = typed(key, raw, kind, lo, hi, lo_open) if kind is not str else raw
+    if over.get("precision", "fp32") not in NSHOT_PRECISIONS:
+        raise InputError(f"unknown precision {over['precision']!r} for nshot; known: "
+                         f"{', '.join(NSHOT_PRECISIONS)} (fp16 is glove_grid's, on CUDA)")
     cfg = {**DEFAULTS, "knowledge_epochs": prof.knowledge_epochs,
            "finetune_steps": prof.finetune_steps, "nk_epochs": prof.nk_epochs,
            "siamese_epochs": prof.siamese_epochs, "siamese_pairs": prof.siamese_pairs, **over}

@@ -32,7 +32,8 @@ from tactile_tune.methods.knowledge import train_knowledge, train_siamese
 from tactile_tune.methods.registry import create_method, method_class
 from tactile_tune.models.tactnet import tactnet2
 from tactile_tune.search_spaces.nshot import draw_split
-from tactile_tune.trainables.runtime import device_label, shared_tensor, trial_device
+from tactile_tune.trainables.runtime import (device_label, resolve_precision, shared_tensor,
+                                              trial_device)
 
 KNOWLEDGE_FILE = "knowledge.pt"
 
@@ -71,7 +72,9 @@ def train_nshot(config: dict, data: MaterialDataset, done: frozenset = frozenset
     kx, ky = class_rows(X, data.y, know)
     ky = torch.from_numpy(ky)
     tx, ty = class_rows(X, data.y, task)
-    where = {"node": ray.get_runtime_context().get_node_id(), "device": device_label(device)}
+    precision = resolve_precision(cfg.get("precision", "fp32"), device)  # older records: fp32
+    where = {"node": ray.get_runtime_context().get_node_id(), "device": device_label(device),
+             "precision": precision}
     E = cfg["knowledge_epochs"]
 
     need_siamese = any(method_class(m).needs_siamese for m in cfg["methods"])
@@ -80,11 +83,11 @@ def train_nshot(config: dict, data: MaterialDataset, done: frozenset = frozenset
         losses: list[float] = []
         model = train_knowledge(kx, ky, len(know), E, cfg["knowledge_lr"], cfg["l2"], cfg["seed"],
                                 device, feature_dim=cfg["feature_dim"],
-                                on_epoch=lambda e, loss: losses.append(loss))
+                                on_epoch=lambda e, loss: losses.append(loss), precision=precision)
         if need_siamese:
             siamese = train_siamese(kx, ky, cfg["siamese_epochs"], cfg["siamese_pairs"],
                                     cfg["margin"], cfg["seed"], device,
-                                    feature_dim=cfg["feature_dim"])
+                                    feature_dim=cfg["feature_dim"], precision=precision)
         for e, loss in enumerate(losses[:-1]):
             tune.report({"epoch": e + 1, "train_loss": loss, **where})
         with tempfile.TemporaryDirectory() as d:
@@ -95,7 +98,7 @@ def train_nshot(config: dict, data: MaterialDataset, done: frozenset = frozenset
                         checkpoint=tune.Checkpoint.from_directory(d))
 
     knowledge = KnowledgeContext(model=model, knowledge_x=kx, knowledge_y=ky, siamese=siamese,
-                                 device=device, seed=cfg["seed"], l2_default=cfg["l2"],
+                                 device=device, seed=cfg["seed"], precision=precision, l2_default=cfg["l2"],
                                  epochs_finetune=cfg["finetune_steps"], nk_epochs=cfg["nk_epochs"])
     rows, metrics = evaluate(knowledge, tx, ty, cfg)
     with tempfile.TemporaryDirectory() as d:

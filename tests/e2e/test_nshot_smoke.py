@@ -25,8 +25,14 @@ def test_nshot_smoke_all_methods(cli, ray_address, tmp_path):
     assert parent.info.status == "FINISHED" and parent.data.tags["tactile_tune.data"] == "synthetic"
     assert sorted(k.data.tags["tactile_tune.trial_key"] for k in kids) == ["nshot/split=0", "nshot/split=1"]
 
+    from tactile_tune.trainables.runtime import native_bf16
+
+    resolved = "bf16" if native_bf16(__import__("torch").device("cpu")) else "fp32"
     task_sets, all_accs = set(), {}
     for kid in kids:
+        # auto, the default, is recorded as asked and tagged as resolved on the trial's node
+        assert kid.data.params["precision"] == "auto"
+        assert kid.data.tags["tactile_tune.precision"] == resolved
         m = kid.data.metrics
         for name in method_names():
             for n in (1, 2):
