@@ -10,7 +10,7 @@ Efficiency is the issue's formula: the sum of the child runs' durations in
 MLflow (start to end, records included) over slots x the wall of the whole
 command; also given with the trials' own clocks (Ray's ``time_total_s``).
 
-    python bench/fixed_costs.py [--study lr] [--cold]
+    python bench/fixed_costs.py [--study lr] [--cold] [--repeats 4]
 
 Target (issue 13): efficiency >= 0.90 on the 12-trial ``--study lr`` sweep.
 """
@@ -33,7 +33,7 @@ ENV = {"MLFLOW_DISABLE_TELEMETRY": "true", "RAY_USAGE_STATS_ENABLED": "0",
        "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
 
 
-def side(study: str, marks: Path) -> None:
+def side(study: str, marks: Path, repeats: int | None) -> None:
     """The command itself, with phase timestamps written to ``marks`` at exit."""
     import atexit
 
@@ -73,7 +73,7 @@ def side(study: str, marks: Path) -> None:
     wrap(sweep, "_fit", "tune loop")
     wrap(sweep, "publish", "report")
     sys.argv = ["tactile-tune", "run", "glove_grid", "--profile", "quick", "--study", study,
-                "--name", "bench"]
+                "--name", "bench", *(["--set", f"repeats={repeats}"] if repeats else [])]
     cli.entry()
 
 
@@ -109,10 +109,11 @@ def main() -> None:
     ap.add_argument("--study", default="lr")
     ap.add_argument("--cold", action="store_true",
                     help="no cached data: the command generates the data and fits the K-means itself")
+    ap.add_argument("--repeats", type=int, help="repeats per value (--set repeats=N; quick: 3)")
     ap.add_argument("--side", type=Path, help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.side:
-        return side(a.study, a.side)
+        return side(a.study, a.side, a.repeats)
     sys.path.insert(0, str(Path(__file__).parent))
     import mlflow
 
@@ -126,7 +127,8 @@ def main() -> None:
             glove_space.prepare(glove_grid.plan(a.study, "quick", {}, 1), None, work / ".tactile_tune")
         marks = work / "marks.json"
         t0 = time.time()
-        subprocess.run([sys.executable, str(Path(__file__).resolve()), "--study", a.study, "--side", str(marks)],
+        subprocess.run([sys.executable, str(Path(__file__).resolve()), "--study", a.study, "--side", str(marks),
+                        *(["--repeats", str(a.repeats)] if a.repeats else [])],
                        cwd=work, env={**os.environ, **ENV, "TT_BENCH_T0": str(t0)}, check=True,
                        stdout=subprocess.DEVNULL)
         wall = time.time() - t0
