@@ -92,6 +92,10 @@ def main() -> None:
               help="arithmetic of training (glove_grid: and scoring); auto (the default) is bf16 "
                    "where the CPU or GPU has it natively, else fp32; fp16 needs CUDA and glove_grid")
 @click.option("--amp", is_flag=True, help="the same as --precision fp16 (CUDA mixed precision)")
+@click.option("--quiet", is_flag=True, help="print only errors and the final summary")
+@click.option("--progress", "progress_mode", type=click.Choice(["auto", "live", "plain"]), default="auto",
+              show_default=True, help="live: a progress bar (a terminal's default); plain: a line per "
+              "finished trial (the default when stdout is not a terminal)")
 @click.option("--max-failures", type=int, default=2, show_default=True,
               help="retries of a failed trial from its last checkpoint (a lost node, or a crash)")
 @click.option("--search", type=click.Choice(["grid", "optuna"]), default="grid", show_default=True,
@@ -102,13 +106,15 @@ def main() -> None:
 @click.option("--scheduler", default="fifo", show_default=True, help="fifo, or asha to stop bad trials early")
 def run(space, profile, study, data, sets, methods, shots, splits, runs, name, resume, retry_errored, overwrite,
         tracking_uri, storage, address, cpus_per_trial, gpus_per_trial, max_concurrent, precision, amp,
-        max_failures, search, trials, sampler, scheduler):
+        max_failures, search, trials, sampler, scheduler, quiet, progress_mode):
     """Run a sweep of SPACE (glove_grid or nshot), or of a space file (my_space.yaml)."""
     from tactile_tune.orchestrator.sweep import RunOptions, resume_hint, run_sweep
     from tactile_tune.search_spaces.base import parse_sets
 
     if resume and overwrite:
         raise InputError("--resume and --overwrite exclude each other")
+    if quiet and progress_mode != "auto":
+        raise InputError(f"--quiet and --progress {progress_mode} exclude each other")
     if cpus_per_trial <= 0 or gpus_per_trial < 0:
         raise InputError("--cpus-per-trial must be > 0 and --gpus-per-trial >= 0")
     if max_concurrent is not None and max_concurrent < 1:
@@ -130,9 +136,10 @@ def run(space, profile, study, data, sets, methods, shots, splits, runs, name, r
         raise InputError("precision fp16 runs on CUDA only: add --gpus-per-trial, or use bf16 or fp32")
     sp, plan = _plan(space, profile, study, set_pairs, max(1, int(cpus_per_trial)), search,
                      trials, sampler, scheduler, methods=methods, shots=shots, splits=splits, runs=runs)
-    click.echo(f"{plan.description}")
+    if not quiet:
+        click.echo(f"{plan.description}")
     opts = RunOptions(name=name, data=data, tracking_uri=tracking_uri, storage=storage,
-                      address=address, cpus_per_trial=cpus_per_trial,
+                      progress="quiet" if quiet else progress_mode, address=address, cpus_per_trial=cpus_per_trial,
                       gpus_per_trial=gpus_per_trial, max_concurrent=max_concurrent,
                       max_failures=max_failures,
                       resume=resume, retry_errored=retry_errored, overwrite=overwrite)

@@ -46,6 +46,7 @@ class RunOptions:
     retry_errored: bool = True
     overwrite: bool = False
     cache_dir: Path = field(default_factory=lambda: Path.cwd() / ".tactile_tune")
+    progress: str = "auto"  # live (a terminal), plain (lines), quiet; auto picks live or plain
 
 
 @dataclass
@@ -153,8 +154,9 @@ def _run_sweep(space: Space, plan: SweepPlan, opts: RunOptions) -> Outcome:
     if plan.search is not None and not getattr(loggers[0], "interrupted", False):
         confirm = _confirmation(space, plan, client, exp_id, parent_id)
         if confirm is not None:
-            print(f"search done; the best configuration now runs as {confirm.total} confirmation trial(s)",
-                  flush=True)
+            if opts.progress != "quiet":
+                print(f"search done; the best configuration now runs as {confirm.total} confirmation "
+                      f"trial(s)", flush=True)
             loggers.append(fit(confirm, prepared, opts, f"{name}-best", storage, uri, exp_id, parent_id,
                                resume=storage_uri.exists(storage, f"{name}-best", "tuner.pkl")))
     try:
@@ -228,18 +230,20 @@ def _finish(plan, prepared, name, client, exp_id, parent_id, loggers, uri) -> Ou
 def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id, resume: bool):
     from ray import tune
 
-    from tactile_tune.orchestrator.progress import ProgressLine
+    from tactile_tune.orchestrator.progress import ProgressLine, expected_cost
     from tactile_tune.tracking.mlflow_callback import MlflowSweepLogger
 
     logger = MlflowSweepLogger(uri, exp_id, parent_id,
                                {f"{TAG}data": prepared.data_tag, f"{TAG}profile": plan.profile,
                                 f"{TAG}sweep": name},
                                prepared.artifact_hook)
-    callbacks = [logger, ProgressLine(prepared.metric, plan.total)]
     # Trials MLflow already holds as finished are skipped, even where Ray's own state
     # (snapshotted every few seconds) did not see them end before an interruption.
     done = frozenset(r.data.tags[f"{TAG}trial_key"] for r in store.children(logger.client, exp_id, parent_id)
                      if r.info.status == store.FINISHED and f"{TAG}trial_key" in r.data.tags)
+    progress = ProgressLine(prepared.metric, plan.total, {t.key: expected_cost(t.config) for t in plan.trials},
+                            skip=done, mode=opts.progress)
+    callbacks = [logger, progress]
     trainable = tune.with_resources(
         tune.with_parameters(prepared.trainable, done=done, **prepared.params),
         {"cpu": opts.cpus_per_trial, "gpu": opts.gpus_per_trial})
@@ -265,6 +269,7 @@ def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id
         with sigint_watch() as watch:
             results = tuner.fit()
     finally:
+        progress.close()
         logger.flush()
     logger.interrupted = watch.interrupted
     try:
