@@ -97,9 +97,11 @@ def glove_findings(groups: dict) -> list[Finding]:
     out += _lr(finals.get("lr", {}))
     out += _cluster(finals.get("nframes", {}))
     epochs = {str(e): g for (st, _, e), g in groups.items() if st == "epochs"}
+    # An epoch read before the end of its trial's training was read off a learning curve.
+    curve = {str(e) for (st, v, e) in groups if st == "epochs" and str(v) != str(e)}
     for study, cands in (("epochs", epochs), *((s, finals.get(s, {})) for s in
                                                 ("batch_size", "dropout", "arch"))):
-        out += _best_vs_worst(study, cands)
+        out += _best_vs_worst(study, cands, curve if study == "epochs" else set())
     opt = finals.get("optimized", {})
     if "after" in opt and "before" in opt:
         out.append(_versus("optimized", "after vs before", opt["after"], opt["before"]))
@@ -171,10 +173,13 @@ def _cluster(cands: dict) -> list[Finding]:
     return out
 
 
-def _best_vs_worst(study: str, cands: dict) -> list[Finding]:
+def _best_vs_worst(study: str, cands: dict, curve: set[str] = frozenset()) -> list[Finding]:
+    """``curve``: the values read off a learning curve (the epochs study), marked so."""
     if len(cands) < 2:
         return []
     by_val = sorted(cands, key=lambda v: _mean(cands[v], "val_top1"))
     best, worst = by_val[-1], by_val[0]
-    label = "epoch " if study == "epochs" else ""
-    return [_versus(study, f"best by val, {label}{best}, vs worst, {label}{worst}", cands[best], cands[worst])]
+
+    def label(v: str) -> str:
+        return (f"epoch {v}" if study == "epochs" else v) + (" (curve)" if v in curve else "")
+    return [_versus(study, f"best by val, {label(best)}, vs worst, {label(worst)}", cands[best], cands[worst])]

@@ -56,8 +56,12 @@ def test_glove_findings_read_the_papers_comparisons():
         ("dropout", "0.4", 3): {"test_top1": [0.42, 0.52, 0.47], "val_top1": [0.8, 0.8, 0.8]},
         ("optimized", "before", 3): {"test_top1": [0.5, 0.5, 0.51], "val_top1": [0.7, 0.7, 0.7]},
         ("optimized", "after", 6): {"test_top1": [0.6, 0.61, 0.6], "val_top1": [0.8, 0.8, 0.8]},
+        # the epochs study: one 6-epoch run per repeat, read at epochs 1 and 6
+        ("epochs", "6", 1): {"test_top1": [0.2, 0.21, 0.2], "val_top1": [0.3, 0.3, 0.3]},
+        ("epochs", "6", 6): {"test_top1": [0.5, 0.51, 0.5], "val_top1": [0.7, 0.7, 0.7]},
     }
     found = {(f.study, f.comparison): f for f in glove_findings(_groups(rows))}
+    assert found[("epochs", "best by val, epoch 6, vs worst, epoch 1 (curve)")].resolved
     assert found[("nframes", "N=3 vs N=1")].resolved
     assert found[("lr", "best by val, 0.001, vs 0.1")].resolved
     assert found[("lr", "best by val, 0.001, vs 1e-06")].resolved
