@@ -6,6 +6,7 @@ code 2, with no traceback and nothing created.
 
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
@@ -247,9 +248,8 @@ def report(space, sweep, fmt, out, tracking_uri, log):
 
     get_space(space)
     with open_sweep(tracking_uri, sweep, space) as rec:
-        out = out or Path("reports") / rec.name
-        if out.exists() and not out.is_dir():
-            raise InputError(f"--out {out} exists and is not a folder")
+        # The sweep's name comes from the store: made safe before it names a folder.
+        out = out or Path("reports") / (re.sub(r"[^A-Za-z0-9._-]", "_", rec.name).lstrip(".") or "sweep")
         paths, _ = render(rec, out, (fmt,))
         status = rec.status_line()
         if status:

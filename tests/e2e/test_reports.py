@@ -229,3 +229,49 @@ def test_ui_serves_the_store_on_loopback_and_stops_on_sigint(store):
         busy.close()
         if proc.poll() is None:
             proc.kill()
+
+
+def test_report_out_touches_and_uploads_only_its_own_files(store, tmp_path):
+    # A folder that is not empty and holds no report of ours is refused, untouched.
+    mine = tmp_path / "mine"
+    (mine / "images").mkdir(parents=True)
+    (mine / "images" / "photo.jpg").write_bytes(b"not ours")
+    r = _in(store, "report", "glove_grid", "--sweep", "optimized", "--out", str(mine))
+    assert r.exit_code == 2 and "holds no report of tactile-tune's" in r.stderr
+    assert sorted(p.name for p in mine.rglob("*")) == ["images", "photo.jpg"]
+    # So is the store's own folder (the audit's `--out .`).
+    r = _in(store, "report", "glove_grid", "--sweep", "optimized", "--out", ".")
+    assert r.exit_code == 2 and "holds no report of tactile-tune's" in r.stderr
+
+    # Our own folder is reused: a file put beside the report, or in its images/, survives a
+    # rewrite and is never uploaded.
+    out = tmp_path / "out"
+    assert _in(store, "report", "glove_grid", "--sweep", "optimized", "--out", str(out), "--no-log").exit_code == 0
+    (out / "notes.txt").write_text("mine")
+    (out / "images" / "sketch.png").write_bytes(PNG)
+    r = _in(store, "report", "glove_grid", "--sweep", "optimized", "--out", str(out))
+    assert r.exit_code == 0 and "logged on parent run" in r.output, r.output
+    assert (out / "notes.txt").read_text() == "mine" and (out / "images" / "sketch.png").exists()
+    client = MlflowClient(f"sqlite:///{store / 'mlflow.db'}")
+    exp = client.get_experiment_by_name("glove_grid")
+    parent = client.search_runs([exp.experiment_id], "tags.`tactile_tune.sweep` = 'optimized' "
+                                "and tags.`tactile_tune.role` = 'sweep'")[0]
+    logged = {a.path for a in client.list_artifacts(parent.info.run_id, "report")}
+    images = {a.path for a in client.list_artifacts(parent.info.run_id, "report/images")}
+    assert "report/report.html" in logged and "report/notes.txt" not in logged
+    assert images and "report/images/sketch.png" not in images
+    assert not any(".tactile-tune-report" in p for p in logged)
+
+
+def test_a_sweep_name_from_the_store_is_made_safe_before_it_names_a_folder(store, tmp_path):
+    work = tmp_path / "copy"
+    shutil.copytree(store, work, symlinks=True)
+    client = MlflowClient(f"sqlite:///{work / 'mlflow.db'}")
+    exp = client.get_experiment_by_name("glove_grid")
+    parent = client.search_runs([exp.experiment_id], "tags.`tactile_tune.sweep` = 'nframes' and tags.`tactile_tune.role` = 'sweep'")[0]
+    client.set_tag(parent.info.run_id, "tactile_tune.sweep", "../../escaped")  # an edited store
+    r = _in(work, "report", "glove_grid", "--sweep", "../../escaped", "--no-log",
+            "--tracking-uri", f"sqlite:///{work / 'mlflow.db'}")
+    assert r.exit_code == 0, r.output
+    assert (work / "reports" / "_.._escaped" / "report.md").is_file()
+    assert not (tmp_path / "escaped").exists() and not (work.parent.parent / "escaped").exists()
