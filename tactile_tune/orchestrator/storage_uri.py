@@ -8,9 +8,12 @@ to both.  ``pathlib`` would turn ``s3://bucket`` into ``s3:/bucket``.
 
 from __future__ import annotations
 
+import json
+import shutil
 from pathlib import Path
 
 from tactile_tune.errors import InputError
+from tactile_tune.files import atomic_write
 
 
 def join(storage: str, name: str) -> str:
@@ -29,11 +32,54 @@ def exists(storage: str, *parts: str) -> bool:
         raise InputError(f"storage {storage} cannot be read: {str(e).splitlines()[0]}") from None
 
 
+MARKER = ".tactile-tune-sweep"  # in a sweep's state folder: written by us, naming the sweep
+
+
+def mark(storage: str, name: str) -> None:
+    """Write the marker that proves ``<storage>/<name>`` is this sweep's, before Ray writes there."""
+    text = json.dumps({"sweep": name}).encode()
+    if "://" not in storage:
+        folder = Path(storage) / name
+        folder.mkdir(parents=True, exist_ok=True)
+        atomic_write(folder / MARKER, lambda f: f.write(text))
+        return
+    fs, path = _filesystem(storage)
+    fs.create_dir(f"{path}/{name}", recursive=True)
+    with fs.open_output_stream(f"{path}/{name}/{MARKER}") as f:
+        f.write(text)
+
+
+def ours(storage: str, name: str) -> bool:
+    """Whether ``<storage>/<name>`` holds our marker naming this sweep."""
+    try:
+        if "://" not in storage:
+            text = (Path(storage) / name / MARKER).read_text()
+        else:
+            fs, path = _filesystem(storage)
+            with fs.open_input_stream(f"{path}/{name}/{MARKER}") as f:
+                text = f.read().decode()
+        return json.loads(text).get("sweep") == name
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
 def delete(storage: str, name: str) -> None:
-    """Delete the sweep's folder under a storage URI, if there is one."""
-    if exists(storage, name):
-        fs, path = _filesystem(storage)
-        fs.delete_dir(f"{path}/{name}")
+    """Delete the sweep's state folder, only where our marker proves it is this sweep's.
+
+    Raises InputError for a folder of that name without it: another sweep's state from
+    before markers, or anything else that happens to be there.
+    """
+    if not exists(storage, name):
+        return
+    where = join(storage, name)
+    if not ours(storage, name):
+        raise InputError(f"--overwrite would delete {where}, which holds no marker of this sweep "
+                         f"({MARKER}); move it away yourself, or pick another --name")
+    if "://" not in storage:
+        shutil.rmtree(where)
+        return
+    fs, path = _filesystem(storage)
+    fs.delete_dir(f"{path}/{name}")
 
 
 def _filesystem(storage: str):

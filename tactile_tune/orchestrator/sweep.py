@@ -13,7 +13,6 @@ import json
 import logging
 import os
 import re
-import shutil
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -254,6 +253,7 @@ def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id
         # Rebind the callbacks: the pickled ones would write with the old session's settings.
         tuner._local_tuner.get_run_config().callbacks = callbacks
     else:
+        storage_uri.mark(storage, name)  # proves the folder ours to a later --overwrite
         tuner = tune.Tuner(
             trainable, param_space=param_space,
             tune_config=tune.TuneConfig(reuse_actors=True, trial_dirname_creator=_trial_dirname,
@@ -356,16 +356,22 @@ def _storage_path(storage: str | None, client: bool = False) -> str:
 
 
 def _discard(client, exp_id, parent, storage: str, name: str, cache_dir: Path) -> None:
-    """``--overwrite``: delete the old sweep's runs (recoverable from MLflow's trash) and state."""
+    """``--overwrite``: delete the old sweep's runs (recoverable from MLflow's trash) and state.
+
+    A state folder is deleted only where our marker proves it is this sweep's; all are
+    checked before anything is deleted, so a refusal leaves everything as it was."""
+    folders = [n for n in (name, f"{name}-best") if storage_uri.exists(storage, n)]
+    for n in folders:
+        if not storage_uri.ours(storage, n):
+            raise InputError(f"--overwrite would delete {storage_uri.join(storage, n)}, which holds no "
+                             f"marker of this sweep ({storage_uri.MARKER}); move it away yourself, or "
+                             f"pick another --name")
     if parent is not None:
         for run in store.children(client, exp_id, parent.info.run_id):
             client.delete_run(run.info.run_id)
         client.delete_run(parent.info.run_id)
-    for n in (name, f"{name}-best"):  # the sweep's state, and a search's confirmation phase
-        if "://" in storage:
-            storage_uri.delete(storage, n)
-        elif (Path(storage) / n).exists():
-            shutil.rmtree(Path(storage) / n)
+    for n in folders:  # the sweep's state, and a search's confirmation phase
+        storage_uri.delete(storage, n)
     (cache_dir / "optuna" / f"{name}.db").unlink(missing_ok=True)
 
 

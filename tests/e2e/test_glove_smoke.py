@@ -105,6 +105,18 @@ def test_reusing_a_sweep_name_is_refused_then_overwrite_works(cli, ray_address, 
     live = client.search_runs([exp.experiment_id], "tags.`tactile_tune.role` = 'sweep'")
     assert len(live) == 1  # the first sweep's runs were deleted, not left beside the new one
 
+    # --overwrite deletes only state folders our marker proves are this sweep's: a folder
+    # of the confirmation phase's name that is someone else's makes it refuse, untouched.
+    theirs = tmp_path / "ray_results" / "again-best"
+    theirs.mkdir()
+    (theirs / "thesis.tex").write_text("not ours")
+    refused = cli(*args, "--overwrite")
+    assert refused.exit_code == 2
+    assert refused.stderr.strip().startswith("error: --overwrite would delete ") and "again-best" in refused.stderr
+    assert (theirs / "thesis.tex").read_text() == "not ours"
+    assert len(client.search_runs([exp.experiment_id], "tags.`tactile_tune.role` = 'sweep'")) == 1
+    assert (tmp_path / "ray_results" / "again" / ".tactile-tune-sweep").is_file()
+
 
 def test_a_real_format_file_is_tagged_with_its_name(cli, ray_address, tmp_path):
     from tactile_tune.data.glove_synth import generate
