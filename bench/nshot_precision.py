@@ -18,17 +18,15 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
 
-from tactile_tune.data.materials import synthetic_materials
 from tactile_tune.methods.base import embed_frozen
 from tactile_tune.methods.knowledge import train_knowledge, train_siamese
-from tactile_tune.search_spaces.nshot import PROFILES, draw_split, plan
-from tactile_tune.trainables.nshot import class_rows
 from tactile_tune.trainables.runtime import autocast
+
+from tactnet_throughput import quick_knowledge
 
 
 def main() -> None:
@@ -37,11 +35,7 @@ def main() -> None:
     ap.add_argument("--cache", default=".tactile_tune")
     a = ap.parse_args()
     torch.set_num_threads(1)
-    ds = synthetic_materials(Path(a.cache) / "data", samples_per_class=PROFILES["quick"].samples_per_class)
-    cfg = plan("quick").trials[0].config
-    _, know = draw_split(0, len(ds.classes))
-    kx, ky = class_rows(torch.from_numpy(ds.X), ds.y, know)
-    ky = torch.from_numpy(ky)
+    cfg, know, kx, ky = quick_knowledge(a.cache)
     n, cpu = kx.shape[0], torch.device("cpu")
     pairs = 2000
     nk_x, nk_y = kx[:25], torch.arange(5).repeat_interleave(5)

@@ -33,17 +33,21 @@ from tactile_tune.trainables.nshot import class_rows
 from targets import check, verdict
 
 
+def quick_knowledge(cache: str):
+    """Split 0's knowledge set of the quick profile: (trial config, knowledge classes, x, y)."""
+    ds = synthetic_materials(Path(cache) / "data", samples_per_class=PROFILES["quick"].samples_per_class)
+    _, know = draw_split(0, len(ds.classes))
+    kx, ky = class_rows(torch.from_numpy(ds.X), ds.y, know)
+    return plan("quick").trials[0].config, know, kx, torch.from_numpy(ky)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--cache", default=".tactile_tune")
     a = ap.parse_args()
     torch.set_num_threads(1)
-    ds = synthetic_materials(Path(a.cache) / "data", samples_per_class=PROFILES["quick"].samples_per_class)
-    cfg = plan("quick").trials[0].config
-    _, know = draw_split(0, len(ds.classes))
-    kx, ky = class_rows(torch.from_numpy(ds.X), ds.y, know)
-    ky = torch.from_numpy(ky)
+    cfg, know, kx, ky = quick_knowledge(a.cache)
     n, bs = kx.shape[0], 64
 
     def trainable_epoch(r: int) -> float:

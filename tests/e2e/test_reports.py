@@ -46,6 +46,21 @@ def _in(d, *args):
         return _cli(*args)
 
 
+def _parent(client, sweep):
+    """The glove experiment and the parent run of ``sweep`` in a store."""
+    exp = client.get_experiment_by_name("glove_grid")
+    return exp, client.search_runs([exp.experiment_id], f"tags.`tactile_tune.sweep` = '{sweep}' "
+                                   f"and tags.`tactile_tune.role` = 'sweep'")[0]
+
+
+def _copy(store, tmp_path, sweep):
+    """A copy of the store to edit: (folder, client, experiment, the sweep's parent run)."""
+    work = tmp_path / "copy"
+    shutil.copytree(store, work, symlinks=True)
+    client = MlflowClient(f"sqlite:///{work / 'mlflow.db'}")
+    return (work, client, *_parent(client, sweep))
+
+
 def _rows(path):
     with open(path) as f:
         return list(csv.DictReader(f))
@@ -54,8 +69,7 @@ def _rows(path):
 def _final_metrics(store, sweep):
     """study value -> metric -> values over repeats, straight from the child runs."""
     client = MlflowClient(f"sqlite:///{store / 'mlflow.db'}")
-    exp = client.get_experiment_by_name("glove_grid")
-    parent = client.search_runs([exp.experiment_id], f"tags.`tactile_tune.sweep` = '{sweep}' and tags.`tactile_tune.role` = 'sweep'")[0]
+    exp, parent = _parent(client, sweep)
     kids = client.search_runs([exp.experiment_id], f"tags.`mlflow.parentRunId` = '{parent.info.run_id}'")
     out = {}
     for k in kids:
@@ -125,11 +139,7 @@ def test_glove_report_markdown_and_html_with_images(store, tmp_path):
 
 
 def test_a_partial_sweep_says_so(store, tmp_path):
-    work = tmp_path / "copy"
-    shutil.copytree(store, work, symlinks=True)
-    client = MlflowClient(f"sqlite:///{work / 'mlflow.db'}")
-    exp = client.get_experiment_by_name("glove_grid")
-    parent = client.search_runs([exp.experiment_id], "tags.`tactile_tune.sweep` = 'nframes' and tags.`tactile_tune.role` = 'sweep'")[0]
+    work, client, exp, parent = _copy(store, tmp_path, "nframes")
     kid = client.search_runs([exp.experiment_id], f"tags.`mlflow.parentRunId` = '{parent.info.run_id}'")[0]
     client.update_run(kid.info.run_id, "RUNNING")  # as an interrupted sweep leaves it
     client.set_tag(parent.info.run_id, "tactile_tune.state", "interrupted")
@@ -253,9 +263,7 @@ def test_report_out_touches_and_uploads_only_its_own_files(store, tmp_path):
     assert r.exit_code == 0 and "logged on parent run" in r.output, r.output
     assert (out / "notes.txt").read_text() == "mine" and (out / "images" / "sketch.png").exists()
     client = MlflowClient(f"sqlite:///{store / 'mlflow.db'}")
-    exp = client.get_experiment_by_name("glove_grid")
-    parent = client.search_runs([exp.experiment_id], "tags.`tactile_tune.sweep` = 'optimized' "
-                                "and tags.`tactile_tune.role` = 'sweep'")[0]
+    _, parent = _parent(client, "optimized")
     logged = {a.path for a in client.list_artifacts(parent.info.run_id, "report")}
     images = {a.path for a in client.list_artifacts(parent.info.run_id, "report/images")}
     assert "report/report.html" in logged and "report/notes.txt" not in logged
@@ -264,11 +272,7 @@ def test_report_out_touches_and_uploads_only_its_own_files(store, tmp_path):
 
 
 def test_a_sweep_name_from_the_store_is_made_safe_before_it_names_a_folder(store, tmp_path):
-    work = tmp_path / "copy"
-    shutil.copytree(store, work, symlinks=True)
-    client = MlflowClient(f"sqlite:///{work / 'mlflow.db'}")
-    exp = client.get_experiment_by_name("glove_grid")
-    parent = client.search_runs([exp.experiment_id], "tags.`tactile_tune.sweep` = 'nframes' and tags.`tactile_tune.role` = 'sweep'")[0]
+    work, client, exp, parent = _copy(store, tmp_path, "nframes")
     client.set_tag(parent.info.run_id, "tactile_tune.sweep", "../../escaped")  # an edited store
     r = _in(work, "report", "glove_grid", "--sweep", "../../escaped", "--no-log",
             "--tracking-uri", f"sqlite:///{work / 'mlflow.db'}")
