@@ -6,6 +6,7 @@ code 2, with no traceback and nothing created.
 
 from __future__ import annotations
 
+import math
 import re
 import sys
 from pathlib import Path
@@ -116,8 +117,9 @@ def run(space, profile, study, data, sets, methods, shots, splits, runs, name, r
         raise InputError("--resume and --overwrite exclude each other")
     if quiet and progress_mode != "auto":
         raise InputError(f"--quiet and --progress {progress_mode} exclude each other")
-    if cpus_per_trial <= 0 or gpus_per_trial < 0:
-        raise InputError("--cpus-per-trial must be > 0 and --gpus-per-trial >= 0")
+    if not (math.isfinite(cpus_per_trial) and math.isfinite(gpus_per_trial)) \
+            or cpus_per_trial <= 0 or gpus_per_trial < 0:
+        raise InputError("--cpus-per-trial must be a number > 0 and --gpus-per-trial a number >= 0")
     if max_concurrent is not None and max_concurrent < 1:
         raise InputError(f"--max-concurrent={max_concurrent} is out of range: must be >= 1")
     if max_failures < 0:

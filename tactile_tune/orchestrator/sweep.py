@@ -94,8 +94,10 @@ def _run_sweep(space: Space, plan: SweepPlan, opts: RunOptions) -> Outcome:
         check_store(uri, nodes=1, client=True)
     if address:
         check_address(address)
-    elif opts.gpus_per_trial > 0:
-        _check_local_gpus(opts.gpus_per_trial)
+    else:
+        _check_local_cpus(opts.cpus_per_trial)
+        if opts.gpus_per_trial > 0:
+            _check_local_gpus(opts.gpus_per_trial)
     exp_dir = storage_uri.join(storage, name)
     if opts.data is not None and not opts.data.is_file():
         raise InputError(f"data file {opts.data} does not exist")
@@ -322,6 +324,14 @@ def _plan_digest(plan: SweepPlan) -> str:
     if plan.search is not None:
         text += plan.search.to_json()
     return hashlib.sha1(text.encode()).hexdigest()[:16]
+
+
+def _check_local_cpus(cpus: float) -> None:
+    """A local Ray has this machine's CPUs; a trial asking for more would wait forever."""
+    have = os.cpu_count() or 1
+    if cpus > have:
+        raise InputError(f"--cpus-per-trial={cpus:g} is more than this machine's {have} CPUs; "
+                         f"use --address to run on a cluster with bigger nodes")
 
 
 def _check_local_gpus(gpus: float) -> None:

@@ -167,6 +167,8 @@ def record_of(uri: str, client: MlflowClient, parent_id: str) -> SweepRecord:
 
 def open_sweep(uri: str | None, sweep: str | None = None, space: str | None = None) -> SweepRecord:
     """The sweep named ``sweep`` (in any experiment), or the latest sweep of ``space``."""
+    if sweep and any(q in sweep for q in "'\"`"):  # it goes into an MLflow filter string
+        raise InputError(f"no sweep named {sweep!r}: a sweep name has no quotes")
     uri, client = open_store(uri)
     filt = f"tags.`{TAG}role` = 'sweep'"
     if sweep:
