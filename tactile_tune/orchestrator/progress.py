@@ -44,31 +44,40 @@ def duration(seconds: float | None) -> str:
 
 
 class Eta:
-    """Seconds left, from what finished trials took per unit of expected cost."""
+    """Seconds left, from what finished trials took per unit of expected cost.
 
-    def __init__(self, costs: dict[str, float], skip: frozenset = frozenset()):
-        self.costs = {k: c for k, c in costs.items() if k not in skip}
+    ``costs`` holds the planned trials' costs; a search's trials are not known ahead,
+    so of ``total`` those not in ``costs`` count one unit each.  Trials in ``skip``
+    (finished before a resume) are taken as ended and never feed the rate.
+    """
+
+    def __init__(self, costs: dict[str, float], skip: frozenset = frozenset(), total: int | None = None):
+        self.costs = dict(costs)
+        self.total = len(costs) if total is None else total
         self.started: dict[str, float] = {}   # key -> when it started (monotonic)
-        self.ended: set[str] = set()
+        self.ended: set[str] = set(skip)
         self.spent = self.units = 0.0         # seconds and cost units of finished trials
 
     def start(self, key: str, now: float) -> None:
-        self.started.setdefault(key, now)
+        if key not in self.ended:
+            self.started.setdefault(key, now)
 
     def end(self, key: str, now: float, finished: bool) -> None:
         began = self.started.pop(key, None)
-        if key in self.ended or key not in self.costs:
+        if key in self.ended:
             return
         self.ended.add(key)
         if finished and began is not None:
             self.spent += now - began
-            self.units += self.costs[key]
+            self.units += self.costs.get(key, 1.0)
 
     def seconds_left(self, now: float, slots: int) -> float | None:
         if self.units <= 0:
             return None  # nothing finished yet: no measured rate
         rate = self.spent / self.units
         pending = sum(c for k, c in self.costs.items() if k not in self.ended and k not in self.started)
+        seen_unplanned = len({*self.ended, *self.started} - self.costs.keys())
+        pending += max(0, self.total - len(self.costs) - seen_unplanned)  # one unit each
         running = sum(max(0.0, self.costs.get(k, 1.0) * rate - (now - t)) for k, t in self.started.items())
         return (pending * rate + running) / max(1, slots)
 
@@ -81,7 +90,7 @@ class ProgressLine(Callback):
         self.t0 = time.monotonic()
         self.done: set[str] = set()
         self.failed: set[str] = set()
-        self.eta = Eta(costs or {}, skip)
+        self.eta = Eta(costs or {}, skip, total)
         self.slots = 1
         if mode == "auto":
             mode = "live" if sys.stdout.isatty() else "plain"
@@ -144,10 +153,9 @@ class ProgressLine(Callback):
         if self.mode == "quiet":
             return
         if self.mode == "live":
-            self._start_live()
+            self._refresh(trials)
             if what == "FAILED":
                 self._live.console.print(f"[red]FAILED[/red] {key}", highlight=False)
-            self._refresh(trials)
             return
         running, pending = self._counts(trials)
         best = f" | best {self.metric} {self.best[0]:.3f} ({self.best[1]})" if self.best[1] else ""

@@ -25,6 +25,15 @@ def test_eta_ignores_trials_skipped_as_finished_before():
     assert eta.units == 0.0 and eta.seconds_left(1.0, 1) is None
 
 
+def test_a_search_whose_trials_are_not_planned_counts_one_unit_each():
+    eta = Eta({}, total=4)
+    eta.start("x", 0.0)
+    eta.start("y", 0.0)
+    eta.end("x", 10.0, finished=True)
+    # y should be done by now (10 s a unit); two trials not started yet: 20 s over 2 slots.
+    assert eta.seconds_left(12.0, 2) == 10.0
+
+
 def test_costs_follow_the_glove_model_and_default_to_one():
     small = {"epochs": 3, "n_frames": 1, "arch": "resnet10_v1"}
     assert expected_cost({**small, "n_frames": 3}) == 3 * expected_cost(small)
