@@ -20,15 +20,19 @@ texture phase.  It is deterministic from its seed and cached as ``.npz``.
 from __future__ import annotations
 
 import hashlib
+import lzma
+import math
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import scipy.io
 
+from tactile_tune.data import declared
 from tactile_tune.errors import InputError
-from tactile_tune.files import atomic_write
+from tactile_tune.files import atomic_write, make_dir
 
 SAMPLE_RATE_HZ = 750.0
 SAMPLE_LENGTH = 1000
@@ -98,16 +102,23 @@ def load_materials(path) -> MaterialDataset:
     return _validate(raw, source=path.name, where=path.name)
 
 
+FIELDS = ("X", "y", "classes")
+# What a broken .npz makes zipfile, zlib and numpy's header reader raise.
+_NPZ_ERRORS = (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile, zlib.error, lzma.LZMAError,
+               NotImplementedError, RuntimeError)
+
+
 def _read_npz(path: Path) -> dict[str, np.ndarray]:
     try:
+        fields, found = declared.npz_fields(path, FIELDS)
+        if any(f.kind == "O" for f in fields.values()):
+            raise InputError(
+                f"materials file {path.name}: holds object arrays that need pickle; "
+                "save X, y, classes as plain numeric/str arrays"
+            )
+        _check_declared(fields, found, path.name)
         with np.load(path, allow_pickle=False) as f:
-            missing = [k for k in ("X", "y", "classes") if k not in f.files]
-            if missing:
-                raise InputError(
-                    f"materials file {path.name}: missing key(s) {', '.join(missing)}; "
-                    f"found {', '.join(f.files) or 'none'}"
-                )
-            return {k: f[k] for k in ("X", "y", "classes")}
+            return {k: f[k] for k in FIELDS}
     except InputError:
         raise
     except ValueError as e:
@@ -116,27 +127,52 @@ def _read_npz(path: Path) -> dict[str, np.ndarray]:
                 f"materials file {path.name}: holds object arrays that need pickle; "
                 "save X, y, classes as plain numeric/str arrays"
             ) from None
-        raise InputError(f"materials file {path.name}: not a readable .npz ({e})") from None
-    except (OSError, EOFError, zipfile.BadZipFile, KeyError) as e:
+        raise InputError(f"materials file {path.name}: not a readable .npz ({_one_line(e)})") from None
+    except _NPZ_ERRORS as e:
         raise InputError(f"materials file {path.name}: truncated or corrupt .npz ({type(e).__name__})") from None
 
 
 def _read_mat(path: Path) -> dict[str, np.ndarray]:
     try:
-        mat = scipy.io.loadmat(path, squeeze_me=False)
+        fields = declared.mat_fields(path)
+        _check_declared({k: f for k, f in fields.items() if k in FIELDS}, list(fields), path.name)
+        mat = scipy.io.loadmat(path, squeeze_me=False, variable_names=FIELDS)
     except NotImplementedError:
         raise InputError(
             f"materials file {path.name}: MATLAB v7.3 (HDF5) is not supported; save with -v7"
         ) from None
+    except InputError:
+        raise
     except Exception as e:  # scipy raises many types (ValueError, TypeError, OSError) for bad files
         raise InputError(f"materials file {path.name}: truncated or corrupt .mat ({type(e).__name__})") from None
-    missing = [k for k in ("X", "y", "classes") if k not in mat]
-    if missing:
-        found = [k for k in mat if not k.startswith("__")]
-        raise InputError(
-            f"materials file {path.name}: missing key(s) {', '.join(missing)}; found {', '.join(found) or 'none'}"
-        )
     return {"X": mat["X"], "y": np.ravel(mat["y"]), "classes": _mat_strings(mat["classes"], path.name)}
+
+
+def _check_declared(fields: dict[str, declared.Field], found: list[str], where: str) -> None:
+    """Refuse, from the headers alone, missing fields, a layout that is not a material set, or one
+    too big to load: a small compressed file can declare an X of terabytes."""
+    missing = [k for k in FIELDS if k not in fields]
+    if missing:
+        raise InputError(f"materials file {where}: missing key(s) {', '.join(missing)}; "
+                         f"found {', '.join(found) or 'none'}")
+    x, y = fields["X"].shape, fields["y"].shape
+    if len(x) != 4 or x[2:] != GRID or x[1] < _MIN_LENGTH:
+        raise InputError(_x_shape_error(where, x))
+    if math.prod(y) != x[0] or sum(d != 1 for d in y) > 1:
+        raise InputError(f"materials file {where}: y must have shape ({x[0]},), got {y}")
+    big = declared.too_big(fields)
+    if big is not None:
+        raise InputError(f"materials file {where}: {big!r} declares shape {fields[big].shape} "
+                         f"({declared.size_text(fields[big].nbytes)}); a material set may hold at most "
+                         f"{declared.size_text(declared.MAX_DECLARED_BYTES)}")
+
+
+def _x_shape_error(where: str, shape: tuple) -> str:
+    return f"materials file {where}: X must have shape (N, T, 4, 4) with T >= {_MIN_LENGTH}, got {shape}"
+
+
+def _one_line(e: Exception) -> str:
+    return " ".join(str(e).split())[:200]
 
 
 def _mat_strings(a: np.ndarray, where: str) -> np.ndarray:
@@ -160,9 +196,7 @@ def _validate(raw: dict[str, np.ndarray], source: str, where: str) -> MaterialDa
     if X.dtype.kind not in "iuf":
         raise InputError(f"materials file {where}: X must be numeric, got dtype {X.dtype}")
     if X.ndim != 4 or X.shape[2:] != GRID or X.shape[1] < _MIN_LENGTH:
-        raise InputError(
-            f"materials file {where}: X must have shape (N, T, 4, 4) with T >= {_MIN_LENGTH}, got {X.shape}"
-        )
+        raise InputError(_x_shape_error(where, X.shape))
     X = np.ascontiguousarray(X, dtype=np.float32)
     if not np.isfinite(X).all():
         raise InputError(f"materials file {where}: X holds NaN or infinite values")
@@ -520,6 +554,6 @@ def synthetic_materials(
         except InputError:
             pass  # a damaged cache: regenerate below
     ds = generate_materials(seed=seed, samples_per_class=samples_per_class, length=length)
-    cache_dir.mkdir(parents=True, exist_ok=True)
+    make_dir(cache_dir)  # a folder or a disk that refuses: one line naming the path
     atomic_write(target, lambda fh: np.savez(fh, X=ds.X, y=ds.y, classes=np.array(ds.classes)))
     return ds

@@ -14,12 +14,14 @@ Example::
 from __future__ import annotations
 
 import hashlib
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import scipy.io
 
+from tactile_tune.data import declared
 from tactile_tune.errors import InputError
 
 # Pressure -> [0, 1]: clip((p - low) / (high - low), 0, 1).  "stag" is the reference code's
@@ -35,6 +37,7 @@ RANDOM_712_PER_CLASS = 2000
 
 _VECTOR_FIELDS = ("objectId", "recordingId", "splitId", "hasValidLabel", "isBalanced", "frame")
 _NAME_FIELDS = ("objects", "recordings", "splits")
+_FIELDS = ("pressure",) + _VECTOR_FIELDS + _NAME_FIELDS
 
 
 @dataclass(frozen=True, eq=False)  # eq=False: compared and hashed by identity, arrays have no truth value
@@ -92,14 +95,14 @@ def load_stag(path: str | Path, source: str | None = None, normalization: str = 
     if not path.is_file():
         raise InputError(f"data file {path} does not exist")
     try:
-        mat = scipy.io.loadmat(path, struct_as_record=False, squeeze_me=True)
+        _check_declared(declared.mat_fields(path), path)
+        # Only the fields used: the real file holds more (batchId, ts, ...), left unread.
+        mat = scipy.io.loadmat(path, struct_as_record=False, squeeze_me=True, variable_names=_FIELDS)
+    except InputError:
+        raise
     except Exception as exc:  # scipy raises many types for corrupt files; all mean "unreadable"
         detail = " ".join(str(exc).split())[:200]  # one line, whatever scipy wrote
         raise InputError(f"data file {path} is not a readable .mat file ({type(exc).__name__}: {detail})") from exc
-
-    for name in ("pressure",) + _VECTOR_FIELDS + _NAME_FIELDS:
-        if name not in mat:
-            raise InputError(f"data file {path} is missing field '{name}'")
 
     pressure = _pressure(mat["pressure"], path)
     n = len(pressure)
@@ -196,6 +199,28 @@ def _random_712(ds: GloveDataset, seed: int) -> np.ndarray:
         part[idx[n_train : n_train + n_val]] = VAL
         part[idx[n_train + n_val :]] = TEST
     return part
+
+
+def _check_declared(fields: dict[str, declared.Field], path: Path) -> None:
+    """Refuse, from the headers alone, a missing field, a layout that is not STAG's, or a file too
+    big to load: a small compressed file can declare a 'pressure' of terabytes."""
+    for name in _FIELDS:
+        if name not in fields:
+            raise InputError(f"data file {path} is missing field '{name}'")
+    shape = fields["pressure"].shape
+    if len(shape) not in (2, 3) or shape[-2:] != MAP_SHAPE:
+        raise InputError(f"data file {path} has 'pressure' of shape {shape} and type "
+                         f"{fields['pressure'].kind}, expected (F, 32, 32) numbers")
+    n = math.prod(shape[:-2])
+    for name in _VECTOR_FIELDS:
+        vec = fields[name].shape
+        if math.prod(vec) != n or sum(d != 1 for d in vec) > 1:
+            raise InputError(f"data file {path} has '{name}' of shape {vec}, expected ({n},) like 'pressure'")
+    big = declared.too_big({k: fields[k] for k in _FIELDS})
+    if big is not None:
+        raise InputError(f"data file {path} has {big!r} of declared shape {fields[big].shape} "
+                         f"({declared.size_text(fields[big].nbytes)}); a glove data file may hold at most "
+                         f"{declared.size_text(declared.MAX_DECLARED_BYTES)}")
 
 
 def _pressure(value: object, path: Path) -> np.ndarray:

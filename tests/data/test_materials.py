@@ -15,6 +15,7 @@ from tactile_tune.data.materials import (
     synthetic_materials,
 )
 from tactile_tune.errors import InputError
+from tests.data import bombs
 
 T = 1000
 
@@ -161,6 +162,48 @@ def test_mat_missing_key_and_corrupt(tmp_path):
     bad = tmp_path / "bad.mat"
     bad.write_bytes(path.read_bytes()[:300])
     assert "bad.mat" in _error(bad)
+
+
+# A declared shape is checked from the headers, before anything is decompressed or allocated.
+_MB = 1 << 20
+_SMALL = {"y": ((3,), "i8", None), "classes": ((3,), "U4", None)}
+
+
+def test_npz_declaring_terabytes_is_refused_unread(tmp_path):
+    # 125 TiB declared, 1 kB held: np.load raised MemoryError (a traceback) allocating it.
+    path = bombs.npz(tmp_path / "huge.npz", {"X": ((2**31, T, 4, 4), "f4", 1000), **_SMALL})
+    message, peak, _ = bombs.refusal(load_materials, path)
+    assert message == ("materials file huge.npz: y must have shape (2147483648,), got (3,)")
+    assert peak < 20 * _MB
+    consistent = bombs.npz(tmp_path / "big.npz", {"X": ((2**31, T, 4, 4), "f4", 1000),
+                                                  "y": ((2**31,), "i8", 0), "classes": ((3,), "U4", None)})
+    message, peak, _ = bombs.refusal(load_materials, consistent)
+    assert message.startswith("materials file big.npz: 'X' declares shape (2147483648, 1000, 4, 4) (")
+    assert message.endswith("a material set may hold at most 4.0 GiB") and peak < 20 * _MB
+
+
+@pytest.mark.parametrize("suffix", ["npz", "mat"])
+def test_a_compressed_bomb_is_refused_before_it_is_inflated(tmp_path, suffix):
+    # 128 MB of zeros in a 0.5 MB file, with 2 labels for 1000 samples: it was inflated
+    # (and cast to float32) before the labels were found not to match.
+    if suffix == "npz":
+        path = bombs.npz(tmp_path / "bomb.npz", {"X": ((1000, T, 4, 4), "f8", None), "y": ((2,), "i8", None),
+                                                 "classes": ((3,), "U4", None)})
+    else:
+        path = bombs.mat(tmp_path / "bomb.mat", {"y": np.zeros(2), "classes": np.array(["a", "b", "c"])},
+                         {"X": ((1000, T, 4, 4), None)})
+    assert path.stat().st_size < _MB
+    message, peak, seconds = bombs.refusal(load_materials, path)
+    assert message.startswith(f"materials file bomb.{suffix}: y must have shape (1000,), got (")
+    assert peak < 100 * _MB and seconds < 1  # scipy's reader keeps 58 MB of buffers whatever the file
+
+
+def test_mat_declaring_terabytes_is_refused_unread(tmp_path):
+    path = bombs.mat(tmp_path / "huge.mat", {"y": np.zeros(2**20), "classes": np.array(["a", "b"])},
+                     {"X": ((2**20, 2**20, 4, 4), 1000)})
+    message, peak, _ = bombs.refusal(load_materials, path)
+    assert message.startswith("materials file huge.mat: 'X' declares shape (1048576, 1048576, 4, 4) (")
+    assert peak < 100 * _MB
 
 
 # --------------------------------------------------------------------------- synthetic

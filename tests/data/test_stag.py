@@ -9,6 +9,7 @@ import scipy.io
 from tactile_tune.data.glove_synth import generate
 from tactile_tune.data.stag import SPLITS, TEST, TRAIN, VAL, load_stag, partition
 from tactile_tune.errors import InputError
+from tests.data import bombs
 
 
 def _hand_made_fields(n_rec: int = 4, per_rec: int = 10) -> dict:
@@ -109,6 +110,43 @@ def test_truncated_and_corrupt_files(tmp_path, synth_path):
         with pytest.raises(InputError) as err:
             load_stag(tmp_path / name)
         assert "\n" not in str(err.value)
+
+
+def _stag_bomb(path: Path, frames: int, fill: int | None) -> Path:
+    """The hand-made file's fields with a 'pressure' of ``frames`` maps (``fill`` bytes of zeros held)."""
+    small = _hand_made_fields()
+    del small["pressure"]
+    return bombs.mat(path, small, {"pressure": ((frames, 32, 32), fill)})
+
+
+def test_a_compressed_bomb_is_refused_before_it_is_inflated(tmp_path):
+    # 160 MB of zeros in 0.7 MB, with 40 labels for 20000 frames: it was inflated first.
+    path = _stag_bomb(tmp_path / "bomb.mat", 20_000, None)
+    message, peak, seconds = bombs.refusal(load_stag, path)
+    assert f"data file {path} has 'objectId' of shape" in message and "expected (20000,)" in message
+    assert peak < 100 * 2**20 and seconds < 1  # scipy's reader keeps 58 MB of buffers whatever the file
+
+
+def test_a_file_declaring_more_than_4_gib_is_refused_unread(tmp_path):
+    # Every field agrees on 600000 frames, so the declared total is what refuses it; scipy
+    # allocated 4 GiB (what the data's tag declares) before it found the data missing.
+    fields = {k: np.zeros(600_000) for k in ("objectId", "recordingId", "splitId", "hasValidLabel",
+                                              "isBalanced", "frame")}
+    fields.update({k: _hand_made_fields()[k] for k in ("objects", "recordings", "splits")})
+    path = bombs.mat(tmp_path / "huge.mat", fields, {"pressure": ((600_000, 32, 32), 1000)})
+    message, peak, _ = bombs.refusal(load_stag, path)
+    assert message == (f"data file {path} has 'pressure' of declared shape (600000, 32, 32) (4.6 GiB); "
+                       f"a glove data file may hold at most 4.0 GiB")
+    assert peak < 100 * 2**20
+
+
+def test_only_the_fields_used_are_read(tmp_path):
+    # The real file holds more fields than the loader uses; a big one among them is not loaded.
+    path = tmp_path / "extra.mat"
+    fields = _hand_made_fields()
+    bombs.mat(path, fields, {"ts_big": ((20_000, 1000), None)})
+    _, peak, _ = bombs.measure(load_stag, path)
+    assert peak < 100 * 2**20
 
 
 def test_one_frame_file(tmp_path):
