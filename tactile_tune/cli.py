@@ -84,6 +84,7 @@ def main() -> None:
 @click.option("--retry-errored/--no-retry-errored", default=True, show_default=True,
               help="with --resume: run errored trials again, from their last checkpoint")
 @click.option("--overwrite", is_flag=True, help="discard the stored sweep of this name and start again")
+@click.option("--yes", is_flag=True, help="with --overwrite: do not ask (a script must give it)")
 @click.option("--tracking-uri", help="MLflow tracking URI (default sqlite:///mlflow.db here)")
 @click.option("--storage", help="Ray Tune storage path or URI (default ./ray_results)")
 @click.option("--address", help="an existing Ray cluster (auto, host:port or ray://host:port)")
@@ -106,7 +107,7 @@ def main() -> None:
 @click.option("--trials", type=int, default=20, show_default=True, help="--search optuna: trials to run")
 @click.option("--sampler", default="tpe", show_default=True, help="--search optuna: tpe, random or qmc")
 @click.option("--scheduler", default="fifo", show_default=True, help="fifo, or asha to stop bad trials early")
-def run(space, profile, study, data, sets, methods, shots, splits, runs, name, resume, retry_errored, overwrite,
+def run(space, profile, study, data, sets, methods, shots, splits, runs, name, resume, retry_errored, overwrite, yes,
         tracking_uri, storage, address, cpus_per_trial, gpus_per_trial, max_concurrent, precision, amp,
         max_failures, search, trials, sampler, scheduler, quiet, progress_mode):
     """Run a sweep of SPACE (glove_grid or nshot), or of a space file (my_space.yaml)."""
@@ -145,7 +146,8 @@ def run(space, profile, study, data, sets, methods, shots, splits, runs, name, r
                       progress="quiet" if quiet else progress_mode, address=address, cpus_per_trial=cpus_per_trial,
                       gpus_per_trial=gpus_per_trial, max_concurrent=max_concurrent,
                       max_failures=max_failures,
-                      resume=resume, retry_errored=retry_errored, overwrite=overwrite)
+                      resume=resume, retry_errored=retry_errored, overwrite=overwrite,
+                      confirm_overwrite=None if yes else _ask_before_discarding)
     out = run_sweep(sp, plan, opts)
     _print_summary(out)
     if out.interrupted:
@@ -154,6 +156,14 @@ def run(space, profile, study, data, sets, methods, shots, splits, runs, name, r
         sys.exit(130)
     if out.failed or out.write_errors:
         sys.exit(1)
+
+
+def _ask_before_discarding(what: str) -> None:
+    """``--overwrite`` without ``--yes``: a terminal is asked; a script is refused."""
+    if not sys.stdin.isatty():
+        raise InputError(f"{what}. In a script, add --yes to confirm")
+    if not click.confirm(f"{what}. Continue?", default=False):
+        raise InputError("nothing discarded: --overwrite not confirmed")
 
 
 def _plan(space, profile, study, sets, threads, search, trials, sampler, scheduler, **nshot):

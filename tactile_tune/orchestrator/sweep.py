@@ -14,12 +14,14 @@ import logging
 import os
 import re
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from tactile_tune.errors import InputError, SweepFailure
 from tactile_tune.orchestrator import storage_uri
 from tactile_tune.orchestrator.interrupt import sigint_watch
+from tactile_tune.orchestrator.lock import sweep_lock
 from tactile_tune.orchestrator.spaces import Space
 from tactile_tune.reports import publish
 from tactile_tune.search_spaces.base import SweepPlan
@@ -46,6 +48,8 @@ class RunOptions:
     overwrite: bool = False
     cache_dir: Path = field(default_factory=lambda: Path.cwd() / ".tactile_tune")
     progress: str = "auto"  # live (a terminal), plain (lines), quiet; auto picks live or plain
+    # --overwrite: called with what would be discarded, before anything is; raises to refuse
+    confirm_overwrite: Callable[[str], None] | None = None
 
 
 @dataclass
@@ -99,72 +103,74 @@ def _run_sweep(space: Space, plan: SweepPlan, opts: RunOptions) -> Outcome:
         if opts.gpus_per_trial > 0:
             _check_local_gpus(opts.gpus_per_trial)
     exp_dir = storage_uri.join(storage, name)
-    if opts.data is not None and not opts.data.is_file():
-        raise InputError(f"data file {opts.data} does not exist")
-    state_exists = storage_uri.exists(storage, name, "tuner.pkl")
-    if opts.resume and not state_exists:
-        raise InputError(f"no sweep named {name!r} to resume (no Ray Tune state in {exp_dir})")
-    if address:  # join the cluster now: what it needs is checked before anything is written
+    # Held to the end: a second live run of this name is refused; a killed run's is stale.
+    with sweep_lock(exp_dir, name):
+        if opts.data is not None and not opts.data.is_file():
+            raise InputError(f"data file {opts.data} does not exist")
+        state_exists = storage_uri.exists(storage, name, "tuner.pkl")
+        if opts.resume and not state_exists:
+            raise InputError(f"no sweep named {name!r} to resume (no Ray Tune state in {exp_dir})")
+        if address:  # join the cluster now: what it needs is checked before anything is written
+            connect(address)
+            check_cluster(uri, storage, via_client, opts.cpus_per_trial, opts.gpus_per_trial)
+            prepared = space.prepare(plan, opts.data, opts.cache_dir)  # data errors surface here
+        else:
+            prepared = _prepare_while_ray_starts(space, plan, opts)
+
+        import mlflow
+        from mlflow.tracking import MlflowClient
+
+        mlflow.set_tracking_uri(uri)
+        client = MlflowClient(uri)
+        exp_id = store.experiment_id(client, plan.space)
+        parent = store.find_parent(client, exp_id, name)
+        if opts.resume and parent is None:
+            raise InputError(f"no sweep named {name!r} to resume in {uri}")
+        if not opts.resume and (state_exists or parent):
+            if not opts.overwrite:
+                raise InputError(f"a sweep named {name!r} already exists; add --resume to continue "
+                                 f"it or --overwrite to start it again")
+            _discard(client, exp_id, parent, storage, name, opts.cache_dir, opts.confirm_overwrite)
+            parent = None
+
         connect(address)
-        check_cluster(uri, storage, via_client, opts.cpus_per_trial, opts.gpus_per_trial)
-        prepared = space.prepare(plan, opts.data, opts.cache_dir)  # data errors surface here
-    else:
-        prepared = _prepare_while_ray_starts(space, plan, opts)
 
-    import mlflow
-    from mlflow.tracking import MlflowClient
+        if parent is None:
+            parent = client.create_run(exp_id, run_name=name, tags={
+                f"{TAG}role": "sweep", f"{TAG}sweep": name, f"{TAG}data": prepared.data_tag,
+                f"{TAG}profile": plan.profile, f"{TAG}study": plan.study, f"{TAG}space": plan.space,
+                f"{TAG}trials": str(plan.total), "mlflow.note.content": _description(plan, name),
+                f"{TAG}plan": _plan_digest(plan),
+                **({f"{TAG}search": plan.search.to_json()} if plan.search else {}),
+                f"{TAG}options": json.dumps({k: v for k, v in plan.options.items() if k != "space_file"},
+                                            sort_keys=True, default=str),
+            })
+            if plan.options.get("space_file"):  # a user-defined space: rerunnable from its record
+                client.log_text(parent.info.run_id, plan.options["space_file"], "space.yaml")
+        else:
+            digest = _plan_digest(plan)
+            if parent.data.tags.get(f"{TAG}plan", digest) != digest:
+                raise InputError(f"--resume of {name!r} with a different plan (trials or their "
+                                 f"settings changed); resume with the original options, or use a new --name")
+            client.update_run(parent.info.run_id, status="RUNNING")
+        parent_id = parent.info.run_id
+        client.set_tag(parent_id, f"{TAG}state", "running")
 
-    mlflow.set_tracking_uri(uri)
-    client = MlflowClient(uri)
-    exp_id = store.experiment_id(client, plan.space)
-    parent = store.find_parent(client, exp_id, name)
-    if opts.resume and parent is None:
-        raise InputError(f"no sweep named {name!r} to resume in {uri}")
-    if not opts.resume and (state_exists or parent):
-        if not opts.overwrite:
-            raise InputError(f"a sweep named {name!r} already exists; add --resume to continue "
-                             f"it or --overwrite to start it again")
-        _discard(client, exp_id, parent, storage, name, opts.cache_dir)
-        parent = None
-
-    connect(address)
-
-    if parent is None:
-        parent = client.create_run(exp_id, run_name=name, tags={
-            f"{TAG}role": "sweep", f"{TAG}sweep": name, f"{TAG}data": prepared.data_tag,
-            f"{TAG}profile": plan.profile, f"{TAG}study": plan.study, f"{TAG}space": plan.space,
-            f"{TAG}trials": str(plan.total), "mlflow.note.content": _description(plan, name),
-            f"{TAG}plan": _plan_digest(plan),
-            **({f"{TAG}search": plan.search.to_json()} if plan.search else {}),
-            f"{TAG}options": json.dumps({k: v for k, v in plan.options.items() if k != "space_file"},
-                                        sort_keys=True, default=str),
-        })
-        if plan.options.get("space_file"):  # a user-defined space: rerunnable from its record
-            client.log_text(parent.info.run_id, plan.options["space_file"], "space.yaml")
-    else:
-        digest = _plan_digest(plan)
-        if parent.data.tags.get(f"{TAG}plan", digest) != digest:
-            raise InputError(f"--resume of {name!r} with a different plan (trials or their "
-                             f"settings changed); resume with the original options, or use a new --name")
-        client.update_run(parent.info.run_id, status="RUNNING")
-    parent_id = parent.info.run_id
-    client.set_tag(parent_id, f"{TAG}state", "running")
-
-    fit = functools.partial(fit_on_head, _fit) if via_client else _fit
-    loggers = [fit(plan, prepared, opts, name, storage, uri, exp_id, parent_id, resume=opts.resume)]
-    if plan.search is not None and not getattr(loggers[0], "interrupted", False):
-        confirm = _confirmation(space, plan, client, exp_id, parent_id)
-        if confirm is not None:
-            if opts.progress != "quiet":
-                print(f"search done; the best configuration now runs as {confirm.total} confirmation "
-                      f"trial(s)", flush=True)
-            loggers.append(fit(confirm, prepared, opts, f"{name}-best", storage, uri, exp_id, parent_id,
-                               resume=storage_uri.exists(storage, f"{name}-best", "tuner.pkl")))
-    try:
-        return _finish(plan, prepared, name, client, exp_id, parent_id, loggers, uri)
-    except Exception as e:  # the store went away during the sweep
-        raise SweepFailure(f"the tracking store {uri} failed: {str(e).splitlines()[0][:200]}; "
-                           f"the results are kept in Ray Tune's state") from None
+        fit = functools.partial(fit_on_head, _fit) if via_client else _fit
+        loggers = [fit(plan, prepared, opts, name, storage, uri, exp_id, parent_id, resume=opts.resume)]
+        if plan.search is not None and not getattr(loggers[0], "interrupted", False):
+            confirm = _confirmation(space, plan, client, exp_id, parent_id)
+            if confirm is not None:
+                if opts.progress != "quiet":
+                    print(f"search done; the best configuration now runs as {confirm.total} confirmation "
+                          f"trial(s)", flush=True)
+                loggers.append(fit(confirm, prepared, opts, f"{name}-best", storage, uri, exp_id, parent_id,
+                                   resume=storage_uri.exists(storage, f"{name}-best", "tuner.pkl")))
+        try:
+            return _finish(plan, prepared, name, client, exp_id, parent_id, loggers, uri)
+        except Exception as e:  # the store went away during the sweep
+            raise SweepFailure(f"the tracking store {uri} failed: {str(e).splitlines()[0][:200]}; "
+                               f"the results are kept in Ray Tune's state") from None
 
 
 def _prepare_while_ray_starts(space: Space, plan: SweepPlan, opts: RunOptions):
@@ -365,19 +371,26 @@ def _storage_path(storage: str | None, client: bool = False) -> str:
     return str(path)
 
 
-def _discard(client, exp_id, parent, storage: str, name: str, cache_dir: Path) -> None:
+def _discard(client, exp_id, parent, storage: str, name: str, cache_dir: Path,
+             confirm: Callable[[str], None] | None = None) -> None:
     """``--overwrite``: delete the old sweep's runs (recoverable from MLflow's trash) and state.
 
     A state folder is deleted only where our marker proves it is this sweep's; all are
-    checked before anything is deleted, so a refusal leaves everything as it was."""
+    checked, and ``confirm`` asked, before anything is deleted, so a refusal leaves
+    everything as it was."""
     folders = [n for n in (name, f"{name}-best") if storage_uri.exists(storage, n)]
     for n in folders:
         if not storage_uri.ours(storage, n):
             raise InputError(f"--overwrite would delete {storage_uri.join(storage, n)}, which holds no "
                              f"marker of this sweep ({storage_uri.MARKER}); move it away yourself, or "
                              f"pick another --name")
+    runs = store.children(client, exp_id, parent.info.run_id) if parent is not None else []
+    if confirm is not None:
+        what = [f"{len(runs)} trial run(s) and the sweep's run, to MLflow's trash"] if parent else []
+        what += [f"{storage_uri.join(storage, n)}" for n in folders]
+        confirm(f"--overwrite discards sweep {name!r}: {'; '.join(what)}")
     if parent is not None:
-        for run in store.children(client, exp_id, parent.info.run_id):
+        for run in runs:
             client.delete_run(run.info.run_id)
         client.delete_run(parent.info.run_id)
     for n in folders:  # the sweep's state, and a search's confirmation phase
@@ -386,6 +399,6 @@ def _discard(client, exp_id, parent, storage: str, name: str, cache_dir: Path) -
 
 
 def resume_hint(argv: list[str]) -> str:
-    args = [a for a in argv if a not in ("--resume", "--overwrite")]
+    args = [a for a in argv if a not in ("--resume", "--overwrite", "--yes")]
     return " ".join(["tactile-tune", *args, "--resume"])
 

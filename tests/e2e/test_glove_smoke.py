@@ -99,7 +99,14 @@ def test_reusing_a_sweep_name_is_refused_then_overwrite_works(cli, ray_address, 
     second = cli(*args)
     assert second.exit_code == 2
     assert "a sweep named 'again' already exists" in second.output
-    assert cli(*args, "--overwrite").exit_code == 0
+    # In a script (no terminal to ask), --overwrite needs --yes; refused, nothing is discarded.
+    unconfirmed = cli(*args, "--overwrite")
+    assert unconfirmed.exit_code == 2
+    assert unconfirmed.stderr.strip().splitlines() == [
+        "error: --overwrite discards sweep 'again': 2 trial run(s) and the sweep's run, to MLflow's "
+        f"trash; {tmp_path / 'ray_results' / 'again'}. In a script, add --yes to confirm"]
+    assert (tmp_path / "ray_results" / "again" / "tuner.pkl").is_file()
+    assert cli(*args, "--overwrite", "--yes").exit_code == 0
     client = MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}")
     exp = client.get_experiment_by_name("glove_grid")
     live = client.search_runs([exp.experiment_id], "tags.`tactile_tune.role` = 'sweep'")
@@ -110,7 +117,7 @@ def test_reusing_a_sweep_name_is_refused_then_overwrite_works(cli, ray_address, 
     theirs = tmp_path / "ray_results" / "again-best"
     theirs.mkdir()
     (theirs / "thesis.tex").write_text("not ours")
-    refused = cli(*args, "--overwrite")
+    refused = cli(*args, "--overwrite", "--yes")
     assert refused.exit_code == 2
     assert refused.stderr.strip().startswith("error: --overwrite would delete ") and "again-best" in refused.stderr
     assert (theirs / "thesis.tex").read_text() == "not ours"
