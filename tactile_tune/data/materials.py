@@ -88,18 +88,27 @@ def load_materials(path) -> MaterialDataset:
     a bad shape or dtype, bad labels, or a class with fewer than 2 samples.
     """
     path = Path(path)
+    return _validate(_reader(path)(path, load=True), source=path.name, where=path.name)
+
+
+def declared_samples(path) -> int:
+    """N, the number of samples a materials file declares, from its headers alone.
+
+    Checked as :func:`load_materials` checks the headers (nothing is loaded), so a sweep
+    can refuse its --shots, or a bad file, before it starts anything."""
+    path = Path(path)
+    return _reader(path)(path, load=False)["X"].shape[0]
+
+
+def _reader(path: Path):
     if not path.exists():
         raise InputError(f"materials file not found: {path}")
     if not path.is_file():
         raise InputError(f"materials path is not a file: {path}")
     suffix = path.suffix.lower()
-    if suffix == ".npz":
-        raw = _read_npz(path)
-    elif suffix == ".mat":
-        raw = _read_mat(path)
-    else:
+    if suffix not in (".npz", ".mat"):
         raise InputError(f"materials file {path.name}: unsupported suffix {suffix!r}; use .npz or .mat")
-    return _validate(raw, source=path.name, where=path.name)
+    return _read_npz if suffix == ".npz" else _read_mat
 
 
 FIELDS = ("X", "y", "classes")
@@ -108,7 +117,8 @@ _NPZ_ERRORS = (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile, zlib
                NotImplementedError, RuntimeError)
 
 
-def _read_npz(path: Path) -> dict[str, np.ndarray]:
+def _read_npz(path: Path, load: bool = True) -> dict:
+    """The arrays X, y, classes; or with ``load=False`` their declared fields, checked."""
     try:
         fields, found = declared.npz_fields(path, FIELDS)
         if any(f.kind == "O" for f in fields.values()):
@@ -117,6 +127,8 @@ def _read_npz(path: Path) -> dict[str, np.ndarray]:
                 "save X, y, classes as plain numeric/str arrays"
             )
         _check_declared(fields, found, path.name)
+        if not load:
+            return fields
         with np.load(path, allow_pickle=False) as f:
             return {k: f[k] for k in FIELDS}
     except InputError:
@@ -132,10 +144,13 @@ def _read_npz(path: Path) -> dict[str, np.ndarray]:
         raise InputError(f"materials file {path.name}: truncated or corrupt .npz ({type(e).__name__})") from None
 
 
-def _read_mat(path: Path) -> dict[str, np.ndarray]:
+def _read_mat(path: Path, load: bool = True) -> dict:
+    """The arrays X, y, classes; or with ``load=False`` their declared fields, checked."""
     try:
         fields = declared.mat_fields(path)
         _check_declared({k: f for k, f in fields.items() if k in FIELDS}, list(fields), path.name)
+        if not load:
+            return fields
         mat = scipy.io.loadmat(path, squeeze_me=False, variable_names=FIELDS)
     except NotImplementedError:
         raise InputError(

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tactile_tune.data.materials import load_materials, synthetic_materials
+from tactile_tune.data.materials import MATERIAL_NAMES, declared_samples, load_materials, synthetic_materials
 from tactile_tune.errors import InputError
 from tactile_tune.orchestrator.spaces import Prepared, Space
 from tactile_tune.search_spaces import nshot, nshot_search
@@ -14,6 +14,20 @@ from tactile_tune.search_spaces.base import SweepPlan
 from tactile_tune.tracking.nshot_artifacts import NShotArtifacts
 from tactile_tune.trainables.nshot import train_nshot
 from tactile_tune.trainables.nshot_search import inner_knowledge, is_search_trial, train_nshot_search
+
+
+def check_data(plan: SweepPlan, data: Path | None) -> None:
+    """--shots against the data before any is generated or read (and before Ray starts): the
+    synthetic set's samples per class are the generator's, a file's samples its headers'."""
+    if data is None:
+        nshot.check_against_data(plan, len(MATERIAL_NAMES), plan.options["samples_per_class"])
+    elif data.is_file() and data.suffix.lower() in (".npz", ".mat"):
+        samples = declared_samples(data)
+        most = samples // (nshot.TASK_CLASSES + 1)  # the smallest class's most, of at least C + 1
+        if plan.options["max_shot"] > most - 1:
+            raise InputError(f"--shots {plan.options['max_shot']} is too large: {data.name} holds {samples} "
+                             f"samples of at least {nshot.TASK_CLASSES + 1} classes, so n can be at most "
+                             f"{most - 1}")
 
 
 def prepare(plan: SweepPlan, data: Path | None, cache_dir: Path) -> Prepared:
@@ -64,6 +78,7 @@ SPACE = Space(
     summary="the material paper's n-shot transfer protocol (NK, NN, Siamese, OL-FCL, OL, OL-opt, OL-mean)",
     plan=_plan,
     prepare=prepare,
+    check_data=check_data,
     studies=nshot.study_names,
     profiles=lambda: nshot.PROFILES,
     best_trials=nshot_search.best_trials,

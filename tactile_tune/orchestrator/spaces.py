@@ -34,6 +34,9 @@ class Space:
     profiles: Callable[[], dict]
     # A search's confirmation phase: (the best trial's config, repeats) -> its trials.
     best_trials: Callable[[dict, int], list] | None = None
+    # The plan's demands on the data, checked before any is generated or read and before Ray
+    # starts: (plan, data file or None) -> None, raising InputError.
+    check_data: Callable[[SweepPlan, Path | None], None] | None = None
 
 
 def get_space(name: str) -> Space:

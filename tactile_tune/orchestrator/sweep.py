@@ -103,6 +103,8 @@ def _run_sweep(space: Space, plan: SweepPlan, opts: RunOptions) -> Outcome:
         if opts.gpus_per_trial > 0:
             _check_local_gpus(opts.gpus_per_trial)
     exp_dir = storage_uri.join(storage, name)
+    if space.check_data is not None:  # e.g. --shots against the data, before any is generated
+        space.check_data(plan, opts.data)
     # Held to the end: a second live run of this name is refused; a killed run's is stale.
     with sweep_lock(exp_dir, name):
         if opts.data is not None and not opts.data.is_file():

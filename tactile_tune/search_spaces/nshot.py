@@ -66,20 +66,31 @@ NSHOT_PRECISIONS = ("auto", "fp32", "bf16")
 DEFAULTS = {"knowledge_lr": 1e-3, "l2": 1e-4, "margin": 1.0, "feature_dim": 64, "precision": "auto"}
 
 
+# The paper's S = 100 splits and R = 10 runs, with room; a trial is planned per split.
+MAX_SPLITS_OR_RUNS = 1000
+# At most this many n values in one sweep (the real set's 100 samples per class allow n <= 99).
+MAX_SHOT_VALUES = 1000
+
+
 def parse_shots(spec: str | None, default: tuple[int, ...]) -> tuple[int, ...]:
     """``"1,5,10"`` or a range ``"1..80"``."""
     if not spec:
         return default
-    out: list[int] = []
+    shown = spec if len(spec) <= 40 else spec[:37] + "..."  # the error stays one short line
+    out: set[int] = set()
     for part in spec.split(","):
         lo, sep, hi = part.strip().partition("..")
         try:
-            values = range(int(lo), int(hi) + 1) if sep else [int(lo)]
+            low, high = int(lo), int(hi if sep else lo)
         except ValueError:
-            raise InputError(f"bad --shots {spec!r}: expected e.g. 1,5,10 or 1..80") from None
-        out.extend(v for v in values if v not in out)
+            raise InputError(f"bad --shots {shown!r}: expected e.g. 1,5,10 or 1..80") from None
+        if high - low >= MAX_SHOT_VALUES:  # counted before it is built: 1..10**9 would not end
+            raise InputError(f"--shots {shown} has more than {MAX_SHOT_VALUES} values")
+        out.update(range(low, high + 1))
+        if len(out) > MAX_SHOT_VALUES:
+            raise InputError(f"--shots {shown} has more than {MAX_SHOT_VALUES} values")
     if not out or min(out) < 1:
-        raise InputError(f"--shots {spec} is out of range: every n must be >= 1")
+        raise InputError(f"--shots {shown} is out of range: every n must be >= 1")
     return tuple(sorted(out))
 
 
@@ -100,8 +111,8 @@ def plan(profile: str = "quick", methods: str | None = None, shots: str | None =
     names = parse_methods(methods or "all")
     n_values = parse_shots(shots, prof.shots)
     for key, value in (("splits", splits), ("runs", runs)):
-        if value is not None and value < 1:
-            raise InputError(f"--{key}={value} is out of range: must be >= 1")
+        if value is not None:
+            typed(f"--{key}", str(value), int, 1, MAX_SPLITS_OR_RUNS)
     over = {}
     for key, raw in (sets or {}).items():
         if key not in SETTABLE:

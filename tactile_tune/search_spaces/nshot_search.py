@@ -25,8 +25,8 @@ import numpy as np
 from tactile_tune.errors import InputError
 from tactile_tune.methods.registry import method_class, method_names
 from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, typed
-from tactile_tune.search_spaces.nshot import (DEFAULTS, PROFILES, SETTABLE, SPLIT_SEED, TASK_CLASSES,
-                                              draw_split, parse_shots)
+from tactile_tune.search_spaces.nshot import (DEFAULTS, MAX_SPLITS_OR_RUNS, PROFILES, SETTABLE, SPLIT_SEED,
+                                              TASK_CLASSES, draw_split, parse_shots)
 from tactile_tune.search_spaces.search import Dist, Search, short_value
 
 INNER_SPLIT = 0            # the split whose knowledge classes the search uses
@@ -126,8 +126,8 @@ def search_plan(profile: str, sets: dict[str, str], threads: int, trials: int, s
             raise InputError(f"unknown --set key {key!r} for nshot --search optuna; known: method, "
                              f"{', '.join(FIXABLE)}, and {method}'s knobs {', '.join(knobs)}")
     for key, value in (("splits", splits), ("runs", runs)):
-        if value is not None and value < 1:
-            raise InputError(f"--{key}={value} is out of range: must be >= 1")
+        if value is not None:
+            typed(f"--{key}", str(value), int, 1, MAX_SPLITS_OR_RUNS)
     n_values = parse_shots(shots, prof.shots)
     base = {k: v for k, v in DEFAULTS.items() if k != "margin"}
     base.update({"knowledge_epochs": prof.knowledge_epochs, "finetune_steps": prof.finetune_steps,

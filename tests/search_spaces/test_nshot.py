@@ -1,8 +1,11 @@
+import time
+
 import numpy as np
 import pytest
 
 from tactile_tune.errors import InputError
 from tactile_tune.search_spaces.nshot import check_against_data, draw_split, parse_shots, plan
+from tactile_tune.search_spaces.nshot_search import search_plan
 from tactile_tune.trainables.nshot import run_draws, support_query
 
 
@@ -49,6 +52,28 @@ def test_shots_parsing():
 def test_bad_plans(kwargs, message):
     with pytest.raises(InputError, match=message):
         plan(**kwargs)
+
+
+def test_shot_values_are_counted_before_they_are_built():
+    # 1..300000 was built and deduplicated in quadratic time: minutes of CPU, no output.
+    start = time.perf_counter()
+    for spec in ("1..300000", "1..100000000000000", ",".join(map(str, range(1, 1002)))):
+        with pytest.raises(InputError, match=r"has more than 1000 values$"):
+            parse_shots(spec, ())
+    assert time.perf_counter() - start < 0.5
+    assert parse_shots("1..1000", ()) == tuple(range(1, 1001))
+    with pytest.raises(InputError, match=r"^bad --shots '1,2,3,4,5,6,7,8,9,10,11,12,13,14,15,1\.\.\.': expected"):
+        parse_shots(",".join(map(str, range(1, 30))) + ",x", ())
+
+
+@pytest.mark.parametrize("key", ["splits", "runs"])
+def test_splits_and_runs_are_bounded(key):
+    # A trial is planned per split (and R draws per trial): 10**9 of them would not fit in memory.
+    with pytest.raises(InputError, match=rf"^--{key}=5000 is out of range: must be <= 1000$"):
+        plan("quick", **{key: 5000})
+    with pytest.raises(InputError, match=rf"^--{key}=5000 is out of range: must be <= 1000$"):
+        search_plan("quick", {"method": "OL"}, 1, 5, "tpe", "fifo", **{key: 5000})
+    assert len(plan("quick", splits=1000).trials) == 1000
 
 
 def test_data_limits():
