@@ -25,7 +25,7 @@ import torch
 from ray import tune
 
 from tactile_tune.data.materials import MaterialDataset
-from tactile_tune.files import atomic_write
+from tactile_tune.files import atomic_write, make_dir
 from tactile_tune.methods.base import KnowledgeContext
 from tactile_tune.methods.knowledge import train_knowledge
 from tactile_tune.models.tactnet import tactnet2
@@ -99,6 +99,6 @@ def inner_knowledge(data: MaterialDataset, cfg: dict, cache_dir: Path) -> dict:
     model = train_knowledge(x, torch.from_numpy(y), len(know), cfg["knowledge_epochs"], cfg["knowledge_lr"], cfg["l2"],
                             cfg["split"], "cpu", feature_dim=cfg["feature_dim"])
     state = {k: v.detach().cpu() for k, v in model.state_dict().items()}
-    path.parent.mkdir(parents=True, exist_ok=True)
+    make_dir(path.parent)
     atomic_write(path, lambda fh: torch.save(state, fh))
     return state
