@@ -115,3 +115,39 @@ def test_the_console_script_keeps_exit_codes_and_runs_exit_handlers(tmp_path):
     assert out.stderr.strip().splitlines() == [
         "error: unknown search space 'no_such_space'; known: glove_grid, nshot"]
     assert marker.exists()
+
+
+@pytest.mark.parametrize("args", [["status", "x"], ["report", "glove_grid"], GOOD], ids=["status", "report", "run"])
+def test_an_mlflow_db_that_is_not_sqlite_is_one_line(cli, tmp_path, args):
+    (tmp_path / "mlflow.db").write_bytes(b"notes, not a database\n")
+    result = cli(*args)
+    assert result.exit_code == 2
+    assert result.stderr.strip().splitlines() == [
+        f"error: {tmp_path / 'mlflow.db'} is not an MLflow sqlite store: file is not a database"]
+    assert (tmp_path / "mlflow.db").read_bytes() == b"notes, not a database\n"
+    assert sorted(os.listdir(tmp_path)) == [".tactile_tune", "mlflow.db"]  # no ray_results
+
+
+def test_a_read_only_working_directory_names_the_path(cli, tmp_path, monkeypatch):
+    # mode 0o555 binds everyone but root, who may write anywhere but in /proc
+    where = tmp_path / "ro"
+    if os.geteuid() == 0:
+        where = "/proc"
+    else:
+        where.mkdir(mode=0o555)
+    monkeypatch.chdir(where)
+    result = cli(*GOOD)
+    assert result.exit_code == 2
+    assert result.stderr.strip().splitlines() == [
+        f"error: tracking store sqlite:///{where}/mlflow.db is not writable: cannot create files in {where} "
+        f"({'no such file or directory' if where == '/proc' else 'permission denied'})"]
+
+
+def test_a_database_store_without_its_driver_is_one_line_without_the_password(cli):
+    pytest.importorskip("sqlalchemy")
+    result = cli("status", "x", "--tracking-uri", "postgresql://u:secret@127.0.0.1:1/db")
+    assert result.exit_code == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "secret" not in lines[0]
+    assert lines[0].startswith("error: tracking store postgresql://u:***@127.0.0.1:1/db ")
+    assert "needs the database driver 'psycopg'" in lines[0] or "is unreachable" in lines[0]

@@ -18,7 +18,7 @@ from urllib.parse import unquote, urlparse
 from mlflow.tracking import MlflowClient
 
 from tactile_tune.errors import InputError
-from tactile_tune.tracking.store import (FAILED, FINISHED, TAG, check_reachable, children,
+from tactile_tune.tracking.store import (FAILED, FINISHED, TAG, check_reachable, children, redact,
                                          resolve_uri)
 
 
@@ -153,7 +153,8 @@ def open_store(uri: str | None) -> tuple[str, MlflowClient]:
     db = _sqlite_path(uri)
     if db is not None and not db.is_file():
         raise InputError(f"no MLflow store at {uri} (run a sweep first, or pass --tracking-uri)")
-    check_reachable(uri)
+    # Read-only: another program's sqlite file is refused before MLflow adds its tables to it.
+    check_reachable(uri, read_only=True)
     return uri, MlflowClient(uri)
 
 
@@ -183,7 +184,7 @@ def open_sweep(uri: str | None, sweep: str | None = None, space: str | None = No
         where = f" of {space}" if space else ""
         known = _sweep_names(client, list(exps), space)
         hint = f"; known: {', '.join(known)}" if known else f"; run `tactile-tune run {space or 'glove_grid'}` first"
-        raise InputError(f"no {what}{where} in {uri}{hint}")
+        raise InputError(f"no {what}{where} in {redact(uri)}{hint}")
     parent = found[0]
     exp_id = parent.info.experiment_id
     return SweepRecord(uri, client, exp_id, exps[exp_id], parent,

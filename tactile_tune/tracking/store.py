@@ -3,14 +3,20 @@
 from __future__ import annotations
 
 import os
+import re
+import socket
+import sqlite3
+import tempfile
 import urllib.error
 import urllib.request
 from pathlib import Path
+from urllib.parse import urlsplit, urlunsplit
 
 from mlflow.entities import RunStatus
 from mlflow.tracking import MlflowClient
 
 from tactile_tune.errors import InputError
+from tactile_tune.files import reason
 
 TAG = "tactile_tune."
 
@@ -21,28 +27,133 @@ def resolve_uri(uri: str | None) -> str:
     if not uri:
         return f"sqlite:///{Path.cwd() / 'mlflow.db'}"
     if "://" not in uri:  # a bare path: a file store is deprecated in MLflow 3, use sqlite
-        raise InputError(f"tracking URI {uri!r} has no scheme; use sqlite:///path.db or http://host:port")
+        raise InputError(f"tracking URI {redact(uri)!r} has no scheme; use sqlite:///path.db or http://host:port")
     return uri
 
 
-def check_reachable(uri: str, timeout: float = 3.0) -> None:
-    """Fail before any trial starts when the store cannot be used."""
+def redact(uri: str) -> str:
+    """``uri`` with the password of its user part hidden: ``http://user:***@host:9``."""
+    # A pattern, not urlsplit: that raises on a malformed URI, which is what gets reported.
+    return _PASSWORD.sub(r"\1:***@", uri, count=1)
+
+
+_PASSWORD = re.compile(r"^([A-Za-z][A-Za-z0-9+.-]*://[^/@:]*):[^/@]*@")
+
+
+def check_reachable(uri: str, timeout: float = 3.0, read_only: bool = False) -> None:
+    """Fail before any trial starts when the store cannot be used.
+
+    ``read_only``: a command that only reads (status, report, compare, ui) needs an
+    existing MLflow store, and must not write to the file it is given.
+    """
     if uri.startswith("sqlite:///"):
-        db = Path(uri[len("sqlite:///"):])
-        if not db.parent.is_dir() or not os.access(db.parent, os.W_OK):
-            raise InputError(f"tracking store {uri} is not writable: {db.parent} is not a writable directory")
+        _check_sqlite(uri, Path(uri[len("sqlite:///"):]), read_only)
         return
     if uri.startswith(("http://", "https://")):
-        try:
-            with urllib.request.urlopen(uri.rstrip("/") + "/health", timeout=timeout) as r:
-                if r.status == 200:
-                    return
-        except (urllib.error.URLError, OSError, ValueError) as e:
-            raise InputError(f"tracking server {uri} is unreachable: {getattr(e, 'reason', e)}") from None
-        raise InputError(f"tracking server {uri} did not answer /health with 200")
-    if uri.startswith(("databricks", "postgresql", "mysql", "mssql")):
+        _check_server(uri, timeout)
         return
-    raise InputError(f"unsupported tracking URI {uri!r}")
+    if uri.startswith(tuple(DB_PORTS)):
+        _check_database(uri, timeout)
+        return
+    if uri.startswith("databricks"):
+        return
+    raise InputError(f"unsupported tracking URI {redact(uri)!r}")
+
+
+# MLflow's own tables: a sqlite file without them is some other program's database.
+MLFLOW_TABLES = {"alembic_version", "experiments", "runs"}
+
+
+def _check_sqlite(uri: str, db: Path, read_only: bool) -> None:
+    if db.exists():
+        tables = _sqlite_tables(db)
+        if (tables or read_only) and not MLFLOW_TABLES <= tables:
+            what = f"its tables are {', '.join(sorted(tables)[:5])}" if tables else "it has no tables"
+            raise InputError(f"{db} is not an MLflow sqlite store: {what} (MLflow's are "
+                             f"{', '.join(sorted(MLFLOW_TABLES))}); pass --tracking-uri for another store")
+    if read_only:
+        return
+    # Really try (os.access says yes to root everywhere, /proc included), and leave nothing:
+    # sqlite writes its journal beside the file.
+    try:
+        tempfile.TemporaryFile(dir=db.parent).close()
+    except OSError as e:
+        raise InputError(f"tracking store {uri} is not writable: cannot create files in {db.parent} "
+                         f"({reason(e)})") from None
+    if db.exists():
+        try:
+            open(db, "r+b").close()  # opened for writing, nothing written
+        except OSError as e:
+            raise InputError(f"tracking store {uri} is not writable: cannot open {db} for writing "
+                             f"({reason(e)})") from None
+
+
+def _sqlite_tables(db: Path) -> set[str]:
+    """The table names of a sqlite file, read without writing to it (not even creating it)."""
+    try:
+        con = sqlite3.connect(f"{db.resolve().as_uri()}?mode=ro", uri=True)
+        try:
+            return {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        finally:
+            con.close()
+    except sqlite3.Error as e:
+        raise InputError(f"{db} is not an MLflow sqlite store: {e}") from None
+
+
+def _check_server(uri: str, timeout: float) -> None:
+    try:
+        parts = urlsplit(uri.rstrip("/"))
+        # urllib would read the user part as the host's name; /health needs no credentials.
+        health = parts._replace(netloc=parts.netloc.rpartition("@")[2], path=parts.path + "/health")
+        with urllib.request.urlopen(urlunsplit(health), timeout=timeout) as r:
+            if r.status == 200:
+                return
+    except (urllib.error.URLError, OSError, ValueError) as e:
+        raise InputError(f"tracking server {redact(uri)} is unreachable: {getattr(e, 'reason', e)}") from None
+    raise InputError(f"tracking server {redact(uri)} did not answer /health with 200")
+
+
+# MLflow hands these URIs to SQLAlchemy as they are; the default port of each server.
+DB_PORTS = {"postgresql": 5432, "mysql": 3306, "mssql": 1433}
+# The pip package of a driver module SQLAlchemy picks by default (or from ``+driver``).
+DRIVER_PACKAGES = {"psycopg": "psycopg[binary]", "psycopg2": "psycopg2-binary", "MySQLdb": "mysqlclient",
+                   "pymysql": "PyMySQL", "pyodbc": "pyodbc", "pymssql": "pymssql"}
+
+
+def _check_database(uri: str, timeout: float) -> None:
+    """A database store: its driver installed, its server listening, and a login that works."""
+    import sqlalchemy
+    from sqlalchemy.engine import make_url
+
+    shown = redact(uri)
+    try:
+        url = make_url(uri)
+        dialect = url.get_dialect()
+    except (ValueError, sqlalchemy.exc.ArgumentError, sqlalchemy.exc.NoSuchModuleError) as e:
+        raise InputError(f"bad tracking URI {shown}: {e}") from None
+    try:
+        dialect.import_dbapi()
+    except ImportError as e:
+        module = e.name or str(e)
+        raise InputError(f"tracking store {shown} needs the database driver {module!r}, which is not "
+                         f"installed: pip install '{DRIVER_PACKAGES.get(module, module)}'") from None
+    if url.host:  # fail in seconds where the driver would wait minutes for an unreachable host
+        try:
+            socket.create_connection((url.host, url.port or DB_PORTS[url.get_backend_name()]),
+                                     timeout=timeout).close()
+        except OSError as e:
+            raise InputError(f"tracking store {shown} is unreachable: {reason(e)}") from None
+    engine = sqlalchemy.create_engine(url)
+    try:
+        with engine.connect():
+            pass
+    except sqlalchemy.exc.SQLAlchemyError as e:
+        detail = str(getattr(e, "orig", None) or e).strip().splitlines()[0][:200]
+        if url.password:
+            detail = detail.replace(url.password, "***")
+        raise InputError(f"tracking store {shown} cannot be opened: {detail}") from None
+    finally:
+        engine.dispose()
 
 
 # MLflow 3's UI opens an experiment of unknown kind as a GenAI (traces) project;

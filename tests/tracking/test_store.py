@@ -1,0 +1,127 @@
+"""The tracking store's checks: what is not an MLflow store, unreachable, or not writable, in one line."""
+
+import os
+import sqlite3
+import threading
+from http.server import BaseHTTPRequestHandler, HTTPServer
+
+import pytest
+
+from tactile_tune.errors import InputError
+from tactile_tune.tracking.record import open_store
+from tactile_tune.tracking.store import check_reachable, redact
+
+
+def _sqlite(path, *tables):
+    con = sqlite3.connect(path)
+    for t in tables:
+        con.execute(f"CREATE TABLE {t} (x)")
+    con.commit()
+    con.close()
+    return path.read_bytes()
+
+
+@pytest.mark.parametrize("content", [b"some notes, not a database\n", os.urandom(4096)], ids=["text", "random"])
+def test_a_file_that_is_not_sqlite_is_refused_for_reading_and_writing(tmp_path, content):
+    db = tmp_path / "mlflow.db"
+    db.write_bytes(content)
+    for read_only in (True, False):
+        with pytest.raises(InputError, match=f"^{db} is not an MLflow sqlite store: file is not a database$"):
+            check_reachable(f"sqlite:///{db}", read_only=read_only)
+    assert db.read_bytes() == content and os.listdir(tmp_path) == ["mlflow.db"]
+
+
+def test_another_programs_sqlite_file_is_refused_and_left_byte_identical(tmp_path):
+    db = tmp_path / "mlflow.db"
+    before = _sqlite(db, "notes")
+    with pytest.raises(InputError, match="is not an MLflow sqlite store: its tables are notes"):
+        open_store(f"sqlite:///{db}")  # status, report, compare, ui, rerun
+    with pytest.raises(InputError, match="its tables are notes"):
+        check_reachable(f"sqlite:///{db}")  # run: MLflow would add its tables to it
+    assert db.read_bytes() == before and os.listdir(tmp_path) == ["mlflow.db"]
+
+
+def test_mlflows_tables_pass_and_an_empty_file_is_a_new_store_only_for_run(tmp_path):
+    db = tmp_path / "mlflow.db"
+    _sqlite(db, "alembic_version", "experiments", "runs", "metrics")
+    check_reachable(f"sqlite:///{db}", read_only=True)
+    check_reachable(f"sqlite:///{db}")
+    empty = tmp_path / "new.db"
+    empty.write_bytes(b"")
+    check_reachable(f"sqlite:///{empty}")  # MLflow creates its tables in it
+    with pytest.raises(InputError, match="new.db is not an MLflow sqlite store: it has no tables"):
+        check_reachable(f"sqlite:///{empty}", read_only=True)
+    assert empty.read_bytes() == b""
+
+
+def _unwritable_dir(tmp_path):
+    """A folder this process cannot create files in: mode 0o555, or /proc for root (who may write anywhere)."""
+    if os.geteuid() == 0:
+        return "/proc"
+    d = tmp_path / "ro"
+    d.mkdir(mode=0o555)
+    return str(d)
+
+
+def test_a_store_in_a_folder_that_cannot_be_written_names_it(tmp_path):
+    where = _unwritable_dir(tmp_path)
+    with pytest.raises(InputError, match=f"is not writable: cannot create files in {where} "):
+        check_reachable(f"sqlite:///{where}/mlflow.db")
+
+
+@pytest.mark.parametrize("uri, driver, package", [
+    ("postgresql://u:secret@127.0.0.1:1/db", "psycopg", "psycopg[binary]"),
+    ("postgresql+psycopg2://u:secret@127.0.0.1:1/db", "psycopg2", "psycopg2-binary"),
+    ("mysql://u:secret@127.0.0.1:1/db", "MySQLdb", "mysqlclient"),
+    ("mssql://u:secret@127.0.0.1:1/db", "pyodbc", "pyodbc"),
+])
+def test_a_database_uri_without_its_driver_names_the_driver(uri, driver, package):
+    pytest.importorskip("sqlalchemy")
+    try:
+        __import__(driver)
+        pytest.skip(f"{driver} is installed here")
+    except ImportError:
+        pass
+    with pytest.raises(InputError) as e:
+        check_reachable(uri)
+    assert str(e.value) == (f"tracking store {redact(uri)} needs the database driver {driver!r}, which is "
+                            f"not installed: pip install '{package}'")
+    assert "secret" not in str(e.value)
+
+
+def test_an_unreachable_database_server_is_one_line(monkeypatch):
+    from sqlalchemy.dialects.postgresql.psycopg import PGDialect_psycopg
+
+    # The driver stands in (none is installed here); the connection to port 1 is real.
+    monkeypatch.setattr(PGDialect_psycopg, "import_dbapi", classmethod(lambda cls: object()))
+    with pytest.raises(InputError) as e:
+        check_reachable("postgresql://u:secret@127.0.0.1:1/db", timeout=2)
+    assert str(e.value) == "tracking store postgresql://u:***@127.0.0.1:1/db is unreachable: connection refused"
+
+
+def test_passwords_are_redacted():
+    assert redact("http://user:secret@127.0.0.1:9") == "http://user:***@127.0.0.1:9"
+    assert redact("postgresql+psycopg2://u:p%40ss@h:5/db") == "postgresql+psycopg2://u:***@h:5/db"
+    for kept in ("http://user@h:9", "http://h:9/a:b@c", "sqlite:////tmp/a:b@c.db"):
+        assert redact(kept) == kept
+    with pytest.raises(InputError) as e:
+        check_reachable("http://user:secret@127.0.0.1:1", timeout=2)
+    assert "http://user:***@127.0.0.1:1 is unreachable" in str(e.value) and "secret" not in str(e.value)
+
+
+def test_a_server_with_credentials_in_its_uri_is_reached():
+    class Health(BaseHTTPRequestHandler):
+        def do_GET(self):
+            self.send_response(200 if self.path == "/health" else 404)
+            self.end_headers()
+
+        def log_message(self, *args):
+            pass
+
+    server = HTTPServer(("127.0.0.1", 0), Health)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    try:
+        check_reachable(f"http://user:secret@127.0.0.1:{server.server_port}")
+    finally:
+        server.shutdown()
+        server.server_close()
