@@ -22,6 +22,7 @@ Index arrays are of shape (M, N) with the anchor in column 0.
 from __future__ import annotations
 
 import json
+import sys
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,7 +32,7 @@ from sklearn.cluster import KMeans
 from sklearn.decomposition import PCA
 from threadpoolctl import threadpool_limits
 
-from tactile_tune.files import atomic_write
+from tactile_tune.files import atomic_write, make_dir
 
 PCA_COMPONENTS = 8
 KMEANS_INITS = 50  # the STAG code's n_init
@@ -182,7 +183,7 @@ class ClusterSelection:
 
     def save(self, directory: Path, prefix: str) -> list[Path]:
         """Write ``<prefix>.npz`` (every array) and ``<prefix>.json`` (a readable summary)."""
-        directory.mkdir(parents=True, exist_ok=True)
+        make_dir(directory)
         arrays = {"chosen": self.chosen}
         for rec, m in self.models.items():
             arrays.update({f"rec{rec}_{k}": v for k, v in m.items()})
@@ -201,6 +202,28 @@ class ClusterSelection:
         atomic_write(npz, lambda f: np.savez_compressed(f, **arrays))
         atomic_write(js, lambda f: f.write(json.dumps(summary, indent=1).encode()))
         return [npz, js]
+
+    @classmethod
+    def cached(cls, npz: Path, n_frames: int, anchors: np.ndarray) -> "ClusterSelection | None":
+        """The selection cached at ``npz`` for these anchors, or None to fit it again.
+
+        None also where the cache is damaged (a truncated write, a full disk) or is not this
+        selection: it is our cache, so it is rebuilt, with a warning, rather than refused.
+        """
+        summary = npz.with_suffix(".json")
+        if not (npz.is_file() and summary.is_file()):
+            return None
+        try:
+            sel = cls.load(npz)
+            json.loads(summary.read_text())
+        except Exception as e:  # np.load raises many types for a damaged file; all mean unreadable
+            why = f"unreadable ({type(e).__name__}: {str(e).splitlines()[0][:100] if str(e) else ''})"
+        else:
+            if sel.chosen.shape == (len(anchors), n_frames) and (sel.chosen[:, 0] == anchors).all():
+                return sel
+            why = "not for these frames"
+        print(f"warning: the K-means cache {npz} is {why}; fitting it again", file=sys.stderr, flush=True)
+        return None
 
     @classmethod
     def load(cls, npz: Path) -> "ClusterSelection":

@@ -67,13 +67,9 @@ def cluster_selections(ds: GloveDataset, pools: FramePools, n_values: list[int],
     """The K-means selections of one partition for every N, from the cache or fitted now."""
     paths = {n: cluster_artifact_path(cache_dir, ds, split, name, n, seed, len(pools.anchors))
              for n in n_values}
-    missing = [n for n, p in paths.items() if not (p.exists() and p.with_suffix(".json").exists())]
+    cached = {n: ClusterSelection.cached(p, n, pools.anchors) for n, p in paths.items()}
+    missing = [n for n, sel in cached.items() if sel is None]
     fitted = ClusterSelection.fit(ds.x, ds.recording, pools, missing, seed, ds.mask) if missing else {}
-    out = {}
-    for n, path in paths.items():
-        if n in fitted:
-            fitted[n].save(path.parent, path.stem)
-            out[n] = (fitted[n], path)
-        else:
-            out[n] = (ClusterSelection.load(path), path)
-    return out
+    for n in fitted:
+        fitted[n].save(paths[n].parent, paths[n].stem)
+    return {n: (fitted[n] if cached[n] is None else cached[n], path) for n, path in paths.items()}
