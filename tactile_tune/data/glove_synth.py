@@ -24,15 +24,16 @@ Everything is drawn from one ``numpy.random.Generator`` seeded by ``seed``: same
 
 from __future__ import annotations
 
-import os
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import scipy.io
 
-from tactile_tune.data.stag import GloveDataset, load_stag
+from tactile_tune.data.stag import NORMALIZATIONS, GloveDataset, load_stag
 from tactile_tune.errors import InputError
+from tactile_tune.files import atomic_write, make_dir
 
 GENERATOR_VERSION = 2  # bump on any change to the output: it keys the cache
 
@@ -402,32 +403,37 @@ def _fields(rng: np.random.Generator, recs: list[dict], meta: list[tuple], cells
 
 
 def _write(path: Path, fields: dict[str, np.ndarray]) -> None:
-    with open(path, "wb") as f:
+    def write(f):
         scipy.io.savemat(f, fields)
         # savemat stamps the creation time into the 116-byte text header; a fixed text makes the
         # file, and so its fingerprint, a function of the seed alone.
         f.seek(0)
         f.write(f"MATLAB 5.0 MAT-file, tactile_tune glove_synth v{GENERATOR_VERSION}".ljust(116).encode("ascii"))
 
+    # Aside, then renamed: an interrupted run (or a full disk) never leaves a half file.
+    atomic_write(path, write)
+
 
 def synthetic_dataset(cache_dir: Path, profile: str = "quick", seed: int = 0,
                       normalization: str = "stag") -> GloveDataset:
     """The synthetic set of size ``profile`` (a key of :data:`SIZES`), generated once and cached.
 
+    A cache file that does not load (empty after a crash, truncated) is generated again.
+
     Raises:
-        InputError: unknown ``profile``.
+        InputError: unknown ``profile`` or ``normalization``; a cache folder or file that
+            cannot be written.
     """
     if profile not in SIZES:
         raise InputError(f"unknown synthetic glove profile '{profile}' (choose from {', '.join(SIZES)})")
-    cache_dir = Path(cache_dir)
-    cache_dir.mkdir(parents=True, exist_ok=True)
-    path = cache_dir / f"glove_synth_v{GENERATOR_VERSION}_{profile}_seed{seed}.mat"
-    if not path.exists():
-        # Write aside, then rename atomically: an interrupted run never leaves a half file.
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    if normalization not in NORMALIZATIONS:  # before the cache is read: not a damaged cache
+        raise InputError(f"unknown normalization {normalization!r}; known: {', '.join(NORMALIZATIONS)}")
+    path = make_dir(Path(cache_dir)) / f"glove_synth_v{GENERATOR_VERSION}_{profile}_seed{seed}.mat"
+    if path.exists():
         try:
-            generate(tmp, seed=seed, frames_per_recording=SIZES[profile].frames_per_recording)
-            os.replace(tmp, path)
-        finally:
-            tmp.unlink(missing_ok=True)
+            return load_stag(path, source="synthetic", normalization=normalization)
+        except InputError as e:  # our cache, damaged (empty after a crash, say): made again
+            print(f"warning: {str(e).replace('data file', 'the cache', 1)}; generating it again",
+                  file=sys.stderr, flush=True)
+    generate(path, seed=seed, frames_per_recording=SIZES[profile].frames_per_recording)
     return load_stag(path, source="synthetic", normalization=normalization)

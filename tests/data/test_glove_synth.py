@@ -117,3 +117,15 @@ def test_cola_cans_differ_in_force_only():
     assert empty[0] == full[0] and empty[2] == full[2] and full[1] > empty[1]
     assert glove_synth.SAME_GEOMETRY == {"full_cola_can": "empty_cola_can"}
     assert all(set(styles) <= set(glove_synth.STYLES) for _, _, styles in glove_synth.OBJECTS.values())
+
+
+@pytest.mark.parametrize("damage", [b"", b"MATLAB 5.0 MAT-file, cut short"], ids=["empty", "truncated"])
+def test_a_damaged_cache_is_generated_again(tmp_path, monkeypatch, capsys, damage):
+    monkeypatch.setitem(SIZES, "tiny", glove_synth.SynthSize(16))
+    good = synthetic_dataset(tmp_path / "good", profile="tiny", seed=1)
+    path = tmp_path / f"glove_synth_v{glove_synth.GENERATOR_VERSION}_tiny_seed1.mat"
+    path.write_bytes(damage)  # what a crash or a full disk leaves
+    again = synthetic_dataset(tmp_path, profile="tiny", seed=1)
+    assert again.fingerprint == good.fingerprint
+    assert path.stat().st_size > 1000 and [p.name for p in tmp_path.iterdir() if p.is_file()] == [path.name]
+    assert f"warning: the cache {path} is not a readable .mat file" in capsys.readouterr().err
