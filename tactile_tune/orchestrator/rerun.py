@@ -17,9 +17,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from tactile_tune.errors import InputError
-from tactile_tune.search_spaces.base import SweepPlan, TrialSpec
+from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, typed
 from tactile_tune.tracking.record import open_store
-from tactile_tune.tracking.store import TAG
+from tactile_tune.tracking.store import TAG, redact
 
 
 @dataclass
@@ -43,7 +43,7 @@ def rerun(run_id: str, tracking_uri: str | None, data: Path | None, tolerance: f
     try:
         run = client.get_run(run_id)
     except MlflowException:
-        raise InputError(f"no run {run_id!r} in {uri}") from None
+        raise InputError(f"no run {run_id!r} in {redact(uri)}") from None
     tags = run.data.tags
     if tags.get(f"{TAG}role") != "trial" or f"{TAG}config" not in tags:
         raise InputError(f"run {run_id} is not a tactile-tune trial with a recorded config")
@@ -53,11 +53,12 @@ def rerun(run_id: str, tracking_uri: str | None, data: Path | None, tolerance: f
         raise InputError(f"run {run_id} was trained on {source}: pass --data /path/to/{source}")
     if data is not None and not data.is_file():
         raise InputError(f"data file {data} does not exist")
-    spec = json.loads(tags[f"{TAG}config"])
     space_name = parent.get(f"{TAG}space", "glove_grid")
-    if space_name == "glove_grid":
-        _check_protocol(run_id, spec)
-    options = json.loads(parent.get(f"{TAG}options", "{}"))
+    spec = _recorded_config(run_id, tags[f"{TAG}config"], space_name)
+    try:
+        options = json.loads(parent.get(f"{TAG}options", "{}"))
+    except ValueError:
+        raise InputError(f"the sweep of run {run_id} has a damaged options tag ({TAG}options)") from None
     if "n_values" in options:
         options["n_values"] = [spec["n_frames"]]
     space = get_space(space_name)
@@ -71,6 +72,62 @@ def rerun(run_id: str, tracking_uri: str | None, data: Path | None, tolerance: f
             if m in final and m != "epoch_seconds" and isinstance(final[m], (int, float))
             and not isinstance(final[m], bool) and math.isfinite(float(final[m])) and not m.startswith("time")]
     return Rerun(run.info.run_name, rows, tolerance)
+
+
+# What every recorded trial holds, and what each space's trainable reads without a default.
+IDENTITY = {"key": str, "study": str, "run_name": str, "repeat": int, "seed": int}
+REQUIRED = {
+    "glove_grid": ("arch", "lr", "epochs", "batch_size", "dropout", "n_frames", "lr_period"),
+    "nshot": ("knowledge_lr", "l2", "feature_dim", "finetune_steps", "nk_epochs", "split", "shots", "runs"),
+}
+
+
+def _recorded_config(run_id: str, text: str, space_name: str) -> dict:
+    """The trial config of the run's tag, checked as ``--set`` values are (type and range):
+    a damaged or hand-edited tag is refused here, naming the key, before Ray starts."""
+    try:
+        spec = json.loads(text)
+    except ValueError:
+        raise InputError(f"run {run_id}'s recorded config ({TAG}config) is not valid JSON") from None
+    if space_name == "glove_grid" and isinstance(spec, dict) and _is(spec.get("protocol", 1), int):
+        _check_protocol(run_id, spec)  # an older protocol's trial: that is the reason, not its keys
+    try:
+        _check_config(spec, space_name)
+    except InputError as e:
+        raise InputError(f"run {run_id}'s recorded config ({TAG}config) is damaged: {e}") from None
+    return spec
+
+
+def _check_config(spec, space_name: str) -> None:
+    from tactile_tune.search_spaces import glove_grid, nshot
+
+    if not isinstance(spec, dict):
+        raise InputError("it is not a JSON object")
+    missing = [k for k in (*IDENTITY, *REQUIRED.get(space_name, ())) if k not in spec]
+    if missing:
+        raise InputError(f"key {missing[0]!r} is missing")
+    settable = {"glove_grid": glove_grid.SETTABLE, "nshot": nshot.SETTABLE}.get(space_name, {})
+    kinds = {**IDENTITY, **{k: kind for k, (kind, *_) in settable.items()}, "protocol": int}
+    for key, kind in kinds.items():
+        if key in spec and not _is(spec[key], kind):
+            raise InputError(f"{key}={spec[key]!r} is not {kind.__name__}")
+    given = {k: str(spec[k]) for k in settable if k in spec}
+    if space_name == "glove_grid":
+        glove_grid.parse_overrides(given)  # the same checks as --set: ranges, known names
+    elif space_name == "nshot":
+        for key, raw in given.items():
+            kind, lo, hi, lo_open = settable[key]
+            if kind is not str:
+                typed(key, raw, kind, lo, hi, lo_open)
+        if given.get("precision", "fp32") not in nshot.NSHOT_PRECISIONS:
+            raise InputError(f"unknown precision {given['precision']!r}; known: {', '.join(nshot.NSHOT_PRECISIONS)}")
+
+
+def _is(value, kind: type) -> bool:
+    """JSON's spelling of ``kind``: no bools for numbers, and an int is a float too."""
+    if isinstance(value, bool):
+        return False
+    return isinstance(value, (int, float)) if kind is float else isinstance(value, kind)
 
 
 # What each glove protocol version changed, for the refusal to name.
