@@ -221,10 +221,11 @@ def _print_summary(out) -> None:
     if out.write_errors:
         click.echo(f"warning: {len(out.write_errors)} MLflow writes failed, the first: "
                    f"{out.write_errors[0]}", err=True)
-    from tactile_tune.tracking.store import resolve_uri
+    from tactile_tune.tracking.store import redact, resolve_uri
 
-    flag = "" if out.tracking_uri == resolve_uri(None) else f" --tracking-uri {out.tracking_uri}"
-    ui = out.tracking_uri if out.tracking_uri.startswith("http") else f"tactile-tune ui{flag}"
+    shown = redact(out.tracking_uri)  # a password in the URI is not echoed
+    flag = "" if out.tracking_uri == resolve_uri(None) else f" --tracking-uri {shown}"
+    ui = shown if out.tracking_uri.startswith("http") else f"tactile-tune ui{flag}"
     click.echo(f"Browse the runs: {ui}\nReport: tactile-tune report {out.space} --sweep {out.name}{flag}")
 
 

@@ -16,6 +16,7 @@ import click
 
 from tactile_tune.errors import InputError
 from tactile_tune.tracking.record import open_store
+from tactile_tune.tracking.store import redact
 
 START_TIMEOUT_S = 60
 
@@ -36,7 +37,7 @@ def serve(uri: str | None, host: str, port: int) -> None:
     """Start the server, print its URL, and stop it cleanly on Ctrl-C or SIGTERM."""
     uri, client = open_store(uri)
     if uri.startswith(("http://", "https://")):
-        click.echo(f"The tracking server has its own UI: {uri}")
+        click.echo(f"The tracking server has its own UI: {redact(uri)}")
         return
     try:
         socket.getaddrinfo(host, None)

@@ -127,7 +127,7 @@ def _run_sweep(space: Space, plan: SweepPlan, opts: RunOptions) -> Outcome:
         exp_id = store.experiment_id(client, plan.space)
         parent = store.find_parent(client, exp_id, name)
         if opts.resume and parent is None:
-            raise InputError(f"no sweep named {name!r} to resume in {uri}")
+            raise InputError(f"no sweep named {name!r} to resume in {store.redact(uri)}")
         if not opts.resume and (state_exists or parent):
             if not opts.overwrite:
                 raise InputError(f"a sweep named {name!r} already exists; add --resume to continue "
@@ -171,7 +171,7 @@ def _run_sweep(space: Space, plan: SweepPlan, opts: RunOptions) -> Outcome:
         try:
             return _finish(plan, prepared, name, client, exp_id, parent_id, loggers, uri)
         except Exception as e:  # the store went away during the sweep
-            raise SweepFailure(f"the tracking store {uri} failed: {str(e).splitlines()[0][:200]}; "
+            raise SweepFailure(f"the tracking store {store.redact(uri)} failed: {str(e).splitlines()[0][:200]}; "
                                f"the results are kept in Ray Tune's state") from None
 
 
@@ -285,7 +285,7 @@ def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id
     try:
         repaired = logger.reconcile(results)
     except Exception as e:
-        raise SweepFailure(f"the tracking store {uri} failed: {str(e).splitlines()[0][:200]}; "
+        raise SweepFailure(f"the tracking store {store.redact(uri)} failed: {str(e).splitlines()[0][:200]}; "
                            f"the results are kept in Ray Tune's state") from None
     if repaired:
         print(f"recorded {len(repaired)} trial(s) Ray Tune had finished but MLflow had missed")
