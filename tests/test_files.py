@@ -41,3 +41,18 @@ def test_the_file_is_synced_before_the_rename_and_the_folder_after(tmp_path, mon
     atomic_write(tmp_path / "a.json", lambda f: f.write(b"{}"))
     assert calls == [("fsync", False), ("replace",), ("fsync", True)]
     assert (tmp_path / "a.json").read_bytes() == b"{}"
+
+
+def test_the_material_cache_on_a_full_disk_is_one_line_and_leaves_nothing(tmp_path, monkeypatch):
+    import numpy as np
+
+    from tactile_tune.data import materials
+
+    def savez_on_a_full_disk(fh, **arrays):  # the disk, not the cache code, stands in
+        _disk_full(fh)
+
+    monkeypatch.setattr(np, "savez", savez_on_a_full_disk)
+    with pytest.raises(InputError, match=f"^cannot write {tmp_path}/cache/materials_.*\\.npz: "
+                                         "no space left on device$"):
+        materials.synthetic_materials(tmp_path / "cache", samples_per_class=2)
+    assert os.listdir(tmp_path / "cache") == []
