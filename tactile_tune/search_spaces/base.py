@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+import reprlib
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -64,13 +66,23 @@ def typed(key: str, raw: str, kind: type, lo: float | None = None, hi: float | N
         value = kind(raw)
     except ValueError:
         raise InputError(f"bad value for {key}: {raw!r} is not {kind.__name__}") from None
-    if kind is float and value != value:
-        raise InputError(f"bad value for {key}: {raw!r}")
+    if kind is float and not math.isfinite(value):
+        raise InputError(f"bad value for {key}: {raw!r} is not a finite number")
     if lo is not None and (value <= lo if lo_open else value < lo):
         raise InputError(f"{key}={raw} is out of range: must be {'>' if lo_open else '>='} {lo:g}")
     if hi is not None and value > hi:
         raise InputError(f"{key}={raw} is out of range: must be <= {hi:g}")
     return value
+
+
+_SHOWN = reprlib.Repr()
+_SHOWN.maxlevel, _SHOWN.maxlist, _SHOWN.maxdict, _SHOWN.maxstring, _SHOWN.maxlong = 3, 6, 6, 40, 40
+
+
+def shown(value: Any) -> str:
+    """A user's value in an error message, cut short: a YAML alias can nest a billion items."""
+    text = _SHOWN.repr(value)  # reprlib stops early; the cut keeps the line short
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 def fmt(value: Any) -> str:

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from tactile_tune.data.stag import NORMALIZATIONS, SPLITS
 from tactile_tune.errors import InputError
 from tactile_tune.models.registry import model_names
-from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, fmt, typed
+from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, fmt, shown, typed
 from tactile_tune.search_spaces.glove_profiles import PROFILES, GloveProfile
 
 # The glove protocol's version, recorded on every trial: 2 since 2026-12-15 (ResNet18/50 with
@@ -92,6 +92,24 @@ def parse_overrides(sets: dict[str, str]) -> dict:
         if key in out and out[key] not in known:
             raise InputError(f"unknown {key} {out[key]!r}; known: {', '.join(known)}")
     return out
+
+
+def check_dist(key: str, dist) -> None:
+    """A distribution passes the rules ``--set`` applies to one value: each of a choice's values;
+    a range's low and high, of the parameter's type.  A name (arch) takes only a choice."""
+    kind, lo, hi, lo_open = SETTABLE[key]
+    if dist.kind == "choice":
+        for v in dist.args:
+            if isinstance(v, bool) or not isinstance(v, (int, float, str)):
+                raise InputError(f"choice values of {key} must be numbers or names, got {shown(v)}")
+            parse_overrides({key: str(v)})
+        return
+    fits = {str: (), int: ("randint",), float: ("uniform", "loguniform")}[kind]
+    if dist.kind not in fits:
+        what = {str: "a name", int: "an integer", float: "a number"}[kind]
+        raise InputError(f"{key} is {what}: search it with {' or '.join((*fits, 'choice'))}, not {dist.kind}")
+    for v in dist.args:
+        typed(key, str(v), kind, lo, hi, lo_open)
 
 
 def data_options(over: dict) -> dict:
@@ -220,12 +238,14 @@ def search_plan(profile: str, sets: dict[str, str], threads: int, trials: int, s
         raise InputError(f"unknown profile {profile!r}; known: {', '.join(PROFILES)}")
     prof = PROFILES[profile]
     over = {**(fixed or {}), **parse_overrides(sets)}
-    dists = {k: d for k, d in (dists if dists is not None else search_dists(prof)).items() if k not in over}
-    for k in dists:
+    dists = dists if dists is not None else search_dists(prof)
+    for k, d in dists.items():
         if k not in SETTABLE or k in ("repeats", "fail_at_epoch", "split", "samples_per_epoch", "precision",
                                       "normalization"):
-            raise InputError(f"cannot search {k!r}; searchable: lr, batch_size, dropout, n_frames, epochs, "
+            raise InputError(f"cannot search {shown(k)}; searchable: lr, batch_size, dropout, n_frames, epochs, "
                              f"lr_period, arch")
+        check_dist(k, d)
+    dists = {k: d for k, d in dists.items() if k not in over}
     base = {**BASE, "epochs": prof.epochs(BASE["epochs"]), "n_frames": 1,
             **{k: v for k, v in over.items() if k in BASE}}
     base.update({"study": name, "space": "glove_grid", "searched": sorted(dists),

@@ -18,14 +18,16 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from dataclasses import dataclass, field
 
 from tactile_tune.errors import InputError
-from tactile_tune.search_spaces.base import fmt
+from tactile_tune.search_spaces.base import fmt, shown
 
 SAMPLERS = ("tpe", "random", "qmc")
 SCHEDULERS = ("fifo", "asha")
 BEST_SEED_BASE = 1_000_000  # confirmation repeats' seeds; search seeds are hashed below it
+MAX_TRIALS = 10_000  # a search's trials, and a grid's (the paper's full grid is a few hundred)
 
 
 @dataclass(frozen=True)
@@ -39,16 +41,18 @@ class Dist:
 
     def __post_init__(self):
         if self.kind not in self.KINDS:
-            raise InputError(f"unknown distribution {self.kind!r}; known: {', '.join(self.KINDS)}")
+            raise InputError(f"unknown distribution {shown(self.kind)}; known: {', '.join(self.KINDS)}")
         want = self.KINDS[self.kind]
         if want is not None and len(self.args) != want:
-            raise InputError(f"{self.kind} takes [low, high], got {list(self.args)}")
+            raise InputError(f"{self.kind} takes [low, high], got {shown(list(self.args))}")
         if self.kind == "choice" and not self.args:
             raise InputError("choice needs at least one value")
         if want is not None:
             lo, hi = self.args
             if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in self.args):
-                raise InputError(f"{self.kind} bounds must be numbers, got {list(self.args)}")
+                raise InputError(f"{self.kind} bounds must be numbers, got {shown(list(self.args))}")
+            if not all(math.isfinite(v) for v in self.args):
+                raise InputError(f"bad {self.kind} bounds {list(self.args)}: need finite numbers")
             if not lo < hi or (self.kind == "loguniform" and lo <= 0):
                 raise InputError(f"bad {self.kind} bounds {list(self.args)}: need 0 < low < high"
                                  if self.kind == "loguniform" else
@@ -89,6 +93,8 @@ class Search:
             raise InputError(f"unknown scheduler {self.scheduler!r}; known: {', '.join(SCHEDULERS)}")
         if self.trials < 1:
             raise InputError(f"--trials={self.trials} is out of range: must be >= 1")
+        if self.trials > MAX_TRIALS:
+            raise InputError(f"--trials={self.trials} is out of range: must be <= {MAX_TRIALS}")
         if not self.params:
             raise InputError("the search has nothing to search: every parameter is fixed")
 

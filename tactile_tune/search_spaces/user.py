@@ -18,6 +18,7 @@ the sweep's parent run as ``space.yaml``, so a sweep can be rerun from its recor
 from __future__ import annotations
 
 import itertools
+import math
 import re
 import tomllib
 from pathlib import Path
@@ -26,13 +27,18 @@ import yaml
 
 from tactile_tune.errors import InputError
 from tactile_tune.search_spaces import glove_grid
-from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, fmt
+from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, fmt, shown
 from tactile_tune.search_spaces.glove_profiles import PROFILES
-from tactile_tune.search_spaces.search import Dist
+from tactile_tune.search_spaces.search import MAX_TRIALS, Dist
 
+# A space file is a few lines; this is far more, and parses in well under a second.
+MAX_FILE_BYTES = 64 << 10
 KEYS = ("trainable", "name", "profile", "repeats", "fixed", "grid", "search", "trials", "sampler", "scheduler")
 TRAINABLES = ("glove", "nshot")
 SUFFIXES = (".yaml", ".yml", ".toml")
+# libyaml's safe loader where PyYAML has it (its wheels do): fast, and it refuses nesting deeper
+# than 1000, where the pure-Python one takes seconds to end in a RecursionError.
+_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
 def is_space_file(arg: str) -> bool:
@@ -45,25 +51,26 @@ def load(path: Path, threads: int = 1, sets: dict[str, str] | None = None) -> Sw
     where = path.name
     unknown = [k for k in spec if k not in KEYS]
     if unknown:
-        raise InputError(f"unknown key {unknown[0]!r} in {where}; known: {', '.join(KEYS)}")
+        raise InputError(f"unknown key {shown(unknown[0])} in {where}; known: {', '.join(KEYS)}")
     trainable = _get(spec, "trainable", str, where, required=True)
     if trainable not in TRAINABLES:
-        raise InputError(f"unknown trainable {trainable!r} in {where}; known: {', '.join(TRAINABLES)}")
+        raise InputError(f"unknown trainable {shown(trainable)} in {where}; known: {', '.join(TRAINABLES)}")
     if trainable == "nshot":
         raise InputError(f"trainable 'nshot' in a space file is not supported yet ({where}); "
                          f"use tactile-tune run nshot with --methods/--shots/--set, or "
                          f"--search optuna --set method=NAME")
     name = _get(spec, "name", str, where) or re.sub(r"[^A-Za-z0-9_-]", "-", path.stem)
     if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_-]{0,40}", name) or name in ("search", "best"):
-        raise InputError(f"bad name {name!r} in {where}: letters, digits, '_' or '-', not 'search' or 'best'")
+        raise InputError(f"bad name {shown(name)} in {where}: letters, digits, '_' or '-', not 'search' or 'best'")
     profile = _get(spec, "profile", str, where) or "quick"
     if profile not in PROFILES:
-        raise InputError(f"unknown profile {profile!r} in {where}; known: {', '.join(PROFILES)}")
+        raise InputError(f"unknown profile {shown(profile)} in {where}; known: {', '.join(PROFILES)}")
     fixed = _settings(_get(spec, "fixed", dict, where) or {}, f"fixed in {where}")
     repeats = _get(spec, "repeats", int, where)
     if repeats is not None:
-        if repeats < 1:
-            raise InputError(f"repeats={repeats} in {where} is out of range: must be >= 1")
+        _, lo, hi, _ = glove_grid.SETTABLE["repeats"]
+        if not lo <= repeats <= hi:
+            raise InputError(f"repeats={repeats} in {where} is out of range: must be >= {lo} and <= {hi}")
         fixed["repeats"] = repeats
     fixed.update(glove_grid.parse_overrides(sets or {}))
     grid, search = spec.get("grid"), spec.get("search")
@@ -86,7 +93,11 @@ def load(path: Path, threads: int = 1, sets: dict[str, str] | None = None) -> Sw
 
 def _read(path: Path) -> str:
     try:
-        return path.read_text()
+        with open(path, "rb") as f:
+            data = f.read(MAX_FILE_BYTES + 1)  # bounded: the path may be a huge file or a device
+        if len(data) > MAX_FILE_BYTES:
+            raise InputError(f"space file {path} is over {MAX_FILE_BYTES >> 10} KiB; a space file is a few lines")
+        return data.decode()
     except FileNotFoundError:
         raise InputError(f"space file {path} does not exist") from None
     except (OSError, UnicodeDecodeError) as e:
@@ -95,16 +106,24 @@ def _read(path: Path) -> str:
 
 def _parse(path: Path, text: str) -> dict:
     try:
-        spec = tomllib.loads(text) if path.suffix.lower() == ".toml" else yaml.safe_load(text)
+        spec = tomllib.loads(text) if path.suffix.lower() == ".toml" else yaml.load(text, Loader=_YAML_LOADER)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         at = f" at line {mark.line + 1}" if mark else ""
         raise InputError(f"bad YAML in {path.name}{at}: {getattr(e, 'problem', None) or e}") from None
     except tomllib.TOMLDecodeError as e:
         raise InputError(f"bad TOML in {path.name}: {e}") from None
+    except RecursionError:
+        raise InputError(f"bad {_format(path)} in {path.name}: nested too deeply") from None
+    except ValueError as e:  # an integer too long to convert, say
+        raise InputError(f"bad {_format(path)} in {path.name}: {str(e)[:200]}") from None
     if not isinstance(spec, dict):
         raise InputError(f"{path.name} must be a mapping of keys ({', '.join(KEYS)})")
     return spec
+
+
+def _format(path: Path) -> str:
+    return "TOML" if path.suffix.lower() == ".toml" else "YAML"
 
 
 def _get(spec: dict, key: str, kind: type, where: str, required: bool = False):
@@ -114,7 +133,7 @@ def _get(spec: dict, key: str, kind: type, where: str, required: bool = False):
         return None
     value = spec[key]
     if kind is int and isinstance(value, bool) or not isinstance(value, kind):
-        raise InputError(f"{key!r} in {where} must be {_a(kind)}, got {type(value).__name__} {value!r}")
+        raise InputError(f"{key!r} in {where} must be {_a(kind)}, got {type(value).__name__} {shown(value)}")
     return value
 
 
@@ -126,7 +145,7 @@ def _settings(values: dict, where: str) -> dict:
     """Check values as ``--set`` does (names, types, ranges), keeping YAML's types out of it."""
     if any(isinstance(v, (dict, list, bool)) for v in values.values()):
         bad = next(k for k, v in values.items() if isinstance(v, (dict, list, bool)))
-        raise InputError(f"{bad!r} in {where} must be a single number or name, got {values[bad]!r}")
+        raise InputError(f"{shown(bad)} in {where} must be a single number or name, got {shown(values[bad])}")
     return glove_grid.parse_overrides({k: str(v) for k, v in values.items()})
 
 
@@ -136,12 +155,17 @@ def _grid_plan(name: str, profile: str, grid: dict, fixed: dict, threads: int, w
     axes = {}
     for key, values in grid.items():
         if not isinstance(values, list) or not values:
-            raise InputError(f"grid values of {key!r} in {where} must be a non-empty list, got {values!r}")
+            raise InputError(f"grid values of {shown(key)} in {where} must be a non-empty list, "
+                             f"got {shown(values)}")
         if key in fixed:
             raise InputError(f"{key!r} in {where} is both fixed and in the grid")
         axes[key] = [_settings({key: v}, f"grid in {where}")[key] for v in values]
     prof = PROFILES[profile]
     repeats = fixed.pop("repeats", prof.repeats)
+    planned = math.prod(len(v) for v in axes.values()) * repeats  # counted before they are built
+    if planned > MAX_TRIALS:
+        raise InputError(f"the grid in {where} is {planned} trials ({' x '.join(str(len(v)) for v in axes.values())}"
+                         f" values x {repeats} repeats); at most {MAX_TRIALS}")
     base = {**glove_grid.BASE, "epochs": prof.epochs(glove_grid.BASE["epochs"]),
             **{k: v for k, v in fixed.items() if k in glove_grid.BASE}}
     trials = []
@@ -171,14 +195,11 @@ def _dists(search: dict, where: str) -> dict[str, Dist]:
     out = {}
     for key, d in search.items():
         if key not in glove_grid.SETTABLE:
-            raise InputError(f"unknown parameter {key!r} in the search in {where}; "
+            raise InputError(f"unknown parameter {shown(key)} in the search in {where}; "
                              f"known: {', '.join(glove_grid.SETTABLE)}")
         if not isinstance(d, dict) or len(d) != 1 or not isinstance(next(iter(d.values())), list):
-            raise InputError(f"search {key!r} in {where} must look like {{loguniform: [low, high]}}, "
+            raise InputError(f"search {shown(key)} in {where} must look like {{loguniform: [low, high]}}, "
                              f"{{uniform: [low, high]}}, {{randint: [low, high]}} or {{choice: [a, b]}}")
         kind, args = next(iter(d.items()))
-        out[key] = Dist(kind, tuple(args))
-        if kind == "choice":
-            for v in args:
-                _settings({key: v}, f"search in {where}")
+        out[key] = Dist(kind, tuple(args))  # its values are checked as --set checks them, in search_plan
     return out
