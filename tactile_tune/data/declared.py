@@ -57,7 +57,12 @@ def _npy_field(fh) -> Field:
         raise ValueError(f"unknown .npy format version {version}")
     # Version 3 differs from 2 only in its header's text encoding (utf-8), never in a plain array's.
     read = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
-    shape, _, dtype = read(fh)  # numpy caps the header's length, so this reads at most 10 kB
+    try:
+        shape, _, dtype = read(fh)  # numpy caps the header's length, so this reads at most 10 kB
+    except (OSError, EOFError):
+        raise
+    except Exception as e:  # the header's text is parsed as a Python literal: SyntaxError, TokenError, ...
+        raise ValueError(f"bad .npy header ({type(e).__name__})") from None
     _check_dims(shape)
     return Field(shape, "O" if dtype.hasobject else dtype.kind, math.prod(shape) * dtype.itemsize)
 

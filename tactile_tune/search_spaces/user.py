@@ -110,16 +110,21 @@ def _parse(path: Path, text: str) -> dict:
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         at = f" at line {mark.line + 1}" if mark else ""
-        raise InputError(f"bad YAML in {path.name}{at}: {getattr(e, 'problem', None) or e}") from None
+        raise InputError(f"bad YAML in {path.name}{at}: {_one_line(getattr(e, 'problem', None) or e)}") from None
     except tomllib.TOMLDecodeError as e:
-        raise InputError(f"bad TOML in {path.name}: {e}") from None
+        raise InputError(f"bad TOML in {path.name}: {_one_line(e)}") from None
     except RecursionError:
         raise InputError(f"bad {_format(path)} in {path.name}: nested too deeply") from None
     except ValueError as e:  # an integer too long to convert, say
-        raise InputError(f"bad {_format(path)} in {path.name}: {str(e)[:200]}") from None
+        raise InputError(f"bad {_format(path)} in {path.name}: {_one_line(e)}") from None
     if not isinstance(spec, dict):
         raise InputError(f"{path.name} must be a mapping of keys ({', '.join(KEYS)})")
     return spec
+
+
+def _one_line(message) -> str:
+    """A parser's message on one line (PyYAML's reader errors span three), cut short."""
+    return " ".join(str(message).split())[:200]
 
 
 def _format(path: Path) -> str:
