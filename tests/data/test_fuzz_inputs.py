@@ -184,7 +184,8 @@ def _mat_cases(rng: random.Random, tmp: Path):
     for i in range(30):  # big declared dims (MATLAB's are int32), little data
         shape = tuple(rng.choice([d for d in _DIMS if d < 2**31]) for _ in range(rng.randint(1, 5)))
         name, rest = ("X", small) if i % 2 else ("pressure", stag)
-        yield "mat-declared", "set.mat", bombs.mat(tmp / "d.mat", rest, {name: (shape, rng.randint(0, 4096))}).read_bytes()
+        path = bombs.mat(tmp / "d.mat", rest, {name: (shape, rng.randint(0, 4096))})
+        yield "mat-declared", "set.mat", path.read_bytes()
     odd = [np.array([]), np.zeros((0, 32, 32)), np.array(["text"]), np.array([{"a": 1}], dtype=object),
            {"s": np.zeros(3)}, np.array([1 + 2j, 3j]), np.ones((2, 2), bool), np.array([[np.zeros(2)]], dtype=object),
            np.zeros((3, 1000, 4, 3)), np.zeros((2, 33, 32)), np.full((3,), np.nan), np.array([-1.0, 2.5, 1e300])]
@@ -195,16 +196,17 @@ def _mat_cases(rng: random.Random, tmp: Path):
     v73 = bytearray(_mat_bytes(small))
     v73[124:126] = b"\x00\x02"  # the version of an HDF5-based v7.3 file
     yield "mat-other", "set.mat", bytes(v73)
-    yield "mat-other", "set.mat", _mat_bytes({"X": np.zeros((14, 512)), "y": np.zeros(14), "pressure": np.zeros((3, 32))},
-                                             format="4")  # v4 holds no more than 2 dimensions
+    v4 = {"X": np.zeros((14, 512)), "y": np.zeros(14), "pressure": np.zeros((3, 32))}  # 2 dimensions at most
+    yield "mat-other", "set.mat", _mat_bytes(v4, format="4")
     yield "mat-other", "set.mat", pickle.dumps(_stag())
     yield "mat-other", "set.mat", b""
     yield "mat-other", "set.mat", b"MATLAB 5.0 MAT-file" + rng.randbytes(300)
 
 
 _VALUES = [0, -1, 1, 2, 2**31, 10**30, 0.5, -0.0, float("inf"), float("nan"), 1e-320, "", "x", "resnet18",
-           "a" * 300, True, None, [], [1, 2], {}, {"a": 1}, datetime.date(2020, 1, 1), [[1]], {"loguniform": [1e-5, 1e-2]},
-           {"randint": [1, 10**12]}, {"choice": []}, {"uniform": [0, float("inf")]}, {"choice": ["resnet18", 3]}]
+           "a" * 300, True, None, [], [1, 2], {}, {"a": 1}, datetime.date(2020, 1, 1), [[1]],
+           {"loguniform": [1e-5, 1e-2]}, {"randint": [1, 10**12]}, {"choice": []}, {"uniform": [0, float("inf")]},
+           {"choice": ["resnet18", 3]}]
 _PARAMS = ["lr", "epochs", "batch_size", "dropout", "n_frames", "lr_period", "arch", "repeats", "split",
            "samples_per_epoch", "precision", "normalization", "colour"]
 

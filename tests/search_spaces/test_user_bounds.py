@@ -36,7 +36,8 @@ def _load(tmp_path, text, name="s.yaml"):
     ("epochs: {uniform: [1, 5]}", "epochs is an integer: search it with randint or choice, not uniform"),
     ("lr: {randint: [0, 1]}", "lr is a number: search it with uniform or loguniform or choice, not randint"),
     ("n_frames: {randint: [1, 2.5]}", "bad value for n_frames: '2.5' is not int"),
-    (f"lr: {{choice: {LAUGHS}}}", "choice values of lr must be numbers or names, got ['x', 'x', 'x', 'x', 'x', 'x', ...]"),
+    (f"lr: {{choice: {LAUGHS}}}",
+     "choice values of lr must be numbers or names, got ['x', 'x', 'x', 'x', 'x', 'x', ...]"),
     (f"lr: {{randint: {LAUGHS}}}", "randint takes [low, high], got [['x', 'x', 'x', 'x', 'x', 'x', ...], "),
 ])
 def test_search_bounds_are_checked_as_set_checks_values(tmp_path, search, message):
@@ -85,7 +86,8 @@ def test_the_limits_are_those_of_set_on_both_sides(tmp_path):
     assert plan.options["n_values"] == list(range(1, 9)) and plan.search.trials == 3
     with pytest.raises(InputError, match="^n_frames=9 is out of range: must be <= 8$"):
         _load(tmp_path, HEAD + "search: {n_frames: {randint: [1, 9]}}\n")
-    grid = _load(tmp_path, "trainable: glove\nprofile: smoke\nrepeats: 100\ngrid: {epochs: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]}\n")
+    grid = _load(tmp_path, "trainable: glove\nprofile: smoke\nrepeats: 100\n"
+                           "grid: {epochs: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]}\n")
     assert grid.total == 1000
 
 
