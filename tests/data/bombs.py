@@ -33,7 +33,7 @@ def _zeros(n: int):
 def npz(path: Path, members: dict[str, tuple[tuple[int, ...], str, int | None]]) -> Path:
     """``{name: (shape, dtype, fill)}``: a deflated ``.npz`` member per name, ``fill`` bytes of zero
     data (None: as many as the shape needs)."""
-    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as z:
         for name, (shape, dtype, fill) in members.items():
             dt = np.dtype(dtype)
             with z.open(f"{name}.npy", "w", force_zip64=True) as fh:
