@@ -13,7 +13,7 @@ from pathlib import Path
 
 import click
 
-from tactile_tune.errors import InputError, SweepFailure
+from tactile_tune.errors import InputError, Interrupted, SweepFailure
 
 
 class Cli(click.Group):
@@ -28,10 +28,24 @@ class Cli(click.Group):
             argv = sys.argv[1:]
             click.echo(f"error: {e}\nResume with:\n  {resume_hint(argv)}", err=True)
             sys.exit(1)
+        except Interrupted as e:  # Ctrl-C once the sweep's run exists, outside Ray Tune's handling
+            from tactile_tune.orchestrator.sweep import resume_hint
+
+            argv = sys.argv[1:]
+            argv += [] if "--name" in argv else ["--name", e.name]
+            click.echo(f"\nInterrupted. Resume with:\n  {resume_hint(argv)}")
+            sys.exit(130)
         except click.exceptions.Abort:
             _fail("aborted", code=130)
         except click.ClickException as e:  # usage errors: unknown command, bad option
             _fail(e.format_message())
+        except Exception as e:
+            from tactile_tune.orchestrator.disk_full import is_disk_full
+
+            if not is_disk_full(e):
+                raise
+            _fail(f"no space left on the disk: {str(e).splitlines()[0][:200]}; free some space, "
+                  f"then run the command again", code=1)
 
 
 def _fail(msg: str, code: int = 2):

@@ -16,3 +16,14 @@ class SweepFailure(Exception):
     The CLI shows it as one line with exit code 1, followed by the resume command:
     what the trials computed is kept in Ray Tune's state, and ``--resume`` records it.
     """
+
+
+class Interrupted(Exception):
+    """Ctrl-C outside Ray Tune's own handling of it, once the sweep's run exists.
+
+    The CLI shows the resume command and exits with 130, as for a Ctrl-C during the trials.
+    """
+
+    def __init__(self, name: str):
+        super().__init__(name)
+        self.name = name

@@ -7,6 +7,7 @@ created, so a refused command leaves nothing behind and damages nothing.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import json
@@ -18,8 +19,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from tactile_tune.errors import InputError, SweepFailure
-from tactile_tune.orchestrator import storage_uri
+from tactile_tune.errors import InputError, Interrupted, SweepFailure
+from tactile_tune.orchestrator import disk_full, storage_uri
 from tactile_tune.orchestrator.interrupt import sigint_watch
 from tactile_tune.orchestrator.lock import sweep_lock
 from tactile_tune.orchestrator.spaces import Space
@@ -110,8 +111,6 @@ def _run_sweep(space: Space, plan: SweepPlan, opts: RunOptions) -> Outcome:
         if opts.data is not None and not opts.data.is_file():
             raise InputError(f"data file {opts.data} does not exist")
         state_exists = storage_uri.exists(storage, name, "tuner.pkl")
-        if opts.resume and not state_exists:
-            raise InputError(f"no sweep named {name!r} to resume (no Ray Tune state in {exp_dir})")
         if address:  # join the cluster now: what it needs is checked before anything is written
             connect(address)
             check_cluster(uri, storage, via_client, opts.cpus_per_trial, opts.gpus_per_trial)
@@ -127,7 +126,12 @@ def _run_sweep(space: Space, plan: SweepPlan, opts: RunOptions) -> Outcome:
         exp_id = store.experiment_id(client, plan.space)
         parent = store.find_parent(client, exp_id, name)
         if opts.resume and parent is None:
-            raise InputError(f"no sweep named {name!r} to resume in {store.redact(uri)}")
+            raise InputError(f"no sweep named {name!r} to resume " + (
+                f"in {store.redact(uri)}" if state_exists else f"(no Ray Tune state in {exp_dir})"))
+        # A sweep stopped before Ray Tune first saved its state (Ctrl-C as its trials were
+        # about to start) resumes as a new Tune experiment under its run: trials MLflow
+        # holds as finished are skipped in any case (see _fit).
+        tune_resume = opts.resume and state_exists
         if not opts.resume and (state_exists or parent):
             if not opts.overwrite:
                 raise InputError(f"a sweep named {name!r} already exists; add --resume to continue "
@@ -158,21 +162,34 @@ def _run_sweep(space: Space, plan: SweepPlan, opts: RunOptions) -> Outcome:
         parent_id = parent.info.run_id
         client.set_tag(parent_id, f"{TAG}state", "running")
 
-        fit = functools.partial(fit_on_head, _fit) if via_client else _fit
-        loggers = [fit(plan, prepared, opts, name, storage, uri, exp_id, parent_id, resume=opts.resume)]
-        if plan.search is not None and not getattr(loggers[0], "interrupted", False):
-            confirm = _confirmation(space, plan, client, exp_id, parent_id)
-            if confirm is not None:
-                if opts.progress != "quiet":
-                    print(f"search done; the best configuration now runs as {confirm.total} confirmation "
-                          f"trial(s)", flush=True)
-                loggers.append(fit(confirm, prepared, opts, f"{name}-best", storage, uri, exp_id, parent_id,
-                                   resume=storage_uri.exists(storage, f"{name}-best", "tuner.pkl")))
         try:
-            return _finish(plan, prepared, name, client, exp_id, parent_id, loggers, uri)
-        except Exception as e:  # the store went away during the sweep
-            raise SweepFailure(f"the tracking store {store.redact(uri)} failed: {str(e).splitlines()[0][:200]}; "
-                               f"the results are kept in Ray Tune's state") from None
+            return _phases(space, plan, prepared, opts, name, storage, uri, client, exp_id, parent_id,
+                           via_client, tune_resume)
+        except KeyboardInterrupt:  # Ctrl-C where Ray Tune's handler is not (yet, or any more)
+            _mark_stopped(client, exp_id, parent_id)
+            raise Interrupted(name) from None
+
+
+def _phases(space, plan, prepared, opts, name, storage, uri, client, exp_id, parent_id, via_client,
+            tune_resume: bool):
+    """The sweep's trials (a search: then its confirmation trials), then its record and report."""
+    from tactile_tune.orchestrator.cluster import fit_on_head
+
+    fit = functools.partial(fit_on_head, _fit) if via_client else _fit
+    loggers = [fit(plan, prepared, opts, name, storage, uri, exp_id, parent_id, resume=tune_resume)]
+    if plan.search is not None and not getattr(loggers[0], "interrupted", False):
+        confirm = _confirmation(space, plan, client, exp_id, parent_id)
+        if confirm is not None:
+            if opts.progress != "quiet":
+                print(f"search done; the best configuration now runs as {confirm.total} confirmation "
+                      f"trial(s)", flush=True)
+            loggers.append(fit(confirm, prepared, opts, f"{name}-best", storage, uri, exp_id, parent_id,
+                               resume=storage_uri.exists(storage, f"{name}-best", "tuner.pkl")))
+    try:
+        return _finish(plan, prepared, name, client, exp_id, parent_id, loggers, uri)
+    except Exception as e:  # the store went away during the sweep
+        raise SweepFailure(f"the tracking store {store.redact(uri)} failed: {str(e).splitlines()[0][:200]}; "
+                           f"the results are kept in Ray Tune's state") from None
 
 
 def _prepare_while_ray_starts(space: Space, plan: SweepPlan, opts: RunOptions):
@@ -275,12 +292,22 @@ def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id
     # After a Ctrl-C, Ray warns once per trial that never started (it has no result file):
     # forty lines of noise under the resume command. The MLflow record says what ran.
     logging.getLogger("ray.tune.analysis.experiment_analysis").setLevel(logging.ERROR)
-    try:
-        with sigint_watch() as watch:
+    with sigint_watch() as watch, disk_full.watch() as disk:
+        logger.disk = disk
+        try:
             results = tuner.fit()
-    finally:
-        progress.close()
-        logger.flush()
+        except Exception:  # a full disk also truncates the files fit reads back at its end
+            if not disk.full:
+                raise
+        finally:
+            progress.close()
+            logger.flush()
+            logger.disk = None
+        if disk.full:
+            _mark_stopped(logger.client, logger.exp_id, logger.parent_id)
+    if disk.full:
+        raise SweepFailure(f"no space left on the disk ({disk.full}); the sweep stopped, and what "
+                           f"it finished is kept: free some space, then resume") from None
     logger.interrupted = watch.interrupted
     try:
         repaired = logger.reconcile(results)
@@ -290,6 +317,19 @@ def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id
     if repaired:
         print(f"recorded {len(repaired)} trial(s) Ray Tune had finished but MLflow had missed")
     return logger
+
+
+def _mark_stopped(client, exp_id, parent_id) -> None:
+    """A sweep stopped outside Ray Tune's handling (a full disk; Ctrl-C before its trials or
+    in its report): mark its open runs stopped, where the store still takes a write (one
+    try each; a resume marks them in any case)."""
+    with contextlib.suppress(Exception):
+        for run in store.children(client, exp_id, parent_id):
+            if run.info.status == "RUNNING":
+                with contextlib.suppress(Exception):
+                    client.set_terminated(run.info.run_id, store.KILLED)
+        client.set_tag(parent_id, f"{TAG}state", "interrupted")
+        client.set_terminated(parent_id, store.KILLED)
 
 
 def _space(plan: SweepPlan, opts: RunOptions, name: str, metric: str) -> tuple[dict, dict]:

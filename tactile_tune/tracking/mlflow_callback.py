@@ -28,6 +28,7 @@ from mlflow.entities import Metric, Param, RunTag
 from mlflow.tracking import MlflowClient
 from ray.tune import Callback
 
+from tactile_tune.orchestrator.disk_full import is_disk_full
 from tactile_tune.search_spaces.search import complete_spec, trial_spec
 from tactile_tune.tracking.store import FAILED, FINISHED, TAG, children
 
@@ -55,6 +56,7 @@ class MlflowSweepLogger(Callback):
         self.write_errors: list[str] = []
         self.interrupted = False  # set by the driver: Ray Tune stopped on Ctrl-C
         self.down = False  # the store failed a write after all retries: try once, not 5 times
+        self.disk = None  # the driver's disk_full.Watch, while Tuner.fit runs
         self._queue: queue.Queue = queue.Queue()
         self.terminated: set[str] = set()  # keys Ray Tune holds as finished, at the end
         # Trials this session saw start and saw complete: one started and never completed was
@@ -138,6 +140,9 @@ class MlflowSweepLogger(Callback):
         return out
 
     def _write_failed(self, what, e: Exception) -> None:
+        if self.disk is not None and self.disk.report(e):  # the sweep stops, and says so once
+            self.down = True
+            return
         if not self.down:
             print(f"warning: MLflow write failed, results stay in Ray Tune's state: "
                   f"{str(e).splitlines()[0][:200]}", file=sys.stderr, flush=True)
@@ -321,6 +326,8 @@ class MlflowSweepLogger(Callback):
     def on_trial_error(self, iteration, trials, trial, **info) -> None:
         run_id = self.run_of.get(trial.trial_id)
         message = _error_line(trial)
+        if self.disk is not None:
+            self.disk.report(message)
         self.failed[trial_spec(trial)["key"]] = message
         if run_id is not None:
             tags = [RunTag(f"{TAG}outcome", "crashed"), RunTag(f"{TAG}error", message[:5000])]
@@ -338,7 +345,9 @@ def _with_retries(fn, args, delays=RETRY_DELAYS_S) -> None:
     for delay in delays:
         try:
             return fn(*args)
-        except Exception:
+        except Exception as e:
+            if is_disk_full(e):  # waiting frees no space: the driver stops the sweep instead
+                raise
             time.sleep(delay)
     fn(*args)
 

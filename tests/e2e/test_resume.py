@@ -39,18 +39,34 @@ def _progress(db):
         con.close()
 
 
-def _interrupt_when(proc, db, sig, timeout=240):
+def _interrupt_when(proc, db, sig, point=lambda fin, started, parent: fin >= 1 and started > fin,
+                    timeout=240):
+    """Send ``sig`` once the store shows ``point(finished, started, parent exists)``, and
+    return the command's output. The default point: some trials finished, another mid-way."""
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
         fin, started = _progress(db)
-        if fin >= 1 and started > fin:  # some finished, another mid-way
+        if point(fin, started, _has_parent(db)):
             proc.send_signal(sig)
             return proc.communicate(timeout=120)[0]
         if proc.poll() is not None:
             pytest.fail("the sweep ended before it could be interrupted:\n" + proc.stdout.read())
-        time.sleep(0.3)
+        time.sleep(0.05)
     proc.kill()
     pytest.fail("the sweep never reached the interruption point")
+
+
+def _has_parent(db) -> bool:
+    if not db.exists():
+        return False
+    con = sqlite3.connect(db)
+    try:
+        return con.execute("select count(*) from tags where key = 'tactile_tune.role' "
+                           "and value = 'sweep'").fetchone()[0] > 0
+    except sqlite3.OperationalError:
+        return False
+    finally:
+        con.close()
 
 
 def _check_exactly_once(tmp_path, name, total, before):
@@ -84,21 +100,35 @@ def _finished_end_times(tmp_path):
         [exp.experiment_id], "tags.`tactile_tune.role` = 'trial' and attributes.status = 'FINISHED'")}
 
 
-@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["SIGKILL", "SIGINT"])
-def test_interrupted_sweep_resumes_exactly_once(tmp_path, ray_address, data_cache, sig):
+def test_interrupted_at_every_point_the_sweep_resumes_exactly_once(tmp_path, ray_address, data_cache):
+    """One sweep, stopped at three points and resumed after each: by Ctrl-C before any trial
+    started, by SIGKILL with trials finished and one mid-way, by Ctrl-C during the last
+    trial. Then every trial has one child run, each epoch once, and nothing finished ran again."""
     (tmp_path / ".tactile_tune").symlink_to(data_cache, target_is_directory=True)
-    name = f"resume-{sig.name.lower()}"
-    out = _interrupt_when(_start(tmp_path, ray_address, name), tmp_path / "mlflow.db", sig)
-    if sig == signal.SIGINT:
-        assert "Resume with:" in out and f"--name {name}" in out, out
-        assert out.rstrip().endswith("--resume"), out
-        client = MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}")
-        exp = client.get_experiment_by_name("glove_grid")
-        parent = client.search_runs([exp.experiment_id], "tags.`tactile_tune.role` = 'sweep'")[0]
-        assert parent.info.status == "KILLED"
-        assert parent.data.tags["tactile_tune.state"] == "interrupted"
-    before = _finished_end_times(tmp_path)
-    assert before
+    db, name = tmp_path / "mlflow.db", "faults"
+    client = MlflowClient(f"sqlite:///{db}")
+    points = [
+        (signal.SIGINT, lambda fin, started, parent: parent and started == 0),
+        (signal.SIGKILL, lambda fin, started, parent: fin >= 1 and started > fin),
+        (signal.SIGINT, lambda fin, started, parent: fin == 3 and started == 4),
+    ]
+    before: dict = {}
+    for i, (sig, point) in enumerate(points):
+        extra = ("--resume",) if i else ()
+        out = _interrupt_when(_start(tmp_path, ray_address, name, *extra), db, sig, point)
+        assert "Traceback" not in out, out
+        if sig == signal.SIGINT:
+            assert "Resume with:" in out and f"--name {name}" in out, out
+            assert out.rstrip().endswith("--resume"), out
+            exp = client.get_experiment_by_name("glove_grid")
+            parent = client.search_runs([exp.experiment_id], "tags.`tactile_tune.role` = 'sweep'")[0]
+            assert parent.info.status == "KILLED", out
+            assert parent.data.tags["tactile_tune.state"] == "interrupted"
+            assert not [r for r in client.search_runs([exp.experiment_id]) if r.info.status == "RUNNING"]
+        ended = _finished_end_times(tmp_path)
+        assert all(ended.get(run_id) == t for run_id, t in before.items())  # finished stay as they were
+        before = ended
+    assert len(before) >= 3  # the last stop came with three finished (four, if the last won the race)
     again = _start(tmp_path, ray_address, name, "--resume")
     text = again.communicate(timeout=300)[0]
     assert again.returncode == 0, text
