@@ -105,6 +105,7 @@ def test_interrupted_at_every_point_the_sweep_resumes_exactly_once(tmp_path, ray
     started, by SIGKILL with trials finished and one mid-way, by Ctrl-C during the last
     trial. Then every trial has one child run, each epoch once, and nothing finished ran again."""
     (tmp_path / ".tactile_tune").symlink_to(data_cache, target_is_directory=True)
+    (tmp_path / "notes.txt").write_text("the user's own")
     db, name = tmp_path / "mlflow.db", "faults"
     client = MlflowClient(f"sqlite:///{db}")
     points = [
@@ -134,6 +135,10 @@ def test_interrupted_at_every_point_the_sweep_resumes_exactly_once(tmp_path, ray
     assert again.returncode == 0, text
     assert "4 of 4 trials finished" in text
     _check_exactly_once(tmp_path, name, 4, before)
+    # Nothing outside the sweep's own files was touched.
+    assert (tmp_path / "notes.txt").read_text() == "the user's own"
+    assert {p.name for p in tmp_path.iterdir()} <= {".tactile_tune", "notes.txt", "mlflow.db", "mlruns",
+                                                    "ray_results"}
 
 
 def test_resume_records_what_ray_finished_but_mlflow_missed(cli, ray_address, tmp_path):
