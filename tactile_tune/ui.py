@@ -1,4 +1,16 @@
-"""``tactile-tune ui``: the real ``mlflow server`` on the project's store, on loopback."""
+"""``tactile-tune ui``: the real ``mlflow server`` on the project's store, on loopback.
+
+The server runs under ``tactile_tune._ui_guard``, whose stdin is a pipe only this process
+writes to. Closing our end stops the server and all its workers; so does our death in any
+way, SIGKILL included, since the kernel closes the pipe then. Stopping takes at most about
+3.5 s (SIGTERM to the server's process group, 3 s, SIGKILL: the guard's docstring).
+
+Ctrl-C (SIGINT) and SIGTERM both stop the UI, even when SIGINT was inherited ignored, as a
+script's ``tactile-tune ui &`` inherits it: the UI prints "stopping the MLflow UI" and exits
+with code 0, since a stop asked for is how a UI ends. (130 is for a sweep that was
+interrupted with work left to do.) Only the main thread waits on the guard; the signal
+handlers just raise ``KeyboardInterrupt`` into it.
+"""
 
 from __future__ import annotations
 
@@ -19,6 +31,7 @@ from tactile_tune.tracking.record import open_store
 from tactile_tune.tracking.store import redact
 
 START_TIMEOUT_S = 60
+GUARD_STOP_S = 4.5  # the guard's stop takes at most 3 s and its polling; more means it hangs
 
 
 def free_port(host: str, preferred: int) -> int:
@@ -49,14 +62,13 @@ def serve(uri: str | None, host: str, port: int) -> None:
     env = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true"}
     cmd = [sys.executable, "-m", "mlflow", "server", "--backend-store-uri", uri,
            "--host", host, "--port", str(chosen), "--workers", "1"]
-    # Its own process group: Ctrl-C reaches us, and we stop the server and its workers.
+    # Both stop us the same way, as KeyboardInterrupt in this thread, the one that waits on
+    # the guard. SIGINT too where it came ignored, as a script's `tactile-tune ui &` gets it.
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.default_int_handler)
     # The server's log goes to a file: a pipe nobody reads would fill and stall it.
     log = Path(tempfile.mkstemp(prefix="tactile-tune-ui-", suffix=".log")[1])
-    with log.open("w") as fh:
-        proc = subprocess.Popen(cmd, env=env, start_new_session=True, stdout=fh, stderr=subprocess.STDOUT)
-    proc.log = log
-    stop = _stopper(proc)
-    signal.signal(signal.SIGTERM, lambda *_: stop() or sys.exit(0))
+    proc = _start_guarded(cmd, env, log)
     try:
         url = f"http://{host if ':' not in host else f'[{host}]'}:{chosen}"
         _wait_healthy(proc, url)
@@ -68,28 +80,45 @@ def serve(uri: str | None, host: str, port: int) -> None:
             click.echo(f"warning: listening on {host}, reachable from the network, with no "
                        f"authentication", err=True)
         click.echo("Ctrl-C to stop.")
-        proc.wait()
-        if proc.returncode not in (0, -signal.SIGINT, -signal.SIGTERM):
+        proc.wait()  # returns only if the server ended by itself
+        if proc.returncode not in (0, 128 + signal.SIGINT, 128 + signal.SIGTERM):
             raise InputError(f"mlflow server exited with code {proc.returncode}: {_last_line(proc)}")
     except KeyboardInterrupt:
         click.echo("stopping the MLflow UI")
     finally:
-        stop()
+        _stop(proc)
 
 
-def _stopper(proc):
-    def stop():
-        if proc.poll() is None:
-            try:
-                os.killpg(proc.pid, signal.SIGTERM)
-                proc.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait()
-            except ProcessLookupError:
-                pass
-        proc.log.unlink(missing_ok=True)
-    return stop
+def _start_guarded(cmd: list[str], env: dict, log: Path) -> subprocess.Popen:
+    """The guard running ``cmd``, with ``proc.stop_fd``, our end of its stdin, and ``proc.log``."""
+    read_end, write_end = os.pipe()  # not inherited: the guard gets read_end as its stdin only
+    try:
+        with log.open("w") as fh:
+            # A session of its own: a Ctrl-C or a kill sent to our group does not reach it.
+            proc = subprocess.Popen([sys.executable, "-m", "tactile_tune._ui_guard", *cmd], env=env,
+                                    stdin=read_end, stdout=fh, stderr=subprocess.STDOUT,
+                                    start_new_session=True)
+    except BaseException:
+        os.close(write_end)
+        log.unlink(missing_ok=True)
+        raise
+    finally:
+        os.close(read_end)
+    proc.stop_fd, proc.log = write_end, log
+    return proc
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    """Close the guard's stdin, which stops the server group, and wait for the guard."""
+    os.close(proc.stop_fd)
+    try:
+        proc.wait(timeout=GUARD_STOP_S)
+    except subprocess.TimeoutExpired:  # a hung guard: the server may be left, say so
+        proc.kill()
+        proc.wait()
+        click.echo("warning: the MLflow server's guard did not stop; check for a leftover "
+                   "'mlflow server' on the port", err=True)
+    proc.log.unlink(missing_ok=True)
 
 
 def _wait_healthy(proc, url: str) -> None:
