@@ -2,12 +2,12 @@
 
 ``python -m tactile_tune._ui_guard CMD...`` runs CMD, the server, as the leader of a session
 (and so a process group) of its own. Everything the server starts stays in that group: with
-MLflow 3.18 that is a uvicorn worker and a job runner with eight huey consumers, none of which
-starts a session of its own (``ps -eo pid,pgid,sid,ppid,cmd``). The guard stops the whole group
-when either
+MLflow 3.18 that is a uvicorn worker and, where MLflow's job execution is on, a job runner with
+eight huey consumers, none of which starts a session of its own (``ps -eo pid,pgid,sid,ppid,cmd``).
+The guard stops the whole group when
 
-- its standard input reaches end of file. ``tactile-tune ui`` holds the only write end of that
-  pipe, and the kernel closes it when the ui closes it to stop, and when the ui dies, SIGKILL
+- its standard input, a pipe, reaches end of file. ``tactile-tune ui`` holds the only write
+  end: it closes it to stop, and the kernel closes it when the ui dies in any way, SIGKILL
   included; or
 - the server exits by itself: the workers it leaves behind are stopped too; or
 - the guard itself gets SIGTERM or SIGINT.

@@ -59,7 +59,10 @@ def serve(uri: str | None, host: str, port: int) -> None:
     chosen = free_port(host, port)
     if chosen != port:
         click.echo(f"port {port} is taken; using {chosen}")
-    env = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true"}
+    # No job runner unless asked for: its eight huey consumers run MLflow's GenAI jobs
+    # (judges, trace roll-ups), which tactile-tune records none of, and on 2 busy cores they
+    # held the server's first answer back from 18 s to 54-75 s, past START_TIMEOUT_S.
+    env = {"MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false", **os.environ, "MLFLOW_DISABLE_TELEMETRY": "true"}
     cmd = [sys.executable, "-m", "mlflow", "server", "--backend-store-uri", uri,
            "--host", host, "--port", str(chosen), "--workers", "1"]
     # Both stop us the same way, as KeyboardInterrupt in this thread, the one that waits on

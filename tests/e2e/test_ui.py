@@ -65,7 +65,8 @@ def _start(store, prefix=()):
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         free = s.getsockname()[1]
-    cmd = [*prefix, sys.executable, "-m", "tactile_tune.cli", "ui", "--tracking-uri", store, "--port", str(free)]
+    cmd = [*prefix, sys.executable, "-m", "tactile_tune.cli", "ui", "--tracking-uri", store,
+           "--port", str(free)]
     proc = subprocess.Popen(cmd, env={**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true"},
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             start_new_session=True)  # its own group, to signal as a terminal would
