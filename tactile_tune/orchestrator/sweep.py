@@ -111,6 +111,8 @@ def _run_sweep(space: Space, plan: SweepPlan, opts: RunOptions) -> Outcome:
         if opts.data is not None and not opts.data.is_file():
             raise InputError(f"data file {opts.data} does not exist")
         state_exists = storage_uri.exists(storage, name, "tuner.pkl")
+        if opts.resume and not state_exists and not store.has_sweep(uri, plan.space, name):
+            raise InputError(f"no sweep named {name!r} to resume (no Ray Tune state in {exp_dir})")
         if address:  # join the cluster now: what it needs is checked before anything is written
             connect(address)
             check_cluster(uri, storage, via_client, opts.cpus_per_trial, opts.gpus_per_trial)

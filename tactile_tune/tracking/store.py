@@ -172,6 +172,15 @@ def experiment_id(client: MlflowClient, name: str) -> str:
     return exp.experiment_id
 
 
+def has_sweep(uri: str, space: str, sweep: str) -> bool:
+    """Whether the store holds a sweep of this name, read without creating or changing it."""
+    if uri.startswith("sqlite:///") and not Path(uri[len("sqlite:///"):]).exists():
+        return False
+    client = MlflowClient(uri)
+    exp = client.get_experiment_by_name(space)
+    return exp is not None and find_parent(client, exp.experiment_id, sweep) is not None
+
+
 def find_parent(client: MlflowClient, exp_id: str, sweep: str):
     runs = client.search_runs(
         [exp_id], f"tags.`{TAG}role` = 'sweep' and tags.`{TAG}sweep` = '{sweep}'",

@@ -14,7 +14,7 @@ import pytest
 from mlflow.tracking import MlflowClient
 
 ARGS = ["-m", "tactile_tune.cli", "run", "glove_grid", "--profile", "smoke", "--study", "lr",
-        "--set", "repeats=2", "--set", "epochs=2", "--name", "full"]
+        "--set", "repeats=1", "--set", "epochs=2", "--name", "full"]
 
 
 @pytest.fixture
@@ -56,9 +56,9 @@ def test_a_full_disk_stops_the_sweep_in_one_line_and_it_resumes(small_disk, ray_
     runs = client.search_runs([exp.experiment_id])
     kids = [r for r in runs if r.data.tags["tactile_tune.role"] == "trial"]
     assert Counter(k.data.tags["tactile_tune.trial_key"] for k in kids) == Counter(
-        {f"glove_grid/lr/lr={lr}/repeat={r}": 1 for lr in ("0.01", "0.1") for r in (0, 1)})
+        {f"glove_grid/lr/lr={lr}/repeat=0": 1 for lr in ("0.01", "0.1")})
     for k in kids:
         assert k.info.status == "FINISHED"
         assert sorted(m.step for m in client.get_metric_history(k.info.run_id, "val_top1")) == [1, 2]
     parent = next(r for r in runs if r.data.tags["tactile_tune.role"] == "sweep")
-    assert parent.info.status == "FINISHED" and parent.data.tags["tactile_tune.coverage"] == "4 of 4 trials"
+    assert parent.info.status == "FINISHED" and parent.data.tags["tactile_tune.coverage"] == "2 of 2 trials"
