@@ -46,7 +46,7 @@ PROFILES = {
             study_fixed={"arch": {"n_frames": 1}, "epochs": {"n_frames": 1}},
             study_values={"lr": (1e-1, 1e-3, 1e-6), "batch_size": (16, 64, 256), "dropout": (0.1, 0.4),
                           "arch": ("resnet18", "resnet10_v1")},
-            description="the default; --study all in about 12 minutes on 2 cores"),
+            description="the default; --study all in about 12 minutes on 2 cores with bf16 units, over an hour in fp32"),
         GloveProfile(
             "paper", repeats=10, synth_size="paper", samples_per_epoch=None,
             eval_per_class={"val": None, "test": None},
