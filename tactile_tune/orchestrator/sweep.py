@@ -128,8 +128,7 @@ def _run_sweep(space: Space, plan: SweepPlan, opts: RunOptions) -> Outcome:
         exp_id = store.experiment_id(client, plan.space)
         parent = store.find_parent(client, exp_id, name)
         if opts.resume and parent is None:
-            raise InputError(f"no sweep named {name!r} to resume " + (
-                f"in {store.redact(uri)}" if state_exists else f"(no Ray Tune state in {exp_dir})"))
+            raise InputError(f"no sweep named {name!r} to resume in {store.redact(uri)}")
         # A sweep stopped before Ray Tune first saved its state (Ctrl-C as its trials were
         # about to start) resumes as a new Tune experiment under its run: trials MLflow
         # holds as finished are skipped in any case (see _fit).
