@@ -22,7 +22,7 @@ import torch
 
 from tactile_tune.data.glove_synth import synthetic_dataset
 from tactile_tune.trainables.glove import _evaluate, _train_epoch, build_model, precise_bn
-from tactile_tune.trainables.glove_bundle import prepare_bundle
+from tactile_tune.glove_bundle import prepare_bundle
 
 
 def train(bundle, x, cfg: dict, channels_last: bool) -> tuple[float, float]:

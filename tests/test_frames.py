@@ -137,7 +137,7 @@ def test_cluster_picks_come_in_shuffled_order(toy):
 def test_a_damaged_kmeans_cache_is_fitted_again_with_a_warning(toy, tmp_path, capsys, damage):
     from types import SimpleNamespace
 
-    from tactile_tune.trainables.glove_bundle import cluster_artifact_path, cluster_selections
+    from tactile_tune.glove_bundle import cluster_artifact_path, cluster_selections
 
     x, recording, valid, balanced, part, mask = toy
     pools = FramePools.build(recording, valid, balanced, part, 2)

@@ -16,7 +16,7 @@ from tactile_tune.search_spaces.base import SweepPlan
 from tactile_tune.search_spaces.glove_profiles import PROFILES
 from tactile_tune.tracking.glove_artifacts import GloveArtifacts
 from tactile_tune.trainables.glove import train_glove
-from tactile_tune.trainables.glove_bundle import prepare_bundle
+from tactile_tune.glove_bundle import prepare_bundle
 
 
 def prepare(plan: SweepPlan, data: Path | None, cache_dir: Path) -> Prepared:
