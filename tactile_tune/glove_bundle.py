@@ -26,8 +26,6 @@ class GloveBundle:
     pools: dict[str, FramePools]       # "train", "val", "test"
     clusters: dict[tuple[int, str], np.ndarray]  # (N, "val"|"test") -> (M, N) chosen frames
     cluster_files: dict[int, list[Path]]         # N -> the cached K-means artifacts (.npz, .json)
-    source: str
-    split: str
 
     @property
     def n_classes(self) -> int:
@@ -52,7 +50,7 @@ def prepare_bundle(ds: GloveDataset, split: str, n_values: set[int], seed: int,
                                                  seed, cache_dir).items():
             clusters[(n, name)] = sel.chosen
             files.setdefault(n, []).extend([path, path.with_suffix(".json")])
-    return GloveBundle(ds.x, ds.y, ds.classes, pools, clusters, files, ds.source, split)
+    return GloveBundle(ds.x, ds.y, ds.classes, pools, clusters, files)
 
 
 def cluster_artifact_path(cache_dir: Path, ds: GloveDataset, split: str, name: str,

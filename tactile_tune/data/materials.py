@@ -72,10 +72,6 @@ class MaterialDataset:
     def n_classes(self) -> int:
         return len(self.classes)
 
-    def class_indices(self, c: int) -> np.ndarray:
-        """Indices of the samples of class ``c``, shape (n_c,)."""
-        return np.flatnonzero(self.y == c)
-
 
 # --------------------------------------------------------------------------- loading
 

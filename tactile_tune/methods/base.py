@@ -59,10 +59,6 @@ class KnowledgeContext:
     nk_epochs: int = 30
     cache: dict = field(default_factory=dict)
 
-    @property
-    def n_knowledge_classes(self) -> int:
-        return int(self.knowledge_y.max().item()) + 1
-
 
 class FewShotMethod(abc.ABC):
     """Base class of the n-shot methods.
