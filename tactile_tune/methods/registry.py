@@ -20,10 +20,11 @@ M = TypeVar("M", bound=type[FewShotMethod])
 
 
 def register_method(cls: M) -> M:
-    """Class decorator: register ``cls`` under ``cls.name``."""
+    """Class decorator: register ``cls`` under ``cls.name``; a second class under a taken name is refused."""
     name = cls.name
-    if name in _METHODS and _METHODS[name] is not cls:
-        raise ValueError(f"method {name!r} is registered twice")
+    old = _METHODS.get(name)
+    if old is not None and old is not cls:
+        raise ValueError(f"method {name!r} is registered twice: by {old.__module__} and {cls.__module__}")
     _METHODS[name] = cls
     return cls
 

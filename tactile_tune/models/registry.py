@@ -17,11 +17,19 @@ _FAMILIES: dict[str, str] = {}
 
 
 def register_model(family: str) -> Callable[[Callable[..., nn.Module]], Callable[..., nn.Module]]:
-    """Register a builder under its function name; ``family`` is ``glove`` or ``nshot``."""
+    """Register a builder under its function name; ``family`` is ``glove`` or ``nshot``.
+
+    A second builder under a taken name is refused, as :func:`~tactile_tune.methods.registry.register_method`
+    refuses a second method: overwriting would silently change what a recorded trial's model name builds.
+    """
 
     def deco(fn: Callable[..., nn.Module]) -> Callable[..., nn.Module]:
-        _MODELS[fn.__name__] = fn
-        _FAMILIES[fn.__name__] = family
+        name = fn.__name__
+        old = _MODELS.get(name)
+        if old is not None and old is not fn:
+            raise ValueError(f"model {name!r} is registered twice: by {old.__module__} and {fn.__module__}")
+        _MODELS[name] = fn
+        _FAMILIES[name] = family
         return fn
 
     return deco

@@ -3,7 +3,8 @@ from __future__ import annotations
 import pytest
 
 from tactile_tune.errors import InputError
-from tactile_tune.methods import create_method, method_names, parse_methods
+from tactile_tune.methods import create_method, method_class, method_names, parse_methods, register_method
+from tactile_tune.methods.base import FewShotMethod
 
 PAPER_ORDER = ["NK", "NN", "Siamese", "OL-FCL", "OL", "OL-opt", "OL-mean", "ProtoNet", "SimpleShot"]
 
@@ -30,3 +31,21 @@ def test_parse_all_and_lists():
 def test_parse_rejects(spec):
     with pytest.raises(InputError):
         parse_methods(spec)
+
+
+def test_a_second_class_under_a_taken_name_is_refused():
+    original = method_class("NN")
+
+    class OtherNN(FewShotMethod):  # a different class under the paper's name "NN"
+        name = "NN"
+
+        def fit(self, support_x, support_y):  # pragma: no cover - never built
+            raise AssertionError
+
+        def predict(self, query_x):  # pragma: no cover - never built
+            raise AssertionError
+
+    with pytest.raises(ValueError, match="'NN' is registered twice"):
+        register_method(OtherNN)
+    assert method_class("NN") is original  # the first registration stands
+    assert method_names() == PAPER_ORDER

@@ -1,0 +1,53 @@
+"""The model registry: what ``@register_model`` lists, builds and refuses."""
+
+from __future__ import annotations
+
+import pytest
+import torch.nn as nn
+
+from tactile_tune.errors import InputError
+from tactile_tune.models import registry
+from tactile_tune.models.registry import create_model, model_names, register_model
+from tactile_tune.models.resnet import ResNet
+from tactile_tune.models.tactnet import TactNet2
+
+GLOVE = ["resnet10_v1", "resnet18", "resnet18_3x3", "resnet50", "resnet50_3x3"]
+
+
+def test_names_by_family():
+    assert model_names("glove") == GLOVE
+    assert model_names("nshot") == ["tactnet2"]
+    assert model_names() == sorted(GLOVE + ["tactnet2"])
+
+
+def test_create_builds_the_registered_network_with_its_arguments():
+    net = create_model("resnet10_v1", n_classes=5, n_frames=3)
+    assert isinstance(net, ResNet) and net.n_frames == 3 and net.fc.out_features == 5
+    assert isinstance(create_model("tactnet2", n_classes=6), TactNet2)
+
+
+def test_unknown_name_is_one_line_naming_the_known():
+    with pytest.raises(InputError) as e:
+        create_model("resnet34")
+    msg = str(e.value)
+    assert "'resnet34'" in msg and "resnet10_v1" in msg and "tactnet2" in msg and "\n" not in msg
+
+
+def test_a_second_builder_under_a_taken_name_is_refused():
+    model_names()  # the built-in builders are registered
+    original = registry._MODELS["resnet18"]
+
+    def resnet18() -> nn.Module:  # the same name as the baseline's builder
+        return nn.Identity()
+
+    with pytest.raises(ValueError, match="'resnet18' is registered twice"):
+        register_model("glove")(resnet18)
+    assert registry._MODELS["resnet18"] is original  # the first registration stands
+    assert isinstance(create_model("resnet18", n_classes=3), ResNet)
+
+
+def test_registering_the_same_builder_again_is_harmless():
+    model_names()
+    builder = registry._MODELS["tactnet2"]
+    assert register_model("nshot")(builder) is builder
+    assert model_names("nshot") == ["tactnet2"]
