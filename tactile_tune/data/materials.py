@@ -425,20 +425,54 @@ def _texture_spectrum(q: dict[str, np.ndarray], f: np.ndarray, speed: np.ndarray
 def _synthesise_class(
     p: dict[str, float], n: int, length: int, rng: np.random.Generator, skin_gain: np.ndarray
 ) -> np.ndarray:
-    """``n`` samples of one material, shape (n, length, 4, 4) float32."""
-    fs = SAMPLE_RATE_HZ
-    rows = np.arange(GRID[0], dtype=float)
-    t = np.arange(length) / fs
-    q = _local_params(p, n, rng)
+    """``n`` samples of one material, shape (n, length, 4, 4) float32.
 
-    # Per sample: force within 20% of 1 N, speed 3 cm/s +- 10% (s.d.), contact position.
+    Each part below draws from ``rng`` in turn; the order of the calls is the order of the
+    draws, so it is part of the output (and of every cache and recorded result keyed by it).
+    """
+    q = _local_params(p, n, rng)
+    force, speed, centre = _sample_conditions(n, rng)
+    tex = _texture(q, force, speed, length, rng)
+    ft, ring = _stick_slip(p, q, force, speed, length, rng)
+    load, tilt, along = _contact(q, force, centre)
+    static = _static_pressure(q, length, rng)
+
+    # Compose as batched matrix products (fast, float32): temporal components
+    # (n, L, 3) times their spatial loadings (n, 3, 16), plus the texture.
+    comps = np.stack([static, ft, ring], axis=-1).astype(np.float32)  # (n, L, 3)
+    loadings = np.stack(
+        [load * (1.0 + tilt.reshape(n, -1)), load * 0.5 * along.reshape(n, -1), load], axis=1
+    ).astype(np.float32)  # (n, 3, 16)
+    pressure = comps @ loadings  # (n, L, 16)
+    tex_flat = tex.transpose(0, 3, 1, 2).reshape(n, length, -1).astype(np.float32)  # (n, L, 16)
+    pressure += tex_flat * load[:, None, :].astype(np.float32)
+    return _skin(pressure, skin_gain, rng).reshape(n, length, *GRID)
+
+
+def _taxel_grid() -> tuple[np.ndarray, np.ndarray]:
+    """Row and column index of every taxel, each of shape (4, 4)."""
+    return np.meshgrid(np.arange(GRID[0], dtype=float), np.arange(GRID[1], dtype=float), indexing="ij")
+
+
+def _sample_conditions(n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per sample: force within 20% of 1 N, speed 3 cm/s +- 10% (s.d.), contact position (n, 2)."""
     force = NORMAL_FORCE_N * (1.0 + rng.uniform(-0.2, 0.2, n))
     speed = SLIDE_SPEED_MM_S * np.clip(1.0 + 0.1 * rng.standard_normal(n), 0.75, 1.25)
     centre = np.clip(1.5 + 0.45 * rng.standard_normal((n, 2)), 0.3, 2.7)
+    return force, speed, centre
 
-    # Texture: FFT synthesis with random phases.  One profile shared by the
-    # columns (coherence) plus one per column; the rows read the same profile
-    # with a lag of pitch / v along the sliding direction.
+
+def _texture(q: dict[str, np.ndarray], force: np.ndarray, speed: np.ndarray, length: int,
+             rng: np.random.Generator) -> np.ndarray:
+    """The texture each taxel reads, relative to its static load, shape (n, rows, cols, length).
+
+    FFT synthesis with random phases.  One profile shared by the columns
+    (coherence) plus one per column; the rows read the same profile with a lag
+    of pitch / v along the sliding direction.
+    """
+    fs = SAMPLE_RATE_HZ
+    n = len(speed)
+    rows = np.arange(GRID[0], dtype=float)
     lag = TAXEL_PITCH_MM / speed * fs  # samples per row, (n,)
     ext = length + int(np.ceil(lag.max())) * (GRID[0] - 1) + 1
     n_fft = 1 << (ext - 1).bit_length()
@@ -458,10 +492,19 @@ def _synthesise_class(
     intensity = q["roughness"] * (speed / SLIDE_SPEED_MM_S) * np.sqrt(force / NORMAL_FORCE_N)
     patchy = np.exp(0.25 * _lowpass_noise(rng, (n,), 1.5, length))
     tex *= (intensity[:, None] * patchy)[:, None, None, :]
+    return tex
 
-    # Stick-slip: the tangential force builds at k v until it exceeds the
-    # static friction, then drops by (mu_s - mu_k) W: a sawtooth of frequency
-    # k v / ((mu_s - mu_k) W) whose amplitude fades with speed (Stribeck).
+
+def _stick_slip(p: dict[str, float], q: dict[str, np.ndarray], force: np.ndarray, speed: np.ndarray,
+                length: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """The tangential stick-slip force and the finger's ringing after each slip, each (n, length).
+
+    The tangential force builds at k v until it exceeds the static friction,
+    then drops by (mu_s - mu_k) W: a sawtooth of frequency k v / ((mu_s - mu_k) W)
+    whose amplitude fades with speed (Stribeck).  Both are relative to the static pressure.
+    """
+    fs = SAMPLE_RATE_HZ
+    n = len(speed)
     dmu = q["delta_mu"]
     f_ss = q["stiffness_n_m"] * (speed * 1e-3) / (dmu * force)  # (n,)
     f_ss = np.clip(f_ss, 5.0, fs / 2.5)
@@ -477,40 +520,54 @@ def _synthesise_class(
     ring = np.fft.irfft(np.fft.rfft(slips.astype(float), n_conv) * np.fft.rfft(kernel, n_conv), n_conv)[:, :length]
     ring *= ss_amp[:, None] * 0.4
     ft = saw * ss_amp[:, None]  # tangential stick-slip force, relative
+    return ft, ring
 
-    # Contact: a roughly Hertzian patch; compliant materials spread the load.
-    # Its radius grows like F^(1/3); the peak pressure is ~ F / a^2.
+
+def _contact(q: dict[str, np.ndarray], force: np.ndarray,
+             centre: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The static load of each taxel in counts (n, 16), its friction tilt (n, 4, 4) and the
+    taxels' position along the sliding direction, in contact radii (n, 4, 4).
+
+    A roughly Hertzian patch; compliant materials spread the load.  Its radius
+    grows like F^(1/3); the peak pressure is ~ F / a^2.
+    """
+    n = len(force)
     radius = (1.6 + 0.9 * q["compliance"]) * (force / NORMAL_FORCE_N) ** (1 / 3)  # in taxels
-    gi, gj = np.meshgrid(rows, np.arange(GRID[1], dtype=float), indexing="ij")
+    gi, gj = _taxel_grid()
     r2 = (gi[None] - centre[:, 0, None, None]) ** 2 + (gj[None] - centre[:, 1, None, None]) ** 2
     patch = np.sqrt(np.clip(1.0 - r2 / radius[:, None, None] ** 2, 0.0, 1.0))  # (n, 4, 4)
     p0 = force / radius**2
     # Friction tilts the load towards the leading rows; stick-slip modulates the tilt.
     along = (gi[None] - centre[:, 0, None, None]) / radius[:, None, None]  # (n, 4, 4)
     tilt = 0.25 * q["mu_k"][:, None, None] * along
+    load = (SIGNAL_SCALE * p0[:, None, None] * patch).reshape(n, -1)  # (n, 16)
+    return load, tilt, along
 
-    # Static pressure: the pad is still settling (rise time grows with
-    # compliance) and the force controller wanders slowly by a few percent.
+
+def _static_pressure(q: dict[str, np.ndarray], length: int, rng: np.random.Generator) -> np.ndarray:
+    """The static pressure over time, relative, shape (n, length).
+
+    The pad is still settling (rise time grows with compliance) and the force
+    controller wanders slowly by a few percent.
+    """
+    n = len(q["compliance"])
+    t = np.arange(length) / SAMPLE_RATE_HZ
     tau = 0.03 + 0.5 * q["compliance"]
     t0 = rng.uniform(0.1, 0.6, n)
     rise = 1.0 - 0.5 * np.exp(-(t0[:, None] + t[None, :]) / tau[:, None])
     wander = 1.0 + 0.03 * _lowpass_noise(rng, (n,), 2.0, length)
-    static = rise * wander  # (n, L)
+    return rise * wander
 
-    # Compose as batched matrix products (fast, float32): temporal components
-    # (n, L, 3) times their spatial loadings (n, 3, 16), plus the texture.
-    load = (SIGNAL_SCALE * p0[:, None, None] * patch).reshape(n, -1)  # (n, 16)
-    comps = np.stack([static, ft, ring], axis=-1).astype(np.float32)  # (n, L, 3)
-    loadings = np.stack(
-        [load * (1.0 + tilt.reshape(n, -1)), load * 0.5 * along.reshape(n, -1), load], axis=1
-    ).astype(np.float32)  # (n, 3, 16)
-    pressure = comps @ loadings  # (n, L, 16)
-    tex_flat = tex.transpose(0, 3, 1, 2).reshape(n, length, -1).astype(np.float32)  # (n, L, 16)
-    pressure += tex_flat * load[:, None, :].astype(np.float32)
 
-    # The skin: fixed taxel gains (part-to-part) and a per-sample drift, then passive
-    # row-column crosstalk (a taxel picks up a little of its row and column),
-    # and white noise; counts cannot go negative.
+def _skin(pressure: np.ndarray, skin_gain: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """What the skin reports for a pressure of shape (n, L, 16): counts, the same shape.
+
+    Fixed taxel gains (part-to-part) and a per-sample drift, then passive
+    row-column crosstalk (a taxel picks up a little of its row and column), and
+    white noise; counts cannot go negative.
+    """
+    n = len(pressure)
+    gi, gj = _taxel_grid()
     same_row = gi.reshape(-1)[:, None] == gi.reshape(-1)[None, :]
     same_col = gj.reshape(-1)[:, None] == gj.reshape(-1)[None, :]
     crosstalk = np.eye(16) + 0.05 / 6.0 * ((same_row | same_col) & ~np.eye(16, dtype=bool))
@@ -519,7 +576,7 @@ def _synthesise_class(
     out = pressure @ mix.astype(np.float32)
     out += (NOISE_COUNTS * rng.standard_normal(out.shape)).astype(np.float32)
     np.clip(out, 0.0, None, out=out)
-    return out.reshape(n, length, *GRID)
+    return out
 
 
 def generate_materials(seed: int = 0, samples_per_class: int = 100, length: int = SAMPLE_LENGTH) -> MaterialDataset:
