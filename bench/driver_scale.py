@@ -66,7 +66,7 @@ def idle_trial(config: dict, done: frozenset = frozenset()) -> None:
     import ray
     from ray import tune
 
-    from tactile_tune.search_spaces.search import complete_spec
+    from tactile_tune.trials import complete_spec
 
     cfg = complete_spec(config["trial"], tune.get_context().get_trial_id())
     if cfg["key"] in done:

@@ -35,7 +35,8 @@ def _split():
     import torch
 
     from tactile_tune.data.materials import synthetic_materials
-    from tactile_tune.search_spaces.nshot import PROFILES, draw_split
+    from tactile_tune.search_spaces.nshot import PROFILES
+    from tactile_tune.trials import draw_split
     from tactile_tune.trainables.nshot import class_rows
 
     ds = synthetic_materials(Path(CACHE) / "data", samples_per_class=PROFILES["quick"].samples_per_class)

@@ -30,8 +30,9 @@ from tactile_tune.data.materials import synthetic_materials
 from tactile_tune.methods.base import KnowledgeContext
 from tactile_tune.methods.knowledge import train_knowledge, train_siamese
 from tactile_tune.methods.registry import method_class, method_names
-from tactile_tune.search_spaces.nshot import PROFILES, draw_split, plan
+from tactile_tune.search_spaces.nshot import PROFILES, plan
 from tactile_tune.trainables.nshot import class_rows, evaluate
+from tactile_tune.trials import draw_split
 
 from targets import check, verdict
 

@@ -27,8 +27,9 @@ import torch.nn.functional as F
 from tactile_tune.data.materials import synthetic_materials
 from tactile_tune.methods.knowledge import train_knowledge
 from tactile_tune.models.tactnet import tactnet2
-from tactile_tune.search_spaces.nshot import PROFILES, draw_split, plan
+from tactile_tune.search_spaces.nshot import PROFILES, plan
 from tactile_tune.trainables.nshot import class_rows
+from tactile_tune.trials import draw_split
 
 from targets import check, verdict
 

@@ -17,7 +17,7 @@ import time
 
 from ray.tune import Callback
 
-from tactile_tune.search_spaces.search import trial_spec
+from tactile_tune.trials import trial_spec
 
 MODES = ("auto", "live", "plain", "quiet")
 

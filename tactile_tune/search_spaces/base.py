@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import reprlib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -57,6 +58,16 @@ def parse_sets(pairs: list[str]) -> dict[str, str]:
             raise InputError(f"bad --set {pair!r}: expected key=value")
         out[key.strip()] = value.strip()
     return out
+
+
+def check_profile(profile, profiles: Mapping, where: str | None = None) -> None:
+    """Refuse a profile the space does not have, naming the ones it has.
+
+    ``where`` names the file a profile came from (a YAML space); a command line's is shown as typed.
+    """
+    if profile not in profiles:
+        named = f"{shown(profile)} in {where}" if where else repr(profile)
+        raise InputError(f"unknown profile {named}; known: {', '.join(profiles)}")
 
 
 def typed(key: str, raw: str, kind: type, lo: float | None = None, hi: float | None = None,

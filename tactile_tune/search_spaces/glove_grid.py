@@ -14,8 +14,9 @@ from dataclasses import dataclass
 from tactile_tune.data.stag import NORMALIZATIONS, SPLITS
 from tactile_tune.errors import InputError
 from tactile_tune.models.registry import model_names
-from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, fmt, shown, typed
+from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, check_profile, fmt, shown, typed
 from tactile_tune.search_spaces.glove_profiles import PROFILES, GloveProfile
+from tactile_tune.trials import BEST_SEED_BASE, TrialConfig
 
 # The glove protocol's version, recorded on every trial: 2 since 2026-12-15 (ResNet18/50 with
 # the 7x7/2 stem, STAG's K-means step, random frames without replacement).  A rerun of a
@@ -118,8 +119,7 @@ def data_options(over: dict) -> dict:
 
 
 def plan(study: str, profile: str, sets: dict[str, str], threads: int = 1) -> SweepPlan:
-    if profile not in PROFILES:
-        raise InputError(f"unknown profile {profile!r}; known: {', '.join(PROFILES)}")
+    check_profile(profile, PROFILES)
     if study not in study_names():
         raise InputError(f"unknown study {study!r}; known: {', '.join(study_names())}")
     prof = PROFILES[profile]
@@ -161,8 +161,7 @@ def _shared(trials: list[TrialSpec]) -> list[TrialSpec]:
     """
     kept: dict[str, TrialSpec] = {}
     for t in trials:
-        sig = repr(sorted((k, v) for k, v in t.config.items()
-                          if k not in ("study", "value", "aliases", "read_at")))
+        sig = repr(sorted(TrialConfig(t.config).computation().items()))
         if sig not in kept:
             kept[sig] = t
             continue
@@ -234,8 +233,7 @@ def search_plan(profile: str, sets: dict[str, str], threads: int, trials: int, s
     """Optuna over the grid's parameters: whatever ``--set`` (or a YAML space) fixes is not searched."""
     from tactile_tune.search_spaces.search import Search
 
-    if profile not in PROFILES:
-        raise InputError(f"unknown profile {profile!r}; known: {', '.join(PROFILES)}")
+    check_profile(profile, PROFILES)
     prof = PROFILES[profile]
     over = {**(fixed or {}), **parse_overrides(sets)}
     dists = dists if dists is not None else search_dists(prof)
@@ -275,11 +273,8 @@ def _n_values(dist, default: int) -> list[int]:
 
 def best_trials(best: dict, repeats: int) -> list[TrialSpec]:
     """The best searched configuration, ``repeats`` times with fresh seeds."""
-    from tactile_tune.search_spaces.search import BEST_SEED_BASE
-
-    cfg = {k: v for k, v in best.items() if k not in ("key", "run_name", "seed", "repeat")}
-    label = cfg["value"]
+    label = best["value"]
     return [TrialSpec(key=f"glove_grid/best/{label}/repeat={r}", study="best", repeat=r,
                       run_name=f"best {label} rep={r}",
-                      config={**cfg, "study": "best", "repeat": r, "seed": BEST_SEED_BASE + r})
+                      config={**TrialConfig(best).fresh_repeat(r, BEST_SEED_BASE + r), "study": "best"})
             for r in range(repeats)]

@@ -3,21 +3,19 @@
 A trial is one class split: C = 6 task classes and the rest as knowledge
 classes, drawn once from a seed, the same for every method.  Inside it the
 knowledge network is trained once and every requested method x shot x run is
-evaluated on the same R sample draws.
+evaluated on the same R sample draws.  The split draw itself is
+``tactile_tune.trials.draw_split``: the trainable needs it too.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from tactile_tune.errors import InputError
 from tactile_tune.methods.registry import parse_methods
-from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, typed
+from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, check_profile, typed
+from tactile_tune.trials import TASK_CLASSES
 
-TASK_CLASSES = 6
-SPLIT_SEED = 2018  # the splits are a fixed draw, shared by every sweep and method
 # Fig. 5: OL-mean's accuracy at these multiples of the computed strength s.
 S_FACTORS = (0.01, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0)
 
@@ -94,25 +92,23 @@ def parse_shots(spec: str | None, default: tuple[int, ...]) -> tuple[int, ...]:
     return tuple(sorted(out))
 
 
-def draw_split(index: int, n_classes: int) -> tuple[list[int], list[int]]:
-    """(task classes, knowledge classes) of split ``index``; independent of S."""
-    perm = np.random.default_rng([SPLIT_SEED, index]).permutation(n_classes)
-    return sorted(perm[:TASK_CLASSES].tolist()), sorted(perm[TASK_CLASSES:].tolist())
+def check_counts(splits: int | None, runs: int | None) -> None:
+    """``--splits`` and ``--runs``, where given, within 1..MAX_SPLITS_OR_RUNS."""
+    for key, value in (("splits", splits), ("runs", runs)):
+        if value is not None:
+            typed(f"--{key}", str(value), int, 1, MAX_SPLITS_OR_RUNS)
 
 
 def plan(profile: str = "quick", methods: str | None = None, shots: str | None = None,
          splits: int | None = None, runs: int | None = None, sets: dict | None = None,
          threads: int = 1, study: str = "all") -> SweepPlan:
-    if profile not in PROFILES:
-        raise InputError(f"unknown profile {profile!r}; known: {', '.join(PROFILES)}")
+    check_profile(profile, PROFILES)
     if study not in ("all", "transfer"):
         raise InputError(f"unknown study {study!r} for nshot; known: transfer, all")
     prof = PROFILES[profile]
     names = parse_methods(methods or "all")
     n_values = parse_shots(shots, prof.shots)
-    for key, value in (("splits", splits), ("runs", runs)):
-        if value is not None:
-            typed(f"--{key}", str(value), int, 1, MAX_SPLITS_OR_RUNS)
+    check_counts(splits, runs)
     over = {}
     for key, raw in (sets or {}).items():
         if key not in SETTABLE:

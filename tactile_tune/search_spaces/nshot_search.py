@@ -20,19 +20,14 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import numpy as np
-
 from tactile_tune.errors import InputError
 from tactile_tune.methods.registry import method_class, method_names
-from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, typed
-from tactile_tune.search_spaces.nshot import (DEFAULTS, MAX_SPLITS_OR_RUNS, PROFILES, SETTABLE, SPLIT_SEED,
-                                              TASK_CLASSES, draw_split, parse_shots)
-from tactile_tune.search_spaces.search import Dist, Search, short_value
+from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, check_profile, typed
+from tactile_tune.search_spaces.nshot import DEFAULTS, PROFILES, SETTABLE, NShotProfile, check_counts, parse_shots
+from tactile_tune.search_spaces.search import Dist, Search
+from tactile_tune.trials import INNER_METRIC as METRIC
+from tactile_tune.trials import INNER_SPLIT, INNER_VAL_CLASSES, TASK_CLASSES, TrialConfig, short_value
 
-INNER_SPLIT = 0            # the split whose knowledge classes the search uses
-INNER_VAL_CLASSES = TASK_CLASSES
-INNER_SEED = 1             # the draw of the inner-validation classes (fixed: every trial sees the same)
-METRIC = "val_acc"
 TUNED = "-tuned"           # the confirmation's label of the best knobs: "OL-mean-tuned"
 
 
@@ -73,13 +68,6 @@ def searchable_methods() -> list[str]:
     return [m for m in method_names() if knobs_of(m)]
 
 
-def inner_split(n_classes: int, split: int = INNER_SPLIT) -> tuple[list[int], list[int]]:
-    """(inner-knowledge, inner-validation) classes: a fixed draw from the split's knowledge classes."""
-    _, know = draw_split(split, n_classes)
-    perm = np.random.default_rng([SPLIT_SEED, split, INNER_SEED]).permutation(know)
-    return sorted(perm[INNER_VAL_CLASSES:].tolist()), sorted(perm[:INNER_VAL_CLASSES].tolist())
-
-
 def min_classes() -> int:
     """Task classes, inner-validation classes, and at least two inner-knowledge classes."""
     return TASK_CLASSES + INNER_VAL_CLASSES + 2
@@ -104,14 +92,33 @@ def search_plan(profile: str, sets: dict[str, str], threads: int, trials: int, s
                 scheduler: str, shots: str | None = None, splits: int | None = None,
                 runs: int | None = None) -> SweepPlan:
     """Optuna over ``--set method=``'s knobs; a knob given with ``--set`` is fixed, not searched."""
-    if profile not in PROFILES:
-        raise InputError(f"unknown profile {profile!r}; known: {', '.join(PROFILES)}")
+    check_profile(profile, PROFILES)
     if scheduler == "asha":
         raise InputError("--scheduler asha does not apply to nshot: a searched trial scores its episodes "
                          "once, with no epochs to stop early")
     prof = PROFILES[profile]
     method = _method(sets)
     knobs = knobs_of(method)
+    fixed, over = _parse_sets(sets, method, knobs)
+    check_counts(splits, runs)
+    n_values = parse_shots(shots, prof.shots)
+    base = _knowledge_settings(prof, over)
+    dists = {k: KNOBS[k].dist(base) for k in knobs if k not in fixed}
+    n_runs, n_splits = runs or prof.runs, splits or prof.splits
+    study = f"search-{method}"
+    base.update({"study": study, "space": "nshot", "method": method, "searched": sorted(dists),
+                 "knobs": knobs, **fixed, "split": INNER_SPLIT, "shots": list(n_values), "runs": n_runs,
+                 "threads": threads, "last_step": 1})
+    search = Search(dists, trials, base, sampler=sampler, scheduler=scheduler, repeats=n_splits,
+                    metric=METRIC)
+    return SweepPlan(
+        "nshot", study, profile, [], search=search,
+        options={"max_shot": max(n_values), "samples_per_class": prof.samples_per_class},
+        description=_describe(method, search, prof, n_values, n_runs))
+
+
+def _parse_sets(sets: dict[str, str], method: str, knobs: list[str]) -> tuple[dict, dict]:
+    """(the method's knobs that ``--set`` fixes, the knowledge-side settings it fixes)."""
     fixed, over = {}, {}
     for key, raw in sets.items():
         if key == "method":
@@ -125,37 +132,33 @@ def search_plan(profile: str, sets: dict[str, str], threads: int, trials: int, s
         else:
             raise InputError(f"unknown --set key {key!r} for nshot --search optuna; known: method, "
                              f"{', '.join(FIXABLE)}, and {method}'s knobs {', '.join(knobs)}")
-    for key, value in (("splits", splits), ("runs", runs)):
-        if value is not None:
-            typed(f"--{key}", str(value), int, 1, MAX_SPLITS_OR_RUNS)
-    n_values = parse_shots(shots, prof.shots)
+    return fixed, over
+
+
+def _knowledge_settings(prof: NShotProfile, over: dict) -> dict:
+    """The knowledge network's settings every trial shares: the profile's budgets, then ``--set``."""
     base = {k: v for k, v in DEFAULTS.items() if k != "margin"}
     base.update({"knowledge_epochs": prof.knowledge_epochs, "finetune_steps": prof.finetune_steps,
                  "nk_epochs": prof.nk_epochs, **over})
-    dists = {k: KNOBS[k].dist(base) for k in knobs if k not in fixed}
-    n_runs, n_splits = runs or prof.runs, splits or prof.splits
-    study = f"search-{method}"
-    base.update({"study": study, "space": "nshot", "method": method, "searched": sorted(dists),
-                 "knobs": knobs, **fixed, "split": INNER_SPLIT, "shots": list(n_values), "runs": n_runs,
-                 "threads": threads, "last_step": 1})
-    search = Search(dists, trials, base, sampler=sampler, scheduler=scheduler, repeats=n_splits,
-                    metric=METRIC)
-    what = ", ".join(f"{k} {d.describe()}" for k, d in sorted(dists.items()))
-    return SweepPlan(
-        "nshot", study, profile, [], search=search,
-        options={"max_shot": max(n_values), "samples_per_class": prof.samples_per_class},
-        description=(f"Material paper n-shot: {method}'s knobs searched by Optuna ({sampler}) on knowledge-set "
-                     f"episodes, {trials} trials over {what}; each trial scores {n_runs} episodes of "
-                     f"{INNER_VAL_CLASSES} inner-validation classes (split {INNER_SPLIT}'s knowledge classes, "
-                     f"no task class), n in {{{','.join(map(str, n_values))}}}. Then the best and the default "
-                     f"knobs on {n_splits} class splits' task classes, {prof.name} profile."))
+    return base
+
+
+def _describe(method: str, search: Search, prof: NShotProfile, n_values: tuple[int, ...], n_runs: int) -> str:
+    what = ", ".join(f"{k} {d.describe()}" for k, d in sorted(search.params.items()))
+    return (f"Material paper n-shot: {method}'s knobs searched by Optuna ({search.sampler}) on knowledge-set "
+            f"episodes, {search.trials} trials over {what}; each trial scores {n_runs} episodes of "
+            f"{INNER_VAL_CLASSES} inner-validation classes (split {INNER_SPLIT}'s knowledge classes, "
+            f"no task class), n in {{{','.join(map(str, n_values))}}}. Then the best and the default "
+            f"knobs on {search.repeats} class splits' task classes, {prof.name} profile.")
 
 
 def best_trials(best: dict, repeats: int) -> list[TrialSpec]:
     """The real protocol on ``repeats`` class splits: the method's defaults and its best knobs."""
     method = best["method"]
-    # No Siamese settings: a method with knobs needs no Siamese twin (train_nshot reads them only then).
-    cfg = {k: v for k, v in best.items() if k in (*DEFAULTS, *FIXABLE, "shots", "runs", "threads")}
+    # The knowledge side's settings, without the method and its knobs (they go under "tuned"); no
+    # Siamese settings: a method with knobs needs no Siamese twin (train_nshot reads them only then).
+    own = {"method", *best["knobs"]}
+    cfg = {k: v for k, v in TrialConfig(best).settings().items() if k not in own}
     cfg.update({"study": "best", "methods": [method], "tuned": {method: {k: best[k] for k in best["knobs"]}},
                 "s_factors": []})
     label = " ".join(f"{k}={short_value(best[k])}" for k in best["knobs"])

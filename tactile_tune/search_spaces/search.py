@@ -4,7 +4,7 @@ over one n-shot method's knobs (``nshot_search.py``).
 A search has no trial list up front: Ray Tune's ``OptunaSearch`` suggests each
 configuration.  Such a trial's identity comes from its Ray trial id, which Ray
 keeps across ``--resume``: key ``<space>/search/<trial id>``, and a seed
-hashed from it, so no two suggestions share a seed.
+hashed from it, so no two suggestions share a seed (``tactile_tune.trials.complete_spec``).
 
 A lucky seed must not win: after the search, the best configuration (by the
 search's metric, among trials that ran to the end) goes through a confirmation
@@ -16,17 +16,15 @@ and the default knobs.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from tactile_tune.errors import InputError
-from tactile_tune.search_spaces.base import fmt, shown
+from tactile_tune.search_spaces.base import shown
 
 SAMPLERS = ("tpe", "random", "qmc")
 SCHEDULERS = ("fifo", "asha")
-BEST_SEED_BASE = 1_000_000  # confirmation repeats' seeds; search seeds are hashed below it
 MAX_TRIALS = 10_000  # a search's trials, and a grid's (the paper's full grid is a few hundred)
 
 
@@ -83,7 +81,6 @@ class Search:
     scheduler: str = "fifo"
     repeats: int = 1                # confirmation repeats of the best configuration
     seed: int = 0                   # the sampler's seed
-    meta: dict = field(default_factory=dict)
     metric: str = "val_top1"        # what Optuna maximises; the winner is picked by it
 
     def __post_init__(self):
@@ -111,31 +108,6 @@ class Search:
 
 def dists_from_json(text: str) -> dict[str, Dist]:
     return {k: Dist(*next(iter(v.items()))) for k, v in json.loads(text)["params"].items()}
-
-
-def complete_spec(spec: dict, trial_id: str) -> dict:
-    """A suggested configuration's identity, filled in from its Ray trial id.
-
-    Grid trials come with their key; a searched trial's config holds only the
-    sampled values and the fixed ones.  The trainable and the MLflow callback
-    both call this, so they agree.
-    """
-    if "key" in spec:
-        return spec
-    label = " ".join(f"{k}={short_value(spec[k])}" for k in spec["searched"])
-    seed = int(hashlib.sha1(trial_id.encode()).hexdigest()[:7], 16) % BEST_SEED_BASE
-    return {**spec, "key": f"{spec['space']}/search/{trial_id}", "value": label, "seed": seed,
-            "repeat": 0, "run_name": f"{spec.get('arch', spec.get('method', spec['space']))} {label}"}
-
-
-def short_value(value) -> str:
-    """A searched value as run names and reports spell it: floats to 3 significant digits."""
-    return f"{value:.3g}" if isinstance(value, float) else fmt(value)
-
-
-def trial_spec(trial) -> dict:
-    """``complete_spec`` of a Ray Tune ``Trial``."""
-    return complete_spec(trial.config["trial"], trial.trial_id)
 
 
 def make_sampler(name: str, seed: int):

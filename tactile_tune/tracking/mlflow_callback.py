@@ -29,8 +29,8 @@ from mlflow.tracking import MlflowClient
 from ray.tune import Callback
 
 from tactile_tune.orchestrator.disk_full import is_disk_full
-from tactile_tune.search_spaces.search import complete_spec, trial_spec
 from tactile_tune.tracking.store import FAILED, FINISHED, TAG, children
+from tactile_tune.trials import TrialConfig, complete_spec, trial_spec
 
 # What Ray Tune adds to every result; the rest is the trainable's own metrics.
 _RAY_KEYS = {"timestamp", "checkpoint_dir_name", "done", "training_iteration", "trial_id",
@@ -212,7 +212,7 @@ class MlflowSweepLogger(Callback):
             run = self.client.create_run(self.exp_id, run_name=spec.get("run_name"), tags=tags)
             run_id = run.info.run_id
             self._created.add(run_id)
-            params = [Param(k, _param(v)) for k, v in spec.items() if k not in ("run_name",)]
+            params = [Param(k, _param(v)) for k, v in TrialConfig(spec).params().items()]
             self.client.log_batch(run_id, params=params)
             self.by_key[spec["key"]] = run_id
             self.last_step[run_id] = 0

@@ -36,10 +36,10 @@ from ray import tune
 
 from tactile_tune.frames import random_selection
 from tactile_tune.models.registry import create_model
-from tactile_tune.search_spaces.search import complete_spec
 from tactile_tune.trainables.runtime import (autocast, device_label, resolve_precision, shared_tensor,
                                              trial_device)
 from tactile_tune.glove_bundle import EVAL_PARTS, GloveBundle
+from tactile_tune.trials import complete_spec
 
 AUGMENT_STD = 0.015  # the reference code's N(0, 0.015) training noise
 STATE_FILE = "state.pt"

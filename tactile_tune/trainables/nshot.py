@@ -31,9 +31,9 @@ from tactile_tune.methods.concept_learning import ol_prior
 from tactile_tune.methods.knowledge import train_knowledge, train_siamese
 from tactile_tune.methods.registry import create_method, method_class
 from tactile_tune.models.tactnet import tactnet2
-from tactile_tune.search_spaces.nshot import draw_split
 from tactile_tune.trainables.runtime import (device_label, resolve_precision, shared_tensor,
                                               trial_device)
+from tactile_tune.trials import draw_split
 
 KNOWLEDGE_FILE = "knowledge.pt"
 

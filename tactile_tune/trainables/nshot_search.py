@@ -29,10 +29,9 @@ from tactile_tune.files import atomic_write, make_dir
 from tactile_tune.methods.base import KnowledgeContext
 from tactile_tune.methods.knowledge import train_knowledge
 from tactile_tune.models.tactnet import tactnet2
-from tactile_tune.search_spaces.nshot_search import INNER_SEED, METRIC, inner_split
-from tactile_tune.search_spaces.search import complete_spec
 from tactile_tune.trainables.nshot import class_rows, evaluate, train_nshot
 from tactile_tune.trainables.runtime import device_label, shared_tensor, trial_device
+from tactile_tune.trials import INNER_METRIC, INNER_SEED, complete_spec, inner_split
 
 _KNOWLEDGE_KEYS = ("split", "knowledge_epochs", "knowledge_lr", "l2", "feature_dim")
 
@@ -74,8 +73,8 @@ def score_knobs(cfg: dict, data: MaterialDataset, inner: dict, device=torch.devi
     # trial's seed, so every trial is scored on the same draws with the same method seeds.
     _, metrics = evaluate(knowledge, vx, vy, {**cfg, "seed": INNER_SEED, "s_factors": []},
                           scored=[(method, method, hp)])
-    per_n = {f"{METRIC}_{n}shot": metrics[f"acc_{method}_{n}shot"] for n in cfg["shots"]}
-    return {METRIC: float(np.mean(list(per_n.values()))), **per_n}
+    per_n = {f"{INNER_METRIC}_{n}shot": metrics[f"acc_{method}_{n}shot"] for n in cfg["shots"]}
+    return {INNER_METRIC: float(np.mean(list(per_n.values()))), **per_n}
 
 
 def inner_knowledge(data: MaterialDataset, cfg: dict, cache_dir: Path) -> dict:

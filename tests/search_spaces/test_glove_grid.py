@@ -1,8 +1,12 @@
+import hashlib
+import json
+
 import pytest
 
 from tactile_tune.errors import InputError
-from tactile_tune.search_spaces.glove_grid import STUDIES, plan
+from tactile_tune.search_spaces.glove_grid import STUDIES, best_trials, plan, search_plan
 from tactile_tune.search_spaces.glove_profiles import PROFILES
+from tactile_tune.trials import BEST_SEED_BASE, complete_spec
 
 
 @pytest.mark.parametrize("profile", list(PROFILES))
@@ -97,3 +101,28 @@ def test_studies_that_share_a_configuration_share_its_trials():
     groups = collect(None, [run])
     assert set(groups) == {("batch_size", "64", 30), ("dropout", "0.4", 30), ("nframes", "1", 30)}
     assert all(g["test_top1"] == [0.5] for g in groups.values())
+
+
+def _rows_digest(trials) -> str:
+    """Every field of every trial, in the order built (json without sort_keys keeps dict order)."""
+    rows = [[t.key, t.study, t.repeat, t.run_name, t.config, list(t.read_at)] for t in trials]
+    return hashlib.sha1(json.dumps(rows, default=str).encode()).hexdigest()[:16]
+
+
+def test_plans_are_the_ones_recorded_sweeps_were_built_from():
+    # Digests of the plans the code built before the shared-trial signature and the best repeats
+    # read the config through TrialConfig: the same trials, configs and key order.
+    assert _rows_digest(plan("all", "quick", {}, threads=1).trials) == "0f4b4630178c046a"
+    assert _rows_digest(plan("all", "smoke", {}, threads=2).trials) == "2a530861e20a753a"
+    assert _rows_digest(plan("all", "paper", {}, threads=1).trials) == "31a209d7e3ae2762"
+    sets = {"repeats": "2", "normalization": "paper", "fail_at_epoch": "2"}
+    assert _rows_digest(plan("lr", "smoke", sets, threads=1).trials) == "3b458b12c302ec8d"
+
+
+def test_the_best_configuration_repeats_with_fresh_seeds_as_recorded():
+    base = search_plan("smoke", {}, 1, 4, "tpe", "fifo").search.base
+    best = complete_spec({**base, "lr": 0.00123456, "batch_size": 64, "dropout": 0.25, "n_frames": 2}, "abc123")
+    trials = best_trials(best, 3)
+    assert _rows_digest(trials) == "eaf6a5f6f391d8f6"
+    assert [t.config["seed"] for t in trials] == [BEST_SEED_BASE, BEST_SEED_BASE + 1, BEST_SEED_BASE + 2]
+    assert list(trials[0].config)[-2:] == ["repeat", "seed"] and "key" not in trials[0].config

@@ -1,12 +1,15 @@
+import hashlib
+import json
 import time
 
 import numpy as np
 import pytest
 
 from tactile_tune.errors import InputError
-from tactile_tune.search_spaces.nshot import check_against_data, draw_split, parse_shots, plan
+from tactile_tune.search_spaces.nshot import check_against_data, parse_shots, plan
 from tactile_tune.search_spaces.nshot_search import search_plan
 from tactile_tune.trainables.nshot import run_draws, support_query
+from tactile_tune.trials import draw_split
 
 
 def test_splits_are_fixed_and_the_same_for_every_method():
@@ -83,3 +86,13 @@ def test_data_limits():
     with pytest.raises(InputError, match="at least 7"):
         check_against_data(plan("quick"), 6, 100)
     check_against_data(plan("quick", shots="1,99"), 36, 100)
+
+
+def test_plans_are_the_ones_recorded_sweeps_were_built_from():
+    # Digests of the plans built before the split draw moved to tactile_tune.trials.
+    def digest(p):
+        rows = [[t.key, t.study, t.repeat, t.run_name, t.config, list(t.read_at)] for t in p.trials]
+        return hashlib.sha1(json.dumps(rows, default=str).encode()).hexdigest()[:16]
+
+    assert digest(plan("quick", threads=1)) == "a171bb115928f238"
+    assert digest(plan("smoke", methods="OL-mean,NN", shots="1,3", threads=2)) == "f94ee3d9ea257c24"

@@ -1,6 +1,8 @@
 """The nshot search's plan, its knobs over the method registry, and no task class in a trial."""
 
 import dataclasses
+import hashlib
+import json
 
 import numpy as np
 import pytest
@@ -9,11 +11,10 @@ import torch
 from tactile_tune.data.materials import generate_materials
 from tactile_tune.errors import InputError
 from tactile_tune.methods.registry import method_class, method_names
-from tactile_tune.search_spaces.nshot import PROFILES, draw_split
-from tactile_tune.search_spaces.nshot_search import (KNOBS, best_trials, inner_split, knobs_of, search_plan,
-                                                     searchable_methods)
-from tactile_tune.search_spaces.search import complete_spec
+from tactile_tune.search_spaces.nshot import PROFILES
+from tactile_tune.search_spaces.nshot_search import KNOBS, best_trials, knobs_of, search_plan, searchable_methods
 from tactile_tune.trainables.nshot_search import inner_knowledge, score_knobs
+from tactile_tune.trials import complete_spec, draw_split, inner_split
 
 
 def _plan(sets, **kw):
@@ -140,3 +141,15 @@ def test_the_inner_network_is_trained_once_and_read_back(materials, tmp_path):
     assert all(torch.equal(first[k], again[k]) for k in first)
     inner_knowledge(materials, {**cfg, "l2": 1e-3}, tmp_path)  # another setting: another file
     assert len(list((tmp_path / "nshot_inner").glob("*.pt"))) == 2
+
+
+def test_the_search_and_its_confirmation_are_the_recorded_ones():
+    # Digests from the code before search_plan was split and best_trials read TrialConfig.
+    s = _plan({"method": "OL-mean"}).search
+    assert hashlib.sha1(json.dumps(s.base, default=str).encode()).hexdigest()[:16] == "b6daacabc8efc1b3"
+    best = json.loads(json.dumps(complete_spec({**s.base, "steps": 12, "s": 2.5}, "f00d_1")))  # as a record holds it
+    trials = best_trials(best, 2)
+    rows = [[t.key, t.study, t.repeat, t.run_name, t.config, list(t.read_at)] for t in trials]
+    assert hashlib.sha1(json.dumps(rows, default=str).encode()).hexdigest()[:16] == "505ec63c4ca8fff2"
+    assert list(trials[0].config)[:10] == ["knowledge_lr", "l2", "feature_dim", "precision", "knowledge_epochs",
+                                           "finetune_steps", "nk_epochs", "shots", "runs", "threads"]

@@ -1,5 +1,6 @@
 """The single-writer callback against a real sqlite store; Ray's Trial objects are stand-ins."""
 
+import hashlib
 import json
 import threading
 from types import SimpleNamespace
@@ -184,3 +185,26 @@ def test_a_writer_behind_catches_up_with_one_call_per_run(tmp_path):
     # 41 reported epochs in 2 calls: a's 20 before a's completion, and b's 21 (b's writes do
     # not wait for a's completion).
     assert sorted(calls) == sorted({runs["k/a"].info.run_id, runs["k/b"].info.run_id})
+
+
+def test_a_searched_trials_params_and_config_tag_are_the_recorded_ones(tmp_path):
+    # Recorded by the code before the params were read through TrialConfig: every config key but
+    # run_name as a param, and the whole completed spec as the config tag's JSON.
+    from tactile_tune.search_spaces.glove_grid import search_plan
+
+    log, client, exp, parent = _logger(tmp_path)
+    base = search_plan("smoke", {}, 1, 4, "tpe", "fifo").search.base
+    cfg = {**base, "lr": 0.00123456, "batch_size": 64, "dropout": 0.25, "n_frames": 2}
+    trial = SimpleNamespace(trial_id="abc123", checkpoint=None, error_file=None, config={"trial": cfg})
+    log.on_trial_start(0, [], trial)
+    log.flush()
+    run = client.get_run(log.by_key["glove_grid/search/abc123"])
+    assert run.info.run_name == "resnet10_v1 batch_size=64 dropout=0.25 lr=0.00123 n_frames=2"
+    assert run.data.params == {
+        "arch": "resnet10_v1", "lr": "0.00123456", "epochs": "1", "batch_size": "64", "dropout": "0.25",
+        "n_frames": "2", "lr_period": "1000.0", "precision": "auto", "protocol": "2", "study": "search",
+        "space": "glove_grid", "searched": "batch_size,dropout,lr,n_frames", "samples_per_epoch": "54",
+        "threads": "1", "read_at": "1", "key": "glove_grid/search/abc123",
+        "value": "batch_size=64 dropout=0.25 lr=0.00123 n_frames=2", "seed": "234056", "repeat": "0"}
+    tag = run.data.tags["tactile_tune.config"]
+    assert hashlib.sha1(tag.encode()).hexdigest()[:16] == "5fd589ef9f110f14"
