@@ -73,7 +73,8 @@ def plain(study: str, profile: str, work: Path) -> None:
     """The same trials back to back in this process: no Ray, no MLflow, torch on every core."""
     import torch
 
-    from tactile_tune.trainables.glove import _evaluate, _train_epoch, build_model, lr_factor, precise_bn
+    from tactile_tune.checkpoints import build_model
+    from tactile_tune.trainables.glove import _evaluate, _train_epoch, lr_factor, precise_bn
 
     torch.set_num_threads(os.cpu_count() or 1)
     plan, bundle = _plan_and_bundle(study, profile, work / ".tactile_tune")

@@ -29,7 +29,8 @@ from torch.utils.flop_counter import FlopCounterMode
 from tactile_tune.data.glove_synth import synthetic_dataset
 from tactile_tune.frames import random_selection
 from tactile_tune.models.registry import create_model
-from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU, _train_epoch, build_model, precise_bn
+from tactile_tune.checkpoints import build_model
+from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU, _train_epoch, precise_bn
 from tactile_tune.glove_bundle import prepare_bundle
 from tactile_tune.trainables.runtime import autocast
 

@@ -24,7 +24,8 @@ import torch
 import torch.nn.functional as F
 
 from tactile_tune.data.glove_synth import synthetic_dataset
-from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU, _train_epoch, build_model
+from tactile_tune.checkpoints import build_model
+from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU, _train_epoch
 from tactile_tune.glove_bundle import prepare_bundle
 from tactile_tune.trainables.runtime import autocast
 

@@ -12,12 +12,10 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-import torch  # noqa: E402
 from mlflow.tracking import MlflowClient  # noqa: E402
 
+from tactile_tune.checkpoints import CONFUSION_FILE, PER_CLASS_FILE, load_glove_model  # noqa: E402
 from tactile_tune.tracking.model_logging import log_torch_model, model_name  # noqa: E402
-from tactile_tune.trainables.glove import STATE_FILE, build_model  # noqa: E402
-
 
 
 @dataclass(frozen=True)
@@ -46,22 +44,20 @@ class GloveArtifacts:
                     (Path(d) / path.name).write_bytes(self.contents[str(path)])
                     path = Path(d) / path.name
                 client.log_artifact(run_id, str(path), artifact_path="kmeans")
-        if (ckpt_dir / "confusion.npy").exists():
-            cm = np.load(ckpt_dir / "confusion.npy", allow_pickle=False)
+        if (ckpt_dir / CONFUSION_FILE).exists():
+            cm = np.load(ckpt_dir / CONFUSION_FILE, allow_pickle=False)
             with tempfile.TemporaryDirectory() as d:
                 png = Path(d) / "confusion_matrix.png"
                 plot_confusion(cm, self.classes, png, title=cfg.get("run_name", ""))
                 client.log_artifact(run_id, str(png))
-            client.log_artifact(run_id, str(ckpt_dir / "per_class.json"))
+            client.log_artifact(run_id, str(ckpt_dir / PER_CLASS_FILE))
             client.log_dict(run_id, {"classes": list(self.classes), "matrix": cm.tolist()},
                             "confusion_matrix.json")
         log_model(run_id, cfg, ckpt_dir, len(self.classes))
 
 
 def log_model(run_id: str, cfg: dict, ckpt_dir: Path, n_classes: int) -> None:
-    model = build_model(cfg, n_classes)
-    state = torch.load(ckpt_dir / STATE_FILE, map_location="cpu", weights_only=True)
-    model.load_state_dict(state["model"])
+    model = load_glove_model(ckpt_dir, cfg, n_classes)
     name = model_name(cfg["arch"], f"N{cfg['n_frames']}", cfg.get("key", run_id))
     log_torch_model(run_id, model, name, (cfg["n_frames"], 32, 32))
 

@@ -23,7 +23,6 @@ existed have no ``precision`` and ran in fp32 (or fp16 with the old ``amp``).
 
 from __future__ import annotations
 
-import json
 import math
 import tempfile
 from pathlib import Path
@@ -34,15 +33,14 @@ import ray
 import torch.nn.functional as F
 from ray import tune
 
+from tactile_tune.checkpoints import build_model, load_glove_state, save_glove_state, write_glove_final
 from tactile_tune.frames import random_selection
-from tactile_tune.models.registry import create_model
+from tactile_tune.glove_bundle import EVAL_PARTS, GloveBundle
 from tactile_tune.trainables.runtime import (autocast, device_label, resolve_precision, shared_tensor,
                                              trial_device)
-from tactile_tune.glove_bundle import EVAL_PARTS, GloveBundle
 from tactile_tune.trials import complete_spec
 
 AUGMENT_STD = 0.015  # the reference code's N(0, 0.015) training noise
-STATE_FILE = "state.pt"
 PRECISE_BN_SAMPLES = 256
 # Measured per network and precision (bench/channels_last.py, docs/benchmarks.md): on a CPU,
 # channels_last pays for ResNet10-v1 in fp32 and in bf16, where oneDNN's bf16 kernels want it.
@@ -52,11 +50,6 @@ CHANNELS_LAST_ON_CPU = {"fp32": frozenset({"resnet10_v1"}), "bf16": frozenset({"
 def lr_factor(epoch: int, period: float) -> float:
     """The paper's schedule: ``lr = base_lr * (0.1 ** (1 / p)) ** epoch`` (epoch 0-based)."""
     return (0.1 ** (1.0 / period)) ** epoch
-
-
-def build_model(cfg: dict, n_classes: int) -> torch.nn.Module:
-    return create_model(cfg["arch"], n_classes=n_classes, n_frames=cfg["n_frames"],
-                        dropout=cfg["dropout"])
 
 
 def train_glove(config: dict, bundle: GloveBundle, done: frozenset = frozenset()) -> None:
@@ -104,11 +97,9 @@ def train_glove(config: dict, bundle: GloveBundle, done: frozenset = frozenset()
                               parts=EVAL_PARTS if full else ("val",), cluster=full)
         metrics.update({k: v for k, v in evals.items() if not k.startswith("_")})
         with tempfile.TemporaryDirectory() as d:
-            torch.save({"model": model.state_dict(), "optim": opt.state_dict(),
-                        "sched": sched.state_dict(), "epoch": epoch + 1,
-                        **({"scaler": scaler.state_dict()} if amp else {})}, Path(d) / STATE_FILE)
+            save_glove_state(Path(d), model, opt, sched, epoch + 1, scaler if amp else None)
             if last:
-                _write_final(Path(d), evals["_confusion"], bundle.classes)
+                write_glove_final(Path(d), evals["_confusion"], bundle.classes)
             tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(d))
 
 
@@ -123,7 +114,7 @@ def _restore(model, opt, sched, scaler, device) -> int:
     if ckpt is None:
         return 0
     with ckpt.as_directory() as d:
-        state = torch.load(Path(d) / STATE_FILE, map_location=device, weights_only=True)
+        state = load_glove_state(Path(d), device)
     model.load_state_dict(state["model"])
     opt.load_state_dict(state["optim"])
     sched.load_state_dict(state["sched"])
@@ -224,11 +215,3 @@ def _evaluate(model, bundle: GloveBundle, x, cfg: dict, device, keep_confusion: 
                 np.add.at(cm, (labels.numpy(), top3[:, 0].numpy()), 1)
                 metrics["_confusion"] = cm
     return metrics
-
-
-def _write_final(d: Path, confusion: np.ndarray, classes: tuple[str, ...]) -> None:
-    np.save(d / "confusion.npy", confusion)
-    totals = confusion.sum(1)
-    per_class = {c: (float(confusion[i, i] / totals[i]) if totals[i] else None)
-                 for i, c in enumerate(classes)}
-    (d / "per_class.json").write_text(json.dumps(per_class, indent=1))

@@ -25,17 +25,16 @@ import ray
 import torch
 from ray import tune
 
+from tactile_tune.checkpoints import (ACCURACIES_FILE, SPLIT_FILE, TASK_FEATURES_FILE, knowledge_net, load_knowledge,
+                                      save_knowledge)
 from tactile_tune.data.materials import MaterialDataset
 from tactile_tune.methods.base import KnowledgeContext, embed_frozen, remember_features, rows_of
 from tactile_tune.methods.concept_learning import ol_prior
 from tactile_tune.methods.knowledge import train_knowledge, train_siamese
 from tactile_tune.methods.registry import create_method, method_class
-from tactile_tune.models.tactnet import tactnet2
 from tactile_tune.trainables.runtime import (device_label, resolve_precision, shared_tensor,
                                               trial_device)
 from tactile_tune.trials import draw_split
-
-KNOWLEDGE_FILE = "knowledge.pt"
 
 
 def class_rows(X: torch.Tensor, y: np.ndarray, classes: np.ndarray) -> tuple[torch.Tensor, np.ndarray]:
@@ -78,7 +77,7 @@ def train_nshot(config: dict, data: MaterialDataset, done: frozenset = frozenset
     E = cfg["knowledge_epochs"]
 
     need_siamese = any(method_class(m).needs_siamese for m in cfg["methods"])
-    model, siamese = _restore(cfg, len(know), device, need_siamese)
+    model, siamese = _restore(cfg, device, need_siamese)
     if model is None:
         losses: list[float] = []
         model = train_knowledge(kx, ky, len(know), E, cfg["knowledge_lr"], cfg["l2"], cfg["seed"],
@@ -91,9 +90,7 @@ def train_nshot(config: dict, data: MaterialDataset, done: frozenset = frozenset
         for e, loss in enumerate(losses[:-1]):
             tune.report({"epoch": e + 1, "train_loss": loss, **where})
         with tempfile.TemporaryDirectory() as d:
-            torch.save({"model": model.state_dict(),
-                        "siamese": siamese.state_dict() if siamese is not None else None},
-                       Path(d) / KNOWLEDGE_FILE)
+            save_knowledge(Path(d), model, siamese)
             tune.report({"epoch": E, "train_loss": losses[-1], **where},
                         checkpoint=tune.Checkpoint.from_directory(d))
 
@@ -102,17 +99,10 @@ def train_nshot(config: dict, data: MaterialDataset, done: frozenset = frozenset
                                  epochs_finetune=cfg["finetune_steps"], nk_epochs=cfg["nk_epochs"])
     rows, metrics = evaluate(knowledge, tx, ty, cfg)
     with tempfile.TemporaryDirectory() as d:
-        d = Path(d)
-        torch.save({"model": model.state_dict(),
-                    "siamese": siamese.state_dict() if siamese is not None else None},
-                   d / KNOWLEDGE_FILE)
-        _write_rows(d / "accuracies.csv", rows)
-        feats = embed_frozen(model, tx, "u", device).cpu().numpy()
-        np.savez_compressed(d / "task_features.npz", features=feats, labels=ty,
-                            classes=np.array([data.classes[c] for c in task]))
-        (d / "split.json").write_text(json.dumps({
-            "task_classes": [data.classes[c] for c in task],
-            "knowledge_classes": [data.classes[c] for c in know]}, indent=1))
+        # The knowledge model again: Ray keeps one checkpoint, and the tracking callback logs it from this one.
+        save_knowledge(Path(d), model, siamese)
+        _write_results(Path(d), rows, embed_frozen(model, tx, "u", device).cpu().numpy(), ty,
+                       [data.classes[c] for c in task], [data.classes[c] for c in know])
         tune.report({"epoch": E + 1, **metrics}, checkpoint=tune.Checkpoint.from_directory(d))
 
 
@@ -172,22 +162,28 @@ def _score(name, knowledge, sx, sy, qx, qy, run: int, **hp) -> float:
     return float((pred == qy).float().mean())
 
 
-def _restore(cfg: dict, n_know: int, device, need_siamese: bool):
+def _restore(cfg: dict, device, need_siamese: bool):
     ckpt = tune.get_checkpoint()
     if ckpt is None:
         return None, None
     with ckpt.as_directory() as d:
-        state = torch.load(Path(d) / KNOWLEDGE_FILE, map_location=device, weights_only=True)
-    model = tactnet2(n_know, feature_dim=cfg["feature_dim"]).to(device)
-    model.load_state_dict(state["model"])
+        state = load_knowledge(Path(d), device)
+    model = knowledge_net(state["model"], cfg["feature_dim"]).to(device)
     siamese = None
     if need_siamese:
         if state["siamese"] is None:
             return None, None
-        siamese = tactnet2(n_know, feature_dim=cfg["feature_dim"]).to(device)
-        siamese.load_state_dict(state["siamese"])
+        siamese = knowledge_net(state["siamese"], cfg["feature_dim"]).to(device)
         siamese.eval()
     return model.eval(), siamese
+
+
+def _write_results(d: Path, rows, features: np.ndarray, labels: np.ndarray, task: list[str],
+                   know: list[str]) -> None:
+    """The split's results beside its knowledge model: accuracies, task features, classes."""
+    _write_rows(d / ACCURACIES_FILE, rows)
+    np.savez_compressed(d / TASK_FEATURES_FILE, features=features, labels=labels, classes=np.array(task))
+    (d / SPLIT_FILE).write_text(json.dumps({"task_classes": task, "knowledge_classes": know}, indent=1))
 
 
 def _write_rows(path: Path, rows) -> None:
