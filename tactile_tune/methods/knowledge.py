@@ -17,11 +17,11 @@ import math
 from collections.abc import Callable
 
 import torch
-import torch.nn as nn
 import torch.nn.functional as F
 from torch import Tensor
 
 from tactile_tune.methods.base import seeded
+from tactile_tune.models.batchnorm import recalibrate_batchnorm
 from tactile_tune.models.tactnet import TactNet2, tactnet2
 from tactile_tune.trainables.runtime import autocast
 
@@ -85,7 +85,7 @@ def train_knowledge(
                 total += float(loss.detach()) * idx.numel()
             if on_epoch is not None:
                 on_epoch(epoch, total / n)
-        recalibrate_batchnorm(net, x, device)
+        _recalibrate(net, x, device)
     return net.eval()
 
 
@@ -137,7 +137,7 @@ def train_siamese(
                 total += float(loss.detach()) * k
             if on_epoch is not None:
                 on_epoch(epoch, total / max(1, left.numel()))
-        recalibrate_batchnorm(net, x, device)
+        _recalibrate(net, x, device)
     return net.eval()
 
 
@@ -184,27 +184,14 @@ def sample_pairs(y: Tensor, n_pairs: int, gen: torch.Generator) -> tuple[Tensor,
     return torch.cat([same_l, diff_l]), torch.cat([same_r, diff_r]), t
 
 
-@torch.no_grad()
-def recalibrate_batchnorm(net: nn.Module, x: Tensor, device: torch.device, batch_size: int = 256) -> None:
-    """Recompute every BatchNorm's running statistics on ``x`` with the final weights.
+def _recalibrate(net: TactNet2, x: Tensor, device: torch.device, batch_size: int = 256) -> None:
+    """Precise BN on ``x`` with the final weights, then eval mode.
 
-    With tiny training sets (NK trains on 6 samples for a few steps) the
-    running averages have not converged when training stops; an exact pass
-    with cumulative averaging (momentum None) fixes that.
+    With tiny training sets (NK trains on 6 samples for a few steps) the running averages
+    have not converged when training stops.  Shuffled batches: a class-sorted ``x`` would
+    give class-pure batches whose within-batch variances miss the between-class spread.
     """
-    bns = [m for m in net.modules() if isinstance(m, nn.modules.batchnorm._BatchNorm)]
-    if not bns:
-        return
-    saved = [m.momentum for m in bns]
-    for m in bns:
-        m.reset_running_stats()
-        m.momentum = None
-    net.train()
-    # Shuffled batches: a class-sorted x would give class-pure batches whose
-    # within-batch variances miss the between-class spread.
     order = torch.randperm(x.shape[0], generator=torch.Generator().manual_seed(0))
-    for i in range(0, x.shape[0], batch_size):
-        net.forward_features(x[order[i : i + batch_size]].to(device))
-    for m, mom in zip(bns, saved):
-        m.momentum = mom
+    batches = (x[order[i : i + batch_size]].to(device) for i in range(0, x.shape[0], batch_size))
+    recalibrate_batchnorm(net, batches, net.forward_features)
     net.eval()

@@ -36,6 +36,7 @@ from ray import tune
 from tactile_tune.checkpoints import build_model, load_glove_state, save_glove_state, write_glove_final
 from tactile_tune.frames import random_selection
 from tactile_tune.glove_bundle import EVAL_PARTS, GloveBundle
+from tactile_tune.models.batchnorm import recalibrate_batchnorm
 from tactile_tune.trainables.runtime import (autocast, device_label, resolve_precision, shared_tensor,
                                              trial_device)
 from tactile_tune.trials import complete_spec
@@ -155,31 +156,18 @@ def _train_epoch(model, opt, scaler, bundle: GloveBundle, x: torch.Tensor, cfg: 
 @torch.no_grad()
 def precise_bn(model, bundle: GloveBundle, x: torch.Tensor, cfg: dict, epoch: int, device,
                samples: int = PRECISE_BN_SAMPLES) -> None:
-    """Recompute BatchNorm statistics with the final weights before evaluating.
+    """BatchNorm statistics recomputed on ``samples`` training samples before evaluating.
 
-    BatchNorm's running variance starts at 1 and decays by 0.9 per step, but
-    the first layer sees variances near 1e-4 (normalised glove maps are mostly
-    zeros), so after a few dozen steps the running estimate is still far too
-    large and an evaluation in eval mode collapses to one class.  Re-estimating
-    the statistics on training samples ("precise BN", as in pycls/fvcore)
-    removes that bias; on long runs it changes little.
+    A fixed draw per (seed, epoch), with the trial's frame count and batch size
+    (``models/batchnorm.py`` says why the running statistics are not enough).
     """
-    bns = [m for m in model.modules() if isinstance(m, torch.nn.modules.batchnorm._BatchNorm)]
-    if not bns:
-        return
-    saved = [m.momentum for m in bns]
-    for m in bns:
-        m.reset_running_stats()
-        m.momentum = None  # cumulative average over the batches below
-    model.train()
     pools = bundle.pools["train"]
     rng = np.random.default_rng([cfg["seed"], epoch, 1])
     pos = rng.permutation(len(pools.anchors))[:samples]
     idx = random_selection(pools, cfg["n_frames"], rng, anchors=pos)
-    for b in range(0, len(idx), cfg["batch_size"]):
-        model(x[torch.from_numpy(idx[b: b + cfg["batch_size"]])].to(device))
-    for m, mom in zip(bns, saved):
-        m.momentum = mom
+    size = cfg["batch_size"]
+    recalibrate_batchnorm(model, (x[torch.from_numpy(idx[b: b + size])].to(device)
+                                  for b in range(0, len(idx), size)))
 
 
 @torch.no_grad()

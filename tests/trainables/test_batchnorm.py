@@ -1,0 +1,90 @@
+"""The one precise-BN pass gives bit for bit the statistics of the two it replaced."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import torch
+from torch import nn
+
+from tactile_tune.frames import random_selection
+from tactile_tune.methods.knowledge import _recalibrate
+from tactile_tune.models.registry import create_model
+from tactile_tune.models.tactnet import tactnet2
+from tactile_tune.trainables.glove import precise_bn
+
+
+def _bns(net):
+    return [m for m in net.modules() if isinstance(m, nn.modules.batchnorm._BatchNorm)]
+
+
+@torch.no_grad()
+def _old_precise_bn(model, bundle, x, cfg, epoch, device, samples=256):
+    """trainables/glove.py:precise_bn before it called models.batchnorm."""
+    bns = _bns(model)
+    saved = [m.momentum for m in bns]
+    for m in bns:
+        m.reset_running_stats()
+        m.momentum = None
+    model.train()
+    pools = bundle.pools["train"]
+    rng = np.random.default_rng([cfg["seed"], epoch, 1])
+    pos = rng.permutation(len(pools.anchors))[:samples]
+    idx = random_selection(pools, cfg["n_frames"], rng, anchors=pos)
+    for b in range(0, len(idx), cfg["batch_size"]):
+        model(x[torch.from_numpy(idx[b: b + cfg["batch_size"]])].to(device))
+    for m, mom in zip(bns, saved):
+        m.momentum = mom
+
+
+@torch.no_grad()
+def _old_recalibrate_batchnorm(net, x, device, batch_size=256):
+    """methods/knowledge.py:recalibrate_batchnorm before it called models.batchnorm."""
+    bns = _bns(net)
+    saved = [m.momentum for m in bns]
+    for m in bns:
+        m.reset_running_stats()
+        m.momentum = None
+    net.train()
+    order = torch.randperm(x.shape[0], generator=torch.Generator().manual_seed(0))
+    for i in range(0, x.shape[0], batch_size):
+        net.forward_features(x[order[i : i + batch_size]].to(device))
+    for m, mom in zip(bns, saved):
+        m.momentum = mom
+    net.eval()
+
+
+def _same_statistics(a, b):
+    for m, n in zip(_bns(a), _bns(b), strict=True):
+        assert torch.equal(m.running_mean, n.running_mean) and torch.equal(m.running_var, n.running_var)
+        assert m.num_batches_tracked == n.num_batches_tracked and m.momentum == n.momentum
+
+
+def test_glove_precise_bn_is_the_old_pass(tiny_bundle):
+    torch.manual_seed(0)
+    b = tiny_bundle(2)
+    x = torch.from_numpy(b.x)
+    net = create_model("resnet10_v1", n_classes=4, n_frames=2, dropout=0.2)
+    old, new = copy.deepcopy(net), copy.deepcopy(net)
+    cfg = {"seed": 1, "n_frames": 2, "batch_size": 5}  # several batches, the last one short
+    torch.manual_seed(5)  # the same dropout masks in both passes: the network drops before a BatchNorm
+    _old_precise_bn(old, b, x, cfg, 2, "cpu")
+    torch.manual_seed(5)
+    precise_bn(new, b, x, cfg, 2, "cpu")
+    _same_statistics(old, new)
+    assert not torch.equal(_bns(new)[0].running_var, _bns(net)[0].running_var)  # it did recompute
+
+
+def test_knowledge_recalibration_is_the_old_pass():
+    torch.manual_seed(0)
+    net = tactnet2(5, feature_dim=8)
+    x = torch.randn(300, 128, 4, 4)  # more than one batch of 256 samples of 128 steps x 4 x 4 taxels
+    old, new = copy.deepcopy(net), copy.deepcopy(net)
+    torch.manual_seed(5)
+    _old_recalibrate_batchnorm(old, x, torch.device("cpu"))
+    torch.manual_seed(5)
+    _recalibrate(new, x, torch.device("cpu"))
+    _same_statistics(old, new)
+    assert not new.training
+
