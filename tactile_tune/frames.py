@@ -116,6 +116,48 @@ def random_selection(pools: FramePools, n_frames: int, rng: np.random.Generator,
     return out
 
 
+def _embed(feats: np.ndarray, seed: int) -> tuple[PCA, np.ndarray, float, float]:
+    """One recording's frames (P, cells) in PCA space, scaled to [0, 1] by one global minimum and
+    range, as STAG scales it; also the fitted PCA, that minimum and that range."""
+    n_comp = max(1, min(PCA_COMPONENTS, len(feats) - 1, feats.shape[1]))
+    pca = PCA(n_components=n_comp, random_state=seed).fit(np.vstack([feats, feats]) if len(feats) < 2 else feats)
+    emb = pca.transform(feats)
+    lo, span = float(emb.min()), float(emb.max() - emb.min())
+    return pca, (emb - lo) / (span if span > 0 else 1.0), lo, span
+
+
+def _pick_other_clusters(frames: np.ndarray, labels: np.ndarray, own: list[int], n: int,
+                         rng: np.random.Generator) -> np.ndarray:
+    """(len(own), N-1) frames per anchor: one random frame from each cluster but the anchor's,
+    in shuffled order (STAG shuffles it); ``own`` holds each anchor's position in ``frames``."""
+    k = min(n, len(frames))
+    members = [frames[labels == c] for c in range(k)]
+    out = np.empty((len(own), n - 1), dtype=frames.dtype)
+    for row, i in enumerate(own):
+        # (K-means leaves a cluster empty when a pool repeats one frame.)
+        picks = [rng.choice(members[c]) for c in range(k) if c != labels[i] and len(members[c])]
+        # Fewer frames than N in the recording: pad with random frames of the pool.
+        picks += list(rng.choice(frames, size=n - 1 - len(picks)))
+        out[row] = rng.permutation(picks)
+    return out
+
+
+def _fitted_record(pca: PCA, lo: float, span: float, km: KMeans, frames: np.ndarray) -> dict[str, np.ndarray]:
+    """What one recording's fit keeps, for the cache and the "K-means cluster artifacts"."""
+    return {
+        "pca_components": pca.components_.astype(np.float32),
+        "pca_mean": pca.mean_.astype(np.float32),
+        "explained_variance_ratio": np.nan_to_num(pca.explained_variance_ratio_).astype(np.float32),
+        "scale_min": np.float32(lo),
+        "scale_range": np.float32(span),
+        "centroids": km.cluster_centers_.astype(np.float32),
+        "cluster_sizes": np.bincount(km.labels_, minlength=km.n_clusters),
+        "inertia": np.float64(km.inertia_),
+        "frames": frames,
+        "labels": km.labels_,
+    }
+
+
 @dataclass(frozen=True)
 class ClusterSelection:
     """The cluster-selected frames of every anchor of one partition, for one N.
@@ -143,42 +185,16 @@ class ClusterSelection:
                 mine = np.flatnonzero(pools.start == s)
                 frames = pools.pool[s: s + pools.count[mine[0]]]
                 rec = int(recording[frames[0]])
-                feats = x[frames][:, mask]  # (P, 548): the active cells only
-                n_comp = max(1, min(PCA_COMPONENTS, len(frames) - 1, feats.shape[1]))
-                pca = PCA(n_components=n_comp, random_state=seed).fit(
-                    np.vstack([feats, feats]) if len(frames) < 2 else feats)
-                emb = pca.transform(feats)
-                # One global minimum and range for the whole embedding, as STAG scales it.
-                lo, span = float(emb.min()), float(emb.max() - emb.min())
-                z = (emb - lo) / (span if span > 0 else 1.0)
+                pca, z, lo, span = _embed(x[frames][:, mask], seed)  # the active cells only
                 where = {f: i for i, f in enumerate(frames)}
+                own = [where[a] for a in pools.anchors[mine]]  # each anchor's row of the embedding
                 for n in n_values:
-                    k = min(n, len(frames))
-                    km = KMeans(n_clusters=k, init="k-means++", n_init=KMEANS_INITS,
+                    km = KMeans(n_clusters=min(n, len(frames)), init="k-means++", n_init=KMEANS_INITS,
                                 random_state=seed).fit(z)
-                    labels = km.labels_
-                    members = [frames[labels == c] for c in range(k)]
                     # Seeded per recording and N, so a pick never depends on what else was fitted.
                     rng = np.random.default_rng([seed, rec, n])
-                    for i in mine:
-                        own = labels[where[pools.anchors[i]]]
-                        # (K-means leaves a cluster empty when a pool repeats one frame.)
-                        picks = [rng.choice(members[c]) for c in range(k) if c != own and len(members[c])]
-                        # Fewer frames than N in the recording: pad with random frames of the pool.
-                        picks += list(rng.choice(frames, size=n - 1 - len(picks)))
-                        chosen[n][i, 1:] = rng.permutation(picks)  # STAG shuffles the order
-                    models[n][rec] = {
-                        "pca_components": pca.components_.astype(np.float32),
-                        "pca_mean": pca.mean_.astype(np.float32),
-                        "explained_variance_ratio": np.nan_to_num(pca.explained_variance_ratio_).astype(np.float32),
-                        "scale_min": np.float32(lo),
-                        "scale_range": np.float32(span),
-                        "centroids": km.cluster_centers_.astype(np.float32),
-                        "cluster_sizes": np.bincount(labels, minlength=k),
-                        "inertia": np.float64(km.inertia_),
-                        "frames": frames,
-                        "labels": labels,
-                    }
+                    chosen[n][mine, 1:] = _pick_other_clusters(frames, km.labels_, own, n, rng)
+                    models[n][rec] = _fitted_record(pca, lo, span, km, frames)
         return {n: cls(n, chosen[n], models[n]) for n in n_values}
 
     def save(self, directory: Path, prefix: str) -> list[Path]:
