@@ -64,6 +64,20 @@ def test_cluster_artifacts_round_trip(toy, tmp_path):
     assert set(back.models) == set(sel.models)
     summary = json.loads(js.read_text())
     assert summary["n_frames"] == 2 and set(summary["recordings"]) == {str(r) for r in sel.models}
+    for rec, m in sel.models.items():
+        assert set(back.models[rec]) == set(m)
+        for name, value in m.items():
+            np.testing.assert_array_equal(back.models[rec][name], value, err_msg=f"rec{rec}_{name}")
+    # The readable summary is the artifact MLflow records: its numbers must be the fit's.
+    assert set(summary) == {"n_frames", "pca_components", "recordings"} and summary["pca_components"] == 8
+    for rec, m in sel.models.items():
+        row = summary["recordings"][str(rec)]
+        assert set(row) == {"frames", "cluster_sizes", "inertia", "explained_variance"}
+        assert row["frames"] == len(m["frames"]) == sum(row["cluster_sizes"])
+        assert row["cluster_sizes"] == np.bincount(m["labels"], minlength=2).tolist() and len(row["cluster_sizes"]) == 2
+        assert row["inertia"] == pytest.approx(float(m["inertia"])) and row["inertia"] >= 0
+        assert row["explained_variance"] == pytest.approx(float(m["explained_variance_ratio"].sum()), rel=1e-6)
+        assert 0 < row["explained_variance"] <= 1 + 1e-6
 
 
 def test_subsample_keeps_per_class_counts(toy):
