@@ -147,11 +147,8 @@ def run(space, profile, study, data, sets, methods, shots, splits, runs, name, r
         if "precision" in set_pairs:
             raise InputError("give the precision once: --precision or --set precision, not both")
         set_pairs["precision"] = precision
-    is_glove = space == "glove_grid" or (space.endswith((".yaml", ".yml", ".toml")))
-    if set_pairs.get("precision") == "fp16" and not is_glove:
-        raise InputError(f"precision fp16 applies to glove_grid (on CUDA); {space} trains in auto, fp32 or bf16")
-    if set_pairs.get("precision") == "fp16" and gpus_per_trial <= 0:
-        raise InputError("precision fp16 runs on CUDA only: add --gpus-per-trial, or use bf16 or fp32")
+    if set_pairs.get("precision") == "fp16":
+        _check_fp16(space, gpus_per_trial)
     sp, plan = _plan(space, profile, study, set_pairs, max(1, int(cpus_per_trial)), search,
                      trials, sampler, scheduler, methods=methods, shots=shots, splits=splits, runs=runs)
     if not quiet:
@@ -180,40 +177,46 @@ def _ask_before_discarding(what: str) -> None:
         raise InputError("nothing discarded: --overwrite not confirmed")
 
 
-def _plan(space, profile, study, sets, threads, search, trials, sampler, scheduler, **nshot):
-    """The search space and its plan: a named space's grid or search, or a space file."""
-    from tactile_tune.orchestrator.spaces import get_space
-    from tactile_tune.search_spaces import glove_grid, nshot_search, user
+def _check_fp16(space: str, gpus_per_trial: float) -> None:
+    """fp16 before the plan is built: the spaces that train in it, and on CUDA only.  A space file
+    passes here; its trainable's space checks the precision with its other settings."""
+    from tactile_tune.orchestrator.spaces import all_spaces
+    from tactile_tune.search_spaces import user
+
+    fp16 = [sp.name for sp in all_spaces().values() if "fp16" in sp.precisions]
+    if space not in fp16 and not space.endswith(user.SUFFIXES):
+        raise InputError(f"precision fp16 applies to {', '.join(fp16)} (on CUDA); {space} trains in auto, fp32 or bf16")
+    if gpus_per_trial <= 0:
+        raise InputError("precision fp16 runs on CUDA only: add --gpus-per-trial, or use bf16 or fp32")
+
+
+def _plan(space, profile, study, sets, threads, search, trials, sampler, scheduler, **options):
+    """The search space and its plan: a named space's grid or search, or a space file.
+    ``options`` are the CLI's space options (``--methods``...), each space's to take or refuse."""
+    from tactile_tune.orchestrator.spaces import all_spaces, get_space
+    from tactile_tune.search_spaces import user
 
     explicit = click.get_current_context().get_parameter_source
     if user.is_space_file(space):
         for opt in ("profile", "study", "search", "trials", "sampler", "scheduler"):
             if explicit(opt).name == "COMMANDLINE":
                 raise InputError(f"--{opt} does not apply to a space file: set it in {Path(space).name}")
-        return get_space("glove_grid"), user.load(Path(space), threads, sets)
+        plan = user.load(Path(space), threads, sets)
+        return get_space(plan.space), plan
     sp = get_space(space)
     if search == "optuna" or explicit("scheduler").name == "COMMANDLINE":
-        if space not in ("glove_grid", "nshot"):
-            raise InputError(f"--search optuna and --scheduler apply to glove_grid and nshot, not {space}")
+        if sp.search_plan is None:
+            searchable = [s.name for s in all_spaces().values() if s.search_plan is not None]
+            raise InputError(f"--search optuna and --scheduler apply to {' and '.join(searchable)}, not {space}")
         if explicit("study").name == "COMMANDLINE":
-            raise InputError("--study does not apply to --search optuna: it searches every study's parameters"
-                             if space == "glove_grid" else "--study does not apply to nshot --search optuna")
+            raise InputError(sp.study_with_search)
         if search != "optuna":
             raise InputError("--scheduler needs --search optuna")
-        if space == "nshot":
-            if nshot["methods"]:
-                raise InputError("--methods does not apply to nshot --search optuna: pick the one method "
-                                 "to tune with --set method=NAME")
-            return sp, nshot_search.search_plan(profile, sets, threads, trials, sampler, scheduler,
-                                                shots=nshot["shots"], splits=nshot["splits"],
-                                                runs=nshot["runs"])
-        if any(nshot.values()):
-            raise InputError(f"--{next(k for k, v in nshot.items() if v)} does not apply to glove_grid")
-        return sp, glove_grid.search_plan(profile, sets, threads, trials, sampler, scheduler)
+        return sp, sp.search_plan(profile, sets, threads, trials, sampler, scheduler, **options)
     for opt in ("trials", "sampler"):
         if explicit(opt).name == "COMMANDLINE":
             raise InputError(f"--{opt} needs --search optuna")
-    return sp, sp.plan(study=study, profile=profile, sets=sets, threads=threads, **nshot)
+    return sp, sp.plan(study=study, profile=profile, sets=sets, threads=threads, **options)
 
 
 def _print_summary(out) -> None:

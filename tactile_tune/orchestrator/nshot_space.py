@@ -1,19 +1,24 @@
-"""The nshot search space bound to its data, trainable and tables."""
+"""The nshot search space: its plans, data, trainable, report and record checks, as one ``Space``."""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from tactile_tune.data.materials import MATERIAL_NAMES, declared_samples, load_materials, synthetic_materials
+from tactile_tune.data.materials import MATERIAL_NAMES, declared_samples
 from tactile_tune.errors import InputError
 from tactile_tune.orchestrator.spaces import Prepared, Space
 from tactile_tune.search_spaces import nshot, nshot_search
-from tactile_tune.search_spaces.base import SweepPlan
-from tactile_tune.tracking.nshot_artifacts import NShotArtifacts
-from tactile_tune.trainables.nshot import train_nshot
-from tactile_tune.trainables.nshot_search import inner_knowledge, is_search_trial, train_nshot_search
+from tactile_tune.search_spaces.base import SweepPlan, typed
+
+if TYPE_CHECKING:
+    from tactile_tune.reports.document import Report
+    from tactile_tune.tracking.record import SweepRecord
+
+# The trainables, the artifact hook and the report are imported where they are used: the
+# registry (a space file's parse, `tactile-tune list`) must not pay for Ray, MLflow or matplotlib.
 
 
 def check_data(plan: SweepPlan, data: Path | None) -> None:
@@ -31,6 +36,11 @@ def check_data(plan: SweepPlan, data: Path | None) -> None:
 
 
 def prepare(plan: SweepPlan, data: Path | None, cache_dir: Path) -> Prepared:
+    from tactile_tune.data.materials import load_materials, synthetic_materials
+    from tactile_tune.tracking.nshot_artifacts import NShotArtifacts
+    from tactile_tune.trainables.nshot import train_nshot
+    from tactile_tune.trainables.nshot_search import inner_knowledge, is_search_trial, train_nshot_search
+
     if data is None:
         ds = synthetic_materials(cache_dir / "data", seed=0,
                                  samples_per_class=plan.options["samples_per_class"])
@@ -73,13 +83,67 @@ def _plan(study="all", profile="quick", sets=None, threads=1, methods=None, shot
     return nshot.plan(profile, methods, shots, splits, runs, sets, threads, study)
 
 
+def _search_plan(profile: str, sets: dict, threads: int, trials: int, sampler: str, scheduler: str,
+                 methods: str | None = None, shots: str | None = None, splits: int | None = None,
+                 runs: int | None = None) -> SweepPlan:
+    if methods:
+        raise InputError("--methods does not apply to nshot --search optuna: pick the one method "
+                         "to tune with --set method=NAME")
+    return nshot_search.search_plan(profile, sets, threads, trials, sampler, scheduler,
+                                    shots=shots, splits=splits, runs=runs)
+
+
+def report(rec: SweepRecord, out: Path) -> tuple[Report, list[tuple]]:
+    """Table I and Figs. 4-5 (``reports/nshot.py``)."""
+    from tactile_tune.reports.nshot import build
+
+    return build(rec, out)
+
+
+def compare_cells(rec: SweepRecord) -> tuple[tuple[str, ...], dict[tuple, dict[str, dict]]]:
+    """An nshot sweep's configurations (method, shots), on Table I's accuracy over tasks."""
+    from tactile_tune.reports.nshot import load_rows, table_one
+
+    out = {}
+    for r in table_one(load_rows(rec)):
+        out[(r["method"], r["shots"])] = {"accuracy": {"n": r["tasks"], "mean": r["mean"],
+                                                      "std": r["std"], "ci95": r["ci95"]}}
+    return ("method", "shots"), out
+
+
+def _space_file(spec: dict, path: Path, threads: int, sets: dict[str, str]) -> SweepPlan:
+    raise InputError(f"trainable 'nshot' in a space file is not supported yet ({path.name}); "
+                     f"use tactile-tune run nshot with --methods/--shots/--set, or "
+                     f"--search optuna --set method=NAME")
+
+
+def check_settings(given: dict[str, str]) -> None:
+    """A recorded trial's settings, checked as ``--set`` checks them: types, ranges, precision."""
+    for key, raw in given.items():
+        kind, lo, hi, lo_open = nshot.SETTABLE[key]
+        if kind is not str:
+            typed(key, raw, kind, lo, hi, lo_open)
+    if given.get("precision", "fp32") not in nshot.NSHOT_PRECISIONS:
+        raise InputError(f"unknown precision {given['precision']!r}; known: {', '.join(nshot.NSHOT_PRECISIONS)}")
+
+
 SPACE = Space(
     name="nshot",
     summary="the material paper's n-shot transfer protocol (NK, NN, Siamese, OL-FCL, OL, OL-opt, OL-mean)",
     plan=_plan,
-    prepare=prepare,
-    check_data=check_data,
     studies=nshot.study_names,
     profiles=lambda: nshot.PROFILES,
+    prepare=prepare,
+    report=report,
+    compare_cells=compare_cells,
+    trainable="nshot",
+    space_file=_space_file,
+    precisions=nshot.NSHOT_PRECISIONS,
+    required=("knowledge_lr", "l2", "feature_dim", "finetune_steps", "nk_epochs", "split", "shots", "runs"),
+    settable=nshot.SETTABLE,
+    check_settings=check_settings,
+    search_plan=_search_plan,
+    study_with_search="--study does not apply to nshot --search optuna",
     best_trials=nshot_search.best_trials,
+    check_data=check_data,
 )

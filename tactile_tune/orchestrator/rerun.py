@@ -17,7 +17,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from tactile_tune.errors import InputError
-from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, typed
+from tactile_tune.orchestrator.spaces import Space, all_spaces, get_space
+from tactile_tune.search_spaces.base import SweepPlan, TrialSpec
 from tactile_tune.tracking.record import open_store
 from tactile_tune.tracking.store import TAG, redact
 
@@ -36,8 +37,6 @@ class Rerun:
 def rerun(run_id: str, tracking_uri: str | None, data: Path | None, tolerance: float,
           cache_dir: Path) -> Rerun:
     from mlflow.exceptions import MlflowException
-
-    from tactile_tune.orchestrator.spaces import get_space
 
     uri, client = open_store(tracking_uri)
     try:
@@ -59,9 +58,8 @@ def rerun(run_id: str, tracking_uri: str | None, data: Path | None, tolerance: f
         options = json.loads(parent.get(f"{TAG}options", "{}"))
     except ValueError:
         raise InputError(f"the sweep of run {run_id} has a damaged options tag ({TAG}options)") from None
-    if "n_values" in options:
-        options["n_values"] = [spec["n_frames"]]
     space = get_space(space_name)
+    options = space.rerun_options(options, spec)
     plan = SweepPlan(space.name, spec["study"], parent.get(f"{TAG}profile", "quick"),
                      [TrialSpec(spec["key"], spec["study"], spec["repeat"], spec["run_name"], spec)],
                      description=f"rerun of {run_id}", options=options)
@@ -74,53 +72,41 @@ def rerun(run_id: str, tracking_uri: str | None, data: Path | None, tolerance: f
     return Rerun(run.info.run_name, rows, tolerance)
 
 
-# What every recorded trial holds, and what each space's trainable reads without a default.
+# What every recorded trial holds; each space adds the keys its trainable reads without a default.
 IDENTITY = {"key": str, "study": str, "run_name": str, "repeat": int, "seed": int}
-REQUIRED = {
-    "glove_grid": ("arch", "lr", "epochs", "batch_size", "dropout", "n_frames", "lr_period"),
-    "nshot": ("knowledge_lr", "l2", "feature_dim", "finetune_steps", "nk_epochs", "split", "shots", "runs"),
-}
 
 
 def _recorded_config(run_id: str, text: str, space_name: str) -> dict:
     """The trial config of the run's tag, checked as ``--set`` values are (type and range):
-    a damaged or hand-edited tag is refused here, naming the key, before Ray starts."""
+    a damaged or hand-edited tag is refused here, naming the key, before Ray starts.  A space
+    that is not registered is refused after these checks, by name."""
+    space = all_spaces().get(space_name)
     try:
         spec = json.loads(text)
     except ValueError:
         raise InputError(f"run {run_id}'s recorded config ({TAG}config) is not valid JSON") from None
-    if space_name == "glove_grid" and isinstance(spec, dict) and _is(spec.get("protocol", 1), int):
-        _check_protocol(run_id, spec)  # an older protocol's trial: that is the reason, not its keys
+    if space is not None and space.check_record is not None and isinstance(spec, dict):
+        space.check_record(run_id, spec)  # e.g. an older protocol's trial: that is the reason, not its keys
     try:
-        _check_config(spec, space_name)
+        _check_config(spec, space)
     except InputError as e:
         raise InputError(f"run {run_id}'s recorded config ({TAG}config) is damaged: {e}") from None
     return spec
 
 
-def _check_config(spec, space_name: str) -> None:
-    from tactile_tune.search_spaces import glove_grid, nshot
-
+def _check_config(spec, space: Space | None) -> None:
     if not isinstance(spec, dict):
         raise InputError("it is not a JSON object")
-    missing = [k for k in (*IDENTITY, *REQUIRED.get(space_name, ())) if k not in spec]
+    missing = [k for k in (*IDENTITY, *(space.required if space else ())) if k not in spec]
     if missing:
         raise InputError(f"key {missing[0]!r} is missing")
-    settable = {"glove_grid": glove_grid.SETTABLE, "nshot": nshot.SETTABLE}.get(space_name, {})
+    settable = space.settable if space else {}
     kinds = {**IDENTITY, **{k: kind for k, (kind, *_) in settable.items()}, "protocol": int}
     for key, kind in kinds.items():
         if key in spec and not _is(spec[key], kind):
             raise InputError(f"{key}={spec[key]!r} is not {kind.__name__}")
-    given = {k: str(spec[k]) for k in settable if k in spec}
-    if space_name == "glove_grid":
-        glove_grid.parse_overrides(given)  # the same checks as --set: ranges, known names
-    elif space_name == "nshot":
-        for key, raw in given.items():
-            kind, lo, hi, lo_open = settable[key]
-            if kind is not str:
-                typed(key, raw, kind, lo, hi, lo_open)
-        if given.get("precision", "fp32") not in nshot.NSHOT_PRECISIONS:
-            raise InputError(f"unknown precision {given['precision']!r}; known: {', '.join(nshot.NSHOT_PRECISIONS)}")
+    if space is not None:
+        space.check_settings({k: str(spec[k]) for k in settable if k in spec})  # the same checks as --set
 
 
 def _is(value, kind: type) -> bool:
@@ -128,25 +114,6 @@ def _is(value, kind: type) -> bool:
     if isinstance(value, bool):
         return False
     return isinstance(value, (int, float)) if kind is float else isinstance(value, kind)
-
-
-# What each glove protocol version changed, for the refusal to name.
-GLOVE_PROTOCOL_CHANGES = {
-    2: "ResNet18/ResNet50 with the paper's 7x7/2 stem, STAG's K-means step (one global scale, "
-       "n_init 50) and random frames without replacement",
-}
-
-
-def _check_protocol(run_id: str, spec: dict) -> None:
-    """A trial recorded under another glove protocol would train a different network or score
-    other frames: refuse, naming the change, rather than compare the two."""
-    from tactile_tune.search_spaces.glove_grid import PROTOCOL
-
-    recorded = int(spec.get("protocol", 1))
-    if recorded != PROTOCOL:
-        change = GLOVE_PROTOCOL_CHANGES.get(max(recorded, PROTOCOL), "")
-        raise InputError(f"run {run_id} was recorded under glove protocol {recorded}; this version runs "
-                         f"protocol {PROTOCOL} ({change}), so it cannot reproduce that trial")
 
 
 def _run_once(prepared, spec: dict) -> dict:

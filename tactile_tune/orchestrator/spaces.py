@@ -1,14 +1,24 @@
-"""What the orchestrator needs from a search space, bound to its trainable and tracking."""
+"""The search-space registry: one ``Space`` per space, everything the tool needs of it.
+
+A search space is what ``tactile-tune run NAME`` names.  The CLI, the sweep, the reports,
+``compare``, space files and ``rerun`` all ask this registry, so a new space is one module
+that builds a ``Space`` and one line in :func:`_load_builtin` (``docs/design.md``, "Adding a
+search space"); ``tests/orchestrator/test_spaces.py`` then runs it through the contract.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from tactile_tune.errors import InputError
 from tactile_tune.search_spaces.base import SweepPlan
+
+if TYPE_CHECKING:
+    from tactile_tune.reports.document import Report
+    from tactile_tune.tracking.record import SweepRecord
 
 
 @dataclass
@@ -24,19 +34,60 @@ class Prepared:
     summary_caption: str = ""               # a line under the console summary
 
 
+def _as_recorded(options: dict, spec: dict) -> dict:
+    return options
+
+
 @dataclass(frozen=True)
 class Space:
-    name: str
-    summary: str
+    """One search space: its plans, its data and trainable, its report, and its record's checks."""
+
+    name: str     # the command line's SPACE, the MLflow experiment, every plan's ``space``
+    summary: str  # its line in ``tactile-tune list``
+    # The grid: (study, profile, sets, threads, **the CLI's space options) -> the plan; an option
+    # that is not the space's (``--methods`` for glove_grid) is refused here, naming it.
     plan: Callable[..., SweepPlan]
-    prepare: Callable[[SweepPlan, Path | None, Path], Prepared]
     studies: Callable[[], list[str]]
-    profiles: Callable[[], dict]
+    profiles: Callable[[], dict]  # name -> profile (with .name and .description)
+    # (plan, data file or None, cache folder) -> the data loaded and the trainable bound to it
+    prepare: Callable[[SweepPlan, Path | None, Path], Prepared]
+    # (record, folder) -> the papers' tables and figures, and the console summary rows
+    report: Callable[[SweepRecord, Path], tuple[Report, list[tuple]]]
+    # record -> (the key's column names, configuration key -> metric -> summary), for ``compare``
+    compare_cells: Callable[[SweepRecord], tuple[tuple[str, ...], dict[tuple, dict[str, dict]]]]
+    # A space file's ``trainable:`` names the space; (parsed file, its path, threads, --set) -> its plan.
+    trainable: str
+    space_file: Callable[[dict, Path, int, dict[str, str]], SweepPlan]
+    precisions: tuple[str, ...]  # what --precision / --set precision may be
+    # rerun checks a recorded config as --set checks values: the keys its trainable reads without
+    # a default, the settable keys' (type, low, high, low is open), and the --set checks themselves.
+    required: tuple[str, ...]
+    settable: dict[str, tuple]
+    check_settings: Callable[[dict[str, str]], object]
+    # --search optuna: (profile, sets, threads, trials, sampler, scheduler, **the CLI's space
+    # options) -> the plan; None where the space has no search.
+    search_plan: Callable[..., SweepPlan] | None = None
+    study_with_search: str = ""  # the refusal of --study with --search optuna
     # A search's confirmation phase: (the best trial's config, repeats) -> its trials.
     best_trials: Callable[[dict, int], list] | None = None
     # The plan's demands on the data, checked before any is generated or read and before Ray
     # starts: (plan, data file or None) -> None, raising InputError.
     check_data: Callable[[SweepPlan, Path | None], None] | None = None
+    # rerun: (run id, recorded config) -> None, refusing a trial this version cannot reproduce
+    # (another protocol) before its keys are checked.
+    check_record: Callable[[str, dict], None] | None = None
+    # rerun: (the sweep's recorded data options, the trial's config) -> the options one trial needs.
+    rerun_options: Callable[[dict, dict], dict] = _as_recorded
+
+
+_SPACES: dict[str, Space] = {}
+_loaded = False
+
+
+def register_space(space: Space) -> Space:
+    """Register ``space`` under ``space.name``; another space of that name is refused."""
+    _load_builtin()
+    return _add(space)
 
 
 def get_space(name: str) -> Space:
@@ -47,6 +98,27 @@ def get_space(name: str) -> Space:
 
 
 def all_spaces() -> dict[str, Space]:
+    """Every registered space by name, the built-in ones first."""
+    _load_builtin()
+    return dict(_SPACES)
+
+
+def _add(space: Space) -> Space:
+    if space.name in _SPACES and _SPACES[space.name] is not space:
+        raise ValueError(f"search space {space.name!r} is registered twice")
+    _SPACES[space.name] = space
+    return space
+
+
+def _load_builtin() -> None:
+    """Register the built-in spaces on first use.  Their modules import this one (``Space``,
+    ``Prepared``) and bind every layer, from the data to the reports, so they are imported
+    here only when a space is first asked for."""
+    global _loaded
+    if _loaded:
+        return
     from tactile_tune.orchestrator import glove_space, nshot_space
 
-    return {s.name: s for s in (glove_space.SPACE, nshot_space.SPACE)}
+    for space in (glove_space.SPACE, nshot_space.SPACE):
+        _add(space)
+    _loaded = True

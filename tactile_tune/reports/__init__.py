@@ -15,12 +15,13 @@ from tactile_tune.tracking.record import SweepRecord
 
 
 def builder(space: str):
-    from tactile_tune.reports import glove, nshot
+    """The space's report builder (its ``Space.report``), from the registry of spaces."""
+    from tactile_tune.orchestrator.spaces import all_spaces
 
-    builders = {"glove_grid": glove.build, "nshot": nshot.build}
-    if space not in builders:
-        raise InputError(f"no report for search space {space!r}; known: {', '.join(builders)}")
-    return builders[space]
+    spaces = all_spaces()
+    if space not in spaces:
+        raise InputError(f"no report for search space {space!r}; known: {', '.join(spaces)}")
+    return spaces[space].report
 
 
 MARKER = ".tactile-tune-report"  # in a report folder: the sweep and the files we wrote

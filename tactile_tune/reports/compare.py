@@ -9,7 +9,6 @@ from dataclasses import dataclass
 
 from tactile_tune.errors import InputError
 from tactile_tune.tracking.record import SweepRecord
-from tactile_tune.tracking.stats import summarize
 
 
 @dataclass
@@ -22,23 +21,14 @@ class Comparison:
 
 
 def cells(rec: SweepRecord) -> tuple[tuple[str, ...], dict[tuple, dict[str, dict]]]:
-    """Configuration key -> metric -> summary (n, mean, std, ci95), as the report computes them."""
-    if rec.space == "glove_grid":
-        from tactile_tune.reports.glove import TEST4
-        from tactile_tune.tracking.glove_tables import collect
+    """Configuration key -> metric -> summary (n, mean, std, ci95), as the report computes them:
+    the sweep's space reads them (its ``compare_cells``)."""
+    from tactile_tune.orchestrator.spaces import all_spaces
 
-        groups = collect(rec.client, rec.finished)
-        return ("study", "value", "epoch"), {
-            k: {m: summarize(g[m]) for m in TEST4} for k, g in groups.items()}
-    if rec.space == "nshot":
-        from tactile_tune.reports.nshot import load_rows, table_one
-
-        out = {}
-        for r in table_one(load_rows(rec)):
-            out[(r["method"], r["shots"])] = {"accuracy": {"n": r["tasks"], "mean": r["mean"],
-                                                          "std": r["std"], "ci95": r["ci95"]}}
-        return ("method", "shots"), out
-    raise InputError(f"cannot compare sweeps of search space {rec.space!r}")
+    space = all_spaces().get(rec.space)
+    if space is None:
+        raise InputError(f"cannot compare sweeps of search space {rec.space!r}")
+    return space.compare_cells(rec)
 
 
 def compare(a: SweepRecord, b: SweepRecord) -> Comparison:

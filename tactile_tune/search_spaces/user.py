@@ -13,6 +13,7 @@
 
 Every value is checked as ``--set`` checks it, and the file's text is logged on
 the sweep's parent run as ``space.yaml``, so a sweep can be rerun from its record.
+``trainable`` names a registered space (its ``Space.trainable``), which builds the plan.
 """
 
 from __future__ import annotations
@@ -34,7 +35,6 @@ from tactile_tune.search_spaces.search import MAX_TRIALS, Dist
 # A space file is a few lines; this is far more, and parses in well under a second.
 MAX_FILE_BYTES = 64 << 10
 KEYS = ("trainable", "name", "profile", "repeats", "fixed", "grid", "search", "trials", "sampler", "scheduler")
-TRAINABLES = ("glove", "nshot")
 SUFFIXES = (".yaml", ".yml", ".toml")
 # libyaml's safe loader where PyYAML has it (its wheels do): fast, and it refuses nesting deeper
 # than 1000, where the pure-Python one takes seconds to end in a RecursionError.
@@ -46,6 +46,9 @@ def is_space_file(arg: str) -> bool:
 
 
 def load(path: Path, threads: int = 1, sets: dict[str, str] | None = None) -> SweepPlan:
+    """The plan of a space file, built by the registered space whose trainable it names."""
+    from tactile_tune.orchestrator.spaces import all_spaces
+
     text = _read(path)
     spec = _parse(path, text)
     where = path.name
@@ -53,12 +56,17 @@ def load(path: Path, threads: int = 1, sets: dict[str, str] | None = None) -> Sw
     if unknown:
         raise InputError(f"unknown key {shown(unknown[0])} in {where}; known: {', '.join(KEYS)}")
     trainable = _get(spec, "trainable", str, where, required=True)
-    if trainable not in TRAINABLES:
-        raise InputError(f"unknown trainable {shown(trainable)} in {where}; known: {', '.join(TRAINABLES)}")
-    if trainable == "nshot":
-        raise InputError(f"trainable 'nshot' in a space file is not supported yet ({where}); "
-                         f"use tactile-tune run nshot with --methods/--shots/--set, or "
-                         f"--search optuna --set method=NAME")
+    spaces = {sp.trainable: sp for sp in all_spaces().values()}
+    if trainable not in spaces:
+        raise InputError(f"unknown trainable {shown(trainable)} in {where}; known: {', '.join(spaces)}")
+    plan = spaces[trainable].space_file(spec, path, threads, sets or {})
+    plan.options["space_file"] = text
+    return plan
+
+
+def glove_plan(spec: dict, path: Path, threads: int, sets: dict[str, str]) -> SweepPlan:
+    """A space file over the glove trainable: a grid or an Optuna search of its parameters."""
+    where = path.name
     name = _get(spec, "name", str, where) or re.sub(r"[^A-Za-z0-9_-]", "-", path.stem)
     if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_-]{0,40}", name) or name in ("search", "best"):
         raise InputError(f"bad name {shown(name)} in {where}: letters, digits, '_' or '-', not 'search' or 'best'")
@@ -72,7 +80,7 @@ def load(path: Path, threads: int = 1, sets: dict[str, str] | None = None) -> Sw
         if not lo <= repeats <= hi:
             raise InputError(f"repeats={repeats} in {where} is out of range: must be >= {lo} and <= {hi}")
         fixed["repeats"] = repeats
-    fixed.update(glove_grid.parse_overrides(sets or {}))
+    fixed.update(glove_grid.parse_overrides(sets))
     grid, search = spec.get("grid"), spec.get("search")
     if (grid is None) == (search is None):
         raise InputError(f"{where} needs exactly one of 'grid' or 'search'")
@@ -80,15 +88,12 @@ def load(path: Path, threads: int = 1, sets: dict[str, str] | None = None) -> Sw
         for k in ("trials", "sampler", "scheduler"):
             if k in spec:
                 raise InputError(f"{k!r} in {where} goes with 'search', not 'grid'")
-        plan = _grid_plan(name, profile, _get(spec, "grid", dict, where), fixed, threads, where)
-    else:
-        dists = _dists(_get(spec, "search", dict, where), where)
-        trials = _get(spec, "trials", int, where, required=True)
-        plan = glove_grid.search_plan(profile, {}, threads, trials, _get(spec, "sampler", str, where) or "tpe",
-                                      _get(spec, "scheduler", str, where) or "fifo", dists=dists,
-                                      fixed=fixed, name=name)
-    plan.options["space_file"] = text
-    return plan
+        return _grid_plan(name, profile, _get(spec, "grid", dict, where), fixed, threads, where)
+    dists = _dists(_get(spec, "search", dict, where), where)
+    trials = _get(spec, "trials", int, where, required=True)
+    return glove_grid.search_plan(profile, {}, threads, trials, _get(spec, "sampler", str, where) or "tpe",
+                                  _get(spec, "scheduler", str, where) or "fifo", dists=dists,
+                                  fixed=fixed, name=name)
 
 
 def _read(path: Path) -> str:
