@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 
 import numpy as np
@@ -12,21 +11,7 @@ import torch
 from tactile_tune.data.materials import generate_materials
 from tactile_tune.methods import KnowledgeContext, train_knowledge, train_siamese
 
-LENGTH = 128  # TactNet-II pools globally, so short signals exercise the same code
-N_KNOWLEDGE = 6
-N_WAY, N_SHOT, N_QUERY = 3, 2, 3
-
-
-@contextlib.contextmanager
-def one_thread():
-    """Tiny tensors gain nothing from intra-op threads, and on a busy machine
-    OpenMP's thread hand-offs make them up to 100x slower."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
+from .episodes import LENGTH, N_KNOWLEDGE, N_QUERY, N_SHOT, N_WAY, one_thread
 
 
 @pytest.fixture(autouse=True)

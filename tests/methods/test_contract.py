@@ -11,7 +11,7 @@ import torch
 from tactile_tune.errors import InputError
 from tactile_tune.methods import create_method, method_class, method_names
 
-from .conftest import N_QUERY, N_WAY
+from .episodes import N_QUERY, N_WAY
 
 
 @pytest.mark.parametrize("name", method_names())
