@@ -11,7 +11,7 @@ import torch
 from tactile_tune.errors import InputError
 from tactile_tune.methods import create_method, method_class, method_names
 
-from .episodes import N_QUERY, N_WAY
+from .episodes import N_QUERY, N_WAY, easy_episode
 
 
 @pytest.mark.parametrize("name", method_names())
@@ -23,6 +23,18 @@ def test_fits_and_scores(name, fresh_knowledge, tiny_episode):
     scores = method.predict(qx)
     assert scores.shape == (N_WAY * N_QUERY, N_WAY)
     assert torch.isfinite(scores).all()
+
+
+@pytest.mark.parametrize("name", method_names())
+def test_beats_chance_on_an_easy_episode(name, tiny_knowledge):
+    """A method that ignored its support set (all-zero scores, say) would score chance here."""
+    sx, sy, qx, qy = easy_episode()
+    # Budgets a 3-way support set can be fitted in; the tiny context's are only enough to run.
+    ctx = dataclasses.replace(tiny_knowledge, cache={}, epochs_finetune=30, nk_epochs=6)
+    method = create_method(name, ctx, seed=3)
+    method.fit(sx, sy)
+    accuracy = float((method.predict(qx).argmax(dim=1) == qy).float().mean())
+    assert accuracy >= 0.8, f"{name}: {accuracy:.2f} on an easy {N_WAY}-way episode (chance {1 / N_WAY:.2f})"
 
 
 @pytest.mark.parametrize("name", method_names())
