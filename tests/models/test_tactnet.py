@@ -19,8 +19,17 @@ def test_shapes(feature_dim):
 
 
 def test_parts_the_fine_tuning_methods_need():
-    net = tactnet2(6)
-    assert isinstance(net.features, torch.nn.Module)
+    net = tactnet2(6).eval()
+    # ``features`` is the CNN the forward pass runs on the AC part: its (B, 128) band energies
+    # are the first columns of the pooled features, the static map the other 16.
+    x = torch.randn(2, 200, 4, 4) + 5.0
+    ac = x.reshape(2, 200, 16).transpose(1, 2)
+    ac = ac - ac.mean(dim=2, keepdim=True)
+    with torch.no_grad():
+        dynamic = net.features(ac)
+        pooled = net.forward_features(x)
+    assert dynamic.shape == (2, net.pooled_dim - net.n_taxels)
+    torch.testing.assert_close(pooled[:, : dynamic.shape[1]], dynamic, rtol=0, atol=0)
     assert isinstance(net.fcl[0], torch.nn.Linear) and isinstance(net.fcl[1], torch.nn.ReLU)
     assert isinstance(net.ol, torch.nn.Linear)
     assert sum(p.numel() for p in net.parameters()) < 200_000
