@@ -34,39 +34,52 @@ def conv1x1(cin: int, cout: int, stride: int = 1) -> nn.Conv2d:
     return nn.Conv2d(cin, cout, 1, stride=stride, bias=False)
 
 
-class BasicBlock(nn.Module):
+class _Residual(nn.Module):
+    """``relu(body(x) + shortcut(x))``, the body a chain of conv-BN pairs with a ReLU between them.
+
+    BasicBlock and Bottleneck differ only in their convolutions, so they share this forward.
+    The pairs keep torchvision's names (``conv1``, ``bn1``, ``conv2``, ...) and are built and
+    registered in torchvision's order, so state_dict keys and the seeded weights are unchanged.
+    """
+
+    expansion = 1
+
+    def __init__(self, convs: list[nn.Conv2d], shortcut: nn.Module):
+        super().__init__()
+        for i, conv in enumerate(convs, 1):
+            self.add_module(f"conv{i}", conv)
+            self.add_module(f"bn{i}", nn.BatchNorm2d(conv.out_channels))
+        self.relu = nn.ReLU(inplace=True)
+        self.shortcut = shortcut
+        self.depth = len(convs)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        out = x
+        for i in range(1, self.depth + 1):
+            out = getattr(self, f"bn{i}")(getattr(self, f"conv{i}")(out))
+            if i < self.depth:
+                out = self.relu(out)
+        return self.relu(out + self.shortcut(x))
+
+
+class BasicBlock(_Residual):
+    """Two 3x3 convolutions, the first with the stride."""
+
     expansion = 1
 
     def __init__(self, cin: int, width: int, stride: int = 1):
-        super().__init__()
-        self.conv1, self.bn1 = conv3x3(cin, width, stride), nn.BatchNorm2d(width)
-        self.conv2, self.bn2 = conv3x3(width, width), nn.BatchNorm2d(width)
-        self.relu = nn.ReLU(inplace=True)
-        self.shortcut = _shortcut(cin, width, stride)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        out = self.relu(self.bn1(self.conv1(x)))
-        out = self.bn2(self.conv2(out))
-        return self.relu(out + self.shortcut(x))
+        super().__init__([conv3x3(cin, width, stride), conv3x3(width, width)], _shortcut(cin, width, stride))
 
 
-class Bottleneck(nn.Module):
+class Bottleneck(_Residual):
+    """1x1 down to ``width``, 3x3 with the stride, 1x1 up to ``width * 4``."""
+
     expansion = 4
 
     def __init__(self, cin: int, width: int, stride: int = 1):
-        super().__init__()
         cout = width * self.expansion
-        self.conv1, self.bn1 = conv1x1(cin, width), nn.BatchNorm2d(width)
-        self.conv2, self.bn2 = conv3x3(width, width, stride), nn.BatchNorm2d(width)
-        self.conv3, self.bn3 = conv1x1(width, cout), nn.BatchNorm2d(cout)
-        self.relu = nn.ReLU(inplace=True)
-        self.shortcut = _shortcut(cin, cout, stride)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        out = self.relu(self.bn1(self.conv1(x)))
-        out = self.relu(self.bn2(self.conv2(out)))
-        out = self.bn3(self.conv3(out))
-        return self.relu(out + self.shortcut(x))
+        super().__init__([conv1x1(cin, width), conv3x3(width, width, stride), conv1x1(width, cout)],
+                         _shortcut(cin, cout, stride))
 
 
 def _shortcut(cin: int, cout: int, stride: int) -> nn.Module:
