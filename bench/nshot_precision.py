@@ -24,7 +24,7 @@ import torch
 
 from tactile_tune.methods.base import embed_frozen
 from tactile_tune.methods.knowledge import train_knowledge, train_siamese
-from tactile_tune.trainables.runtime import autocast
+from tactile_tune.runtime import autocast
 
 from tactnet_throughput import quick_knowledge
 

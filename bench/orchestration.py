@@ -80,7 +80,7 @@ def plain(study: str, profile: str, work: Path) -> None:
     plan, bundle = _plan_and_bundle(study, profile, work / ".tactile_tune")
     x = torch.from_numpy(bundle.x)
     from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU, EVAL_PARTS
-    from tactile_tune.trainables.runtime import autocast, resolve_precision
+    from tactile_tune.runtime import autocast, resolve_precision
 
     scaler = torch.amp.GradScaler("cuda", enabled=False)
     cpu = torch.device("cpu")

@@ -32,7 +32,7 @@ from tactile_tune.models.registry import create_model
 from tactile_tune.checkpoints import build_model
 from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU, _train_epoch, precise_bn
 from tactile_tune.glove_bundle import prepare_bundle
-from tactile_tune.trainables.runtime import autocast
+from tactile_tune.runtime import autocast
 
 from step_flops import matmul_rate
 

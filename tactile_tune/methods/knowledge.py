@@ -23,7 +23,7 @@ from torch import Tensor
 from tactile_tune.methods.base import seeded
 from tactile_tune.models.batchnorm import recalibrate_batchnorm
 from tactile_tune.models.tactnet import TactNet2, tactnet2
-from tactile_tune.trainables.runtime import autocast
+from tactile_tune.runtime import autocast
 
 EpochCallback = Callable[[int, float], None]
 

@@ -37,7 +37,7 @@ from tactile_tune.checkpoints import build_model, load_glove_state, save_glove_s
 from tactile_tune.frames import random_selection
 from tactile_tune.glove_bundle import EVAL_PARTS, GloveBundle
 from tactile_tune.models.batchnorm import recalibrate_batchnorm
-from tactile_tune.trainables.runtime import (autocast, device_label, resolve_precision, shared_tensor,
+from tactile_tune.runtime import (autocast, device_label, resolve_precision, shared_tensor,
                                              trial_device)
 from tactile_tune.trials import complete_spec
 

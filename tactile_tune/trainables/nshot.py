@@ -32,7 +32,7 @@ from tactile_tune.methods.base import KnowledgeContext, embed_frozen, remember_f
 from tactile_tune.methods.concept_learning import ol_prior
 from tactile_tune.methods.knowledge import train_knowledge, train_siamese
 from tactile_tune.methods.registry import create_method, method_class
-from tactile_tune.trainables.runtime import (device_label, resolve_precision, shared_tensor,
+from tactile_tune.runtime import (device_label, resolve_precision, shared_tensor,
                                               trial_device)
 from tactile_tune.trials import draw_split
 

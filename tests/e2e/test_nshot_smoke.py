@@ -25,7 +25,7 @@ def test_nshot_smoke_all_methods(cli, ray_address, tmp_path):
     assert parent.info.status == "FINISHED" and parent.data.tags["tactile_tune.data"] == "synthetic"
     assert sorted(k.data.tags["tactile_tune.trial_key"] for k in kids) == ["nshot/split=0", "nshot/split=1"]
 
-    from tactile_tune.trainables.runtime import native_bf16
+    from tactile_tune.runtime import native_bf16
 
     resolved = "bf16" if native_bf16(__import__("torch").device("cpu")) else "fp32"
     task_sets, all_accs = set(), {}

@@ -1,9 +1,9 @@
 import pytest
 import torch
 
-from tactile_tune.trainables import runtime
+from tactile_tune import runtime
 from tactile_tune.trainables.glove import trial_precision
-from tactile_tune.trainables.runtime import autocast, native_bf16, resolve_precision
+from tactile_tune.runtime import autocast, native_bf16, resolve_precision
 
 CPU = torch.device("cpu")
 
