@@ -46,3 +46,12 @@ def cli(tmp_path, monkeypatch, data_cache):
         return CliRunner().invoke(main, list(args), catch_exceptions=False)
 
     return invoke
+
+
+@pytest.fixture
+def tiny_bundle():
+    """``tiny_bundle(n_frames)``: a hand-made glove bundle with cluster selections for N = 1 and
+    ``n_frames`` (tests/glove_bundles.py)."""
+    from tests.glove_bundles import tiny_bundle
+
+    return tiny_bundle

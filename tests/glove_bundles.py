@@ -1,11 +1,9 @@
-"""A glove bundle made by hand, small enough to know every answer."""
+"""A glove bundle made by hand, small enough to know every answer (the ``tiny_bundle``
+fixture of tests/conftest.py)."""
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
-import pytest
 
 from tactile_tune.data.stag import TEST, TRAIN, VAL
 from tactile_tune.frames import FramePools
@@ -14,13 +12,7 @@ from tactile_tune.glove_bundle import GloveBundle
 N_CLASSES, PER_RECORDING = 4, 4
 
 
-@pytest.fixture
-def tiny_bundle():
-    """``tiny_bundle(n_frames)``: a bundle with cluster selections for N = 1 and ``n_frames``."""
-    return _bundle
-
-
-def _bundle(n_frames: int = 2) -> GloveBundle:
+def tiny_bundle(n_frames: int = 2) -> GloveBundle:
     """Four classes, three recordings each (train, val, test) of four frames; frame f of class c
     is filled with c, so a network can read the class off any frame."""
     rng = np.random.default_rng(0)
@@ -33,7 +25,4 @@ def _bundle(n_frames: int = 2) -> GloveBundle:
              for name, which in (("train", TRAIN), ("val", VAL), ("test", TEST))}
     clusters = {(n, name): np.repeat(pools[name].anchors[:, None], n, 1)
                 for n in (1, n_frames) for name in ("val", "test")}
-    # Passed only where GloveBundle still has them: issue 17 drops the unused source and split.
-    fields = {"x": x, "y": y.astype(np.int64), "classes": tuple("abcd"), "pools": pools, "clusters": clusters,
-              "cluster_files": {}, "source": "synthetic", "split": "by_recording"}
-    return GloveBundle(**{f.name: fields[f.name] for f in dataclasses.fields(GloveBundle)})
+    return GloveBundle(x, y.astype(np.int64), tuple("abcd"), pools, clusters, cluster_files={})
