@@ -27,7 +27,7 @@ from pathlib import Path
 import pytest
 from mlflow.tracking import MlflowClient
 
-from tests.e2e.test_tracking_outage import _server, _stop
+from tests.e2e.helpers import mlflow_server, stop_server
 
 HELPER = Path(__file__).with_name("ray_cluster.py")
 SMOKE = ["run", "glove_grid", "--profile", "smoke", "--study", "lr"]
@@ -72,9 +72,9 @@ def cluster(cluster_env):
 def server(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("mlflow-server")
     port = _quiet_port()
-    proc = _server(tmp, port)
+    proc = mlflow_server(tmp, port)
     yield f"http://127.0.0.1:{port}", tmp / "server.db"
-    _stop(proc)
+    stop_server(proc)
 
 
 def test_the_cluster_is_on_loopback_only(cluster, cluster_env):

@@ -2,14 +2,13 @@
 
 import os
 import signal
-import sqlite3
 import subprocess
 import sys
-import time
 from collections import Counter
 
-import pytest
 from mlflow.tracking import MlflowClient
+
+from tests.e2e.helpers import interrupt_when
 
 ARGS = ["run", "glove_grid", "--profile", "smoke", "--study", "lr", "--set", "repeats=2",
         "--set", "epochs=3"]
@@ -20,53 +19,6 @@ def _start(tmp_path, ray_address, name, *extra):
     return subprocess.Popen(
         [sys.executable, "-m", "tactile_tune.cli", *ARGS, "--name", name, "--address", ray_address,
          *extra], cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-
-
-def _progress(db):
-    """(finished children, children with at least one epoch) straight from the store."""
-    if not db.exists():
-        return 0, 0
-    con = sqlite3.connect(db)
-    try:
-        fin = con.execute("select count(*) from runs r join tags t on r.run_uuid = t.run_uuid "
-                          "where t.key = 'tactile_tune.role' and t.value = 'trial' "
-                          "and r.status = 'FINISHED'").fetchone()[0]
-        started = con.execute("select count(distinct run_uuid) from metrics where key = 'train_loss'").fetchone()[0]
-        return fin, started
-    except sqlite3.OperationalError:
-        return 0, 0
-    finally:
-        con.close()
-
-
-def _interrupt_when(proc, db, sig, point=lambda fin, started, parent: fin >= 1 and started > fin,
-                    timeout=240):
-    """Send ``sig`` once the store shows ``point(finished, started, parent exists)``, and
-    return the command's output. The default point: some trials finished, another mid-way."""
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        fin, started = _progress(db)
-        if point(fin, started, _has_parent(db)):
-            proc.send_signal(sig)
-            return proc.communicate(timeout=120)[0]
-        if proc.poll() is not None:
-            pytest.fail("the sweep ended before it could be interrupted:\n" + proc.stdout.read())
-        time.sleep(0.05)
-    proc.kill()
-    pytest.fail("the sweep never reached the interruption point")
-
-
-def _has_parent(db) -> bool:
-    if not db.exists():
-        return False
-    con = sqlite3.connect(db)
-    try:
-        return con.execute("select count(*) from tags where key = 'tactile_tune.role' "
-                           "and value = 'sweep'").fetchone()[0] > 0
-    except sqlite3.OperationalError:
-        return False
-    finally:
-        con.close()
 
 
 def _check_exactly_once(tmp_path, name, total, before):
@@ -116,7 +68,7 @@ def test_interrupted_at_every_point_the_sweep_resumes_exactly_once(tmp_path, ray
     before: dict = {}
     for i, (sig, point) in enumerate(points):
         extra = ("--resume",) if i else ()
-        out = _interrupt_when(_start(tmp_path, ray_address, name, *extra), db, sig, point)
+        out = interrupt_when(_start(tmp_path, ray_address, name, *extra), db, sig, point)
         assert "Traceback" not in out, out
         if sig == signal.SIGINT:
             assert "Resume with:" in out and f"--name {name}" in out, out

@@ -11,7 +11,7 @@ import optuna
 import pytest
 from mlflow.tracking import MlflowClient
 
-from tests.e2e.test_resume import _interrupt_when
+from tests.e2e.helpers import interrupt_when
 
 SEARCH = ["run", "glove_grid", "--profile", "smoke", "--search", "optuna", "--trials", "4",
           "--scheduler", "asha", "--set", "epochs=2", "--set", "repeats=2", "--max-concurrent", "2"]
@@ -32,7 +32,7 @@ def _runs(tmp_path, role):
 
 def test_an_interrupted_optuna_asha_search_resumes_without_duplicates(tmp_path, ray_address, data_cache):
     (tmp_path / ".tactile_tune").symlink_to(data_cache, target_is_directory=True)
-    out = _interrupt_when(_start(tmp_path, ray_address), tmp_path / "mlflow.db", signal.SIGINT)
+    out = interrupt_when(_start(tmp_path, ray_address), tmp_path / "mlflow.db", signal.SIGINT)
     assert "Resume with:" in out, out
     again = _start(tmp_path, ray_address, "--resume")
     text = again.communicate(timeout=400)[0]

@@ -1,57 +1,19 @@
 """A real `mlflow server` that dies mid-sweep: nothing is lost, and resume records it once."""
 
-import os
-import signal
 import socket
 import subprocess
 import sys
 import time
-import urllib.request
 from collections import Counter
 
-import pytest
 from mlflow.tracking import MlflowClient
 
-from tests.e2e.test_resume import _progress
-
-def _env():
-    # Read at call time: the shared Ray instance puts its auth token in the environment.
-    return {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true", "RAY_USAGE_STATS_ENABLED": "0",
-            # MLflow's own HTTP retries would hold each failed write for minutes.
-            "MLFLOW_HTTP_REQUEST_MAX_RETRIES": "0", "MLFLOW_HTTP_REQUEST_TIMEOUT": "5"}
-
+from tests.e2e.helpers import mlflow_server, server_env, stop_server, sweep_progress
 
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-def _server(tmp_path, port):
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "mlflow", "server", "--backend-store-uri",
-         f"sqlite:///{tmp_path / 'server.db'}", "--artifacts-destination", str(tmp_path / "art"),
-         "--host", "127.0.0.1", "--port", str(port), "--workers", "1"],
-        cwd=tmp_path, env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-        start_new_session=True)
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < 90:
-        try:
-            with urllib.request.urlopen(f"http://127.0.0.1:{port}/health", timeout=2) as r:
-                if r.status == 200:
-                    return proc
-        except OSError:
-            time.sleep(0.5)
-    _stop(proc)
-    pytest.fail("mlflow server did not come up")
-
-
-def _stop(proc):
-    try:
-        os.killpg(proc.pid, signal.SIGKILL)
-    except ProcessLookupError:
-        pass
-    proc.wait(timeout=30)
 
 
 def test_tracking_server_outage_mid_sweep(tmp_path, ray_address, data_cache):
@@ -61,22 +23,22 @@ def test_tracking_server_outage_mid_sweep(tmp_path, ray_address, data_cache):
     args = [sys.executable, "-m", "tactile_tune.cli", "run", "glove_grid", "--profile", "smoke",
             "--study", "lr", "--set", "repeats=2", "--set", "epochs=3", "--name", "outage",
             "--address", ray_address, "--tracking-uri", uri]
-    server = _server(tmp_path, port)
+    server = mlflow_server(tmp_path, port)
     try:
-        sweep = subprocess.Popen(args, cwd=tmp_path, env=_env(), stdout=subprocess.PIPE,
+        sweep = subprocess.Popen(args, cwd=tmp_path, env=server_env(), stdout=subprocess.PIPE,
                                  stderr=subprocess.STDOUT, text=True)
         t0 = time.monotonic()
-        while _progress(tmp_path / "server.db")[1] < 1:  # a trial has logged an epoch
+        while sweep_progress(tmp_path / "server.db")[1] < 1:  # a trial has logged an epoch
             assert sweep.poll() is None, sweep.stdout.read()
             assert time.monotonic() - t0 < 240
             time.sleep(0.3)
-        _stop(server)  # the server goes away mid-sweep
+        stop_server(server)  # the server goes away mid-sweep
         out = sweep.communicate(timeout=400)[0]
         assert sweep.returncode == 1, out
         assert "Resume with:" in out and "--resume" in out, out
 
-        server = _server(tmp_path, port)  # back again, same store
-        again = subprocess.run(args + ["--resume"], cwd=tmp_path, env=_env(), capture_output=True,
+        server = mlflow_server(tmp_path, port)  # back again, same store
+        again = subprocess.run(args + ["--resume"], cwd=tmp_path, env=server_env(), capture_output=True,
                                text=True, timeout=400)
         assert again.returncode == 0, again.stdout + again.stderr
         client = MlflowClient(uri)
@@ -94,4 +56,4 @@ def test_tracking_server_outage_mid_sweep(tmp_path, ray_address, data_cache):
         parent = next(r for r in runs if r.data.tags["tactile_tune.role"] == "sweep")
         assert parent.data.tags["tactile_tune.coverage"] == "4 of 4 trials"
     finally:
-        _stop(server)
+        stop_server(server)
