@@ -31,7 +31,7 @@ import subprocess
 import sys
 import time
 
-GRACE_S = 3.0  # from SIGTERM to SIGKILL; the server and its workers took 1.7-2.2 s to stop
+GRACE_S = 3.0  # from SIGTERM to SIGKILL: longer than the server and its workers take to stop
 POLL_S = 0.2  # how soon a dead ui or a dead server is noticed
 
 

@@ -177,7 +177,8 @@ class ClusterSelection:
         """Fit every N in ``n_values`` at once: the PCA of a recording does not depend on N."""
         chosen = {n: np.repeat(pools.anchors[:, None], n, axis=1) for n in n_values}
         models: dict[int, dict[int, dict[str, np.ndarray]]] = {n: {} for n in n_values}
-        # One BLAS thread: these matrices are tiny, and thread start-up costs 15x the work.
+        # One BLAS thread: these matrices are tiny, and thread start-up costs more than the work
+        # (docs/benchmarks.md, "K-means cluster selection").
         with threadpool_limits(1), warnings.catch_warnings():
             # A recording of identical frames has zero variance; PCA warns and copes.
             warnings.simplefilter("ignore", RuntimeWarning)

@@ -61,7 +61,7 @@ def serve(uri: str | None, host: str, port: int) -> None:
         click.echo(f"port {port} is taken; using {chosen}")
     # No job runner unless asked for: its eight huey consumers run MLflow's GenAI jobs
     # (judges, trace roll-ups), which tactile-tune records none of, and on 2 busy cores they
-    # held the server's first answer back from 18 s to 54-75 s, past START_TIMEOUT_S.
+    # held the server's first answer back past START_TIMEOUT_S (docs/reports.md, "ui").
     env = {"MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false", **os.environ, "MLFLOW_DISABLE_TELEMETRY": "true"}
     cmd = [sys.executable, "-m", "mlflow", "server", "--backend-store-uri", uri,
            "--host", host, "--port", str(chosen), "--workers", "1"]

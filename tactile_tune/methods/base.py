@@ -143,7 +143,7 @@ def remember_features(knowledge: "KnowledgeContext", tag: str, part: str, x: Ten
 
 
 # id(tensor) -> (weak reference, the tensor's version counter, digest).  A query set is
-# ~38 MB and every method's _embed asks for its key, so hashing it again each time cost
+# tens of MB and every method's _embed asks for its key, so hashing it again each time cost
 # more than most methods' own work (bench/nshot_methods_all.py, docs/benchmarks.md).
 _DIGESTS: dict[int, tuple[weakref.ref, int, str]] = {}
 

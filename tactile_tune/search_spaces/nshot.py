@@ -42,7 +42,7 @@ PROFILES = {p.name: p for p in [
     # Ten knowledge epochs reach the same few-shot accuracy as twenty on the synthetic set
     # (docs/data_materials.md); the Siamese budget is two knowledge epochs' worth of samples.
     # Four splits, a multiple of 2 and 4 trials at once: with three, one core idled for the
-    # whole second round on 2 cores, and four take 1.06x the time of three (docs/benchmarks.md).
+    # whole second round on 2 cores, and four cost little more than three (docs/benchmarks.md).
     NShotProfile("quick", splits=4, runs=5, shots=(1, 5, 10), samples_per_class=100,
                  knowledge_epochs=10, finetune_steps=100, nk_epochs=10, siamese_epochs=2,
                  siamese_pairs=1500,

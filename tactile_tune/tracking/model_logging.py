@@ -9,7 +9,7 @@ import mlflow
 import numpy as np
 import torch
 
-# Explicit requirements: letting MLflow infer them costs 5-8 s per model.
+# Explicit requirements: letting MLflow infer them costs seconds per model (docs/benchmarks.md, "Model logging").
 PIP_REQUIREMENTS = [f"torch=={torch.__version__.split('+')[0]}", f"mlflow=={mlflow.__version__}"]
 
 
