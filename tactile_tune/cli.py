@@ -126,6 +126,7 @@ def run(space, profile, study, data, sets, methods, shots, splits, runs, name, r
         max_failures, search, trials, sampler, scheduler, quiet, progress_mode):
     """Run a sweep of SPACE (glove_grid or nshot), or of a space file (my_space.yaml)."""
     from tactile_tune.orchestrator.sweep import RunOptions, resume_hint, run_sweep
+    from tactile_tune.reports import publish
     from tactile_tune.search_spaces.base import parse_sets
 
     if resume and overwrite:
@@ -158,7 +159,7 @@ def run(space, profile, study, data, sets, methods, shots, splits, runs, name, r
                       gpus_per_trial=gpus_per_trial, max_concurrent=max_concurrent,
                       max_failures=max_failures,
                       resume=resume, retry_errored=retry_errored, overwrite=overwrite,
-                      confirm_overwrite=None if yes else _ask_before_discarding)
+                      confirm_overwrite=None if yes else _ask_before_discarding, publish=publish)
     out = run_sweep(sp, plan, opts)
     _print_summary(out)
     if out.interrupted:

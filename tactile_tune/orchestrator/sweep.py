@@ -24,10 +24,9 @@ from tactile_tune.orchestrator import disk_full, storage_uri
 from tactile_tune.orchestrator.interrupt import sigint_watch
 from tactile_tune.orchestrator.lock import sweep_lock
 from tactile_tune.orchestrator.spaces import Space
-from tactile_tune.reports import publish
 from tactile_tune.search_spaces.base import SweepPlan
 from tactile_tune.tracking import store
-from tactile_tune.tracking.record import record_of
+from tactile_tune.tracking.record import SweepRecord, record_of
 from tactile_tune.tracking.store import TAG
 
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
@@ -51,6 +50,9 @@ class RunOptions:
     progress: str = "auto"  # live (a terminal), plain (lines), quiet; auto picks live or plain
     # --overwrite: called with what would be discarded, before anything is; raises to refuse
     confirm_overwrite: Callable[[str], None] | None = None
+    # The end of the sweep: its record -> the console summary rows (the CLI passes reports.publish,
+    # which writes and logs the report); None: no report, no summary.
+    publish: Callable[[SweepRecord], list[tuple]] | None = None
 
 
 @dataclass
@@ -187,7 +189,7 @@ def _phases(space, plan, prepared, opts, name, storage, uri, client, exp_id, par
             loggers.append(fit(confirm, prepared, opts, f"{name}-best", storage, uri, exp_id, parent_id,
                                resume=storage_uri.exists(storage, f"{name}-best", "tuner.pkl")))
     try:
-        return _finish(plan, prepared, name, client, exp_id, parent_id, loggers, uri)
+        return _finish(plan, prepared, name, client, exp_id, parent_id, loggers, uri, opts.publish)
     except Exception as e:  # the store went away during the sweep
         raise SweepFailure(f"the tracking store {store.redact(uri)} failed: {str(e).splitlines()[0][:200]}; "
                            f"the results are kept in Ray Tune's state") from None
@@ -238,7 +240,8 @@ def _confirmation(space: Space, plan: SweepPlan, client, exp_id, parent_id) -> S
                      description=f"the best configuration of {plan.study}", options=plan.options)
 
 
-def _finish(plan, prepared, name, client, exp_id, parent_id, loggers, uri) -> Outcome:
+def _finish(plan, prepared, name, client, exp_id, parent_id, loggers, uri,
+            publish: Callable[[SweepRecord], list[tuple]] | None) -> Outcome:
     runs = store.children(client, exp_id, parent_id)
     done = {r.data.tags.get(f"{TAG}trial_key") for r in runs if r.info.status == store.FINISHED}
     expected = {t.key for t in plan.trials} if plan.search is None else done
@@ -248,7 +251,7 @@ def _finish(plan, prepared, name, client, exp_id, parent_id, loggers, uri) -> Ou
     interrupted = finished + len(failed) < plan.total or any(getattr(lg, "interrupted", False) for lg in loggers)
     client.set_tag(parent_id, f"{TAG}coverage", f"{finished} of {plan.total} trials")
     client.set_tag(parent_id, f"{TAG}state", "interrupted" if interrupted else "finished")
-    summary = publish(record_of(uri, client, parent_id))
+    summary = publish(record_of(uri, client, parent_id)) if publish is not None else []
     client.set_terminated(parent_id, store.KILLED if interrupted else store.FINISHED)
     return Outcome(name, parent_id, plan.total, finished, failed, interrupted,
                    summary, prepared.summary_columns, uri, errors, plan.space, prepared.summary_caption)

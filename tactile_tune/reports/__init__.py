@@ -108,8 +108,8 @@ def _prune(out: Path, files: list[str]) -> None:
 
 
 def publish(rec: SweepRecord) -> list[tuple]:
-    """The end of a sweep: the report in every format, logged under ``report/`` on the
-    parent run.  Returns the console summary rows."""
+    """The end of a sweep (the CLI hands it to the sweep as ``RunOptions.publish``): the report
+    in every format, logged under ``report/`` on the parent run.  Returns the console summary rows."""
     with tempfile.TemporaryDirectory() as d:
         out = Path(d) / "report"
         _, summary = render(rec, out)
