@@ -23,7 +23,7 @@ from tactile_tune.errors import InputError, Interrupted, SweepFailure
 from tactile_tune.orchestrator import disk_full, storage_uri
 from tactile_tune.orchestrator.interrupt import sigint_watch
 from tactile_tune.orchestrator.lock import sweep_lock
-from tactile_tune.orchestrator.spaces import Space
+from tactile_tune.orchestrator.spaces import Prepared, Space
 from tactile_tune.search_spaces.base import SweepPlan
 from tactile_tune.tracking import store
 from tactile_tune.tracking.record import SweepRecord, record_of
@@ -86,14 +86,41 @@ def run_sweep(space: Space, plan: SweepPlan, opts: RunOptions) -> Outcome:
 
 
 def _run_sweep(space: Space, plan: SweepPlan, opts: RunOptions) -> Outcome:
+    from tactile_tune.orchestrator.ray_session import connect
+
     name = opts.name or f"{plan.space}-{plan.study}-{plan.profile}"
     if not NAME_RE.match(name):
         raise InputError(f"bad sweep name {name!r}: use letters, digits, '.', '_' or '-'")
+    uri, address, via_client, storage = _check_where(opts)
+    if space.check_data is not None:  # e.g. --shots against the data, before any is generated
+        space.check_data(plan, opts.data)
+    # Held to the end: a second live run of this name is refused; a killed run's is stale.
+    with sweep_lock(storage_uri.join(storage, name), name):
+        state_exists = _check_state(plan, opts, uri, storage, name)
+        prepared = _prepare(space, plan, opts, address, via_client, uri, storage)
+        client, exp_id, parent = _open_record(plan, opts, uri, storage, name, state_exists)
+        # A sweep stopped before Ray Tune first saved its state (Ctrl-C as its trials were
+        # about to start) resumes as a new Tune experiment under its run: trials MLflow
+        # holds as finished are skipped in any case (see _fit).
+        tune_resume = opts.resume and state_exists
+        connect(address)
+        parent_id = _start_parent(client, exp_id, parent, plan, prepared, name)
+        try:
+            return _phases(space, plan, prepared, opts, name, storage, uri, client, exp_id, parent_id,
+                           via_client, tune_resume)
+        except KeyboardInterrupt:  # Ctrl-C where Ray Tune's handler is not (yet, or any more)
+            _mark_stopped(client, exp_id, parent_id)
+            raise Interrupted(name) from None
+
+
+def _check_where(opts: RunOptions) -> tuple[str, str | None, bool, str]:
+    """The tracking store, the Ray address and the storage, checked before anything is created:
+    (the store's URI, the address or None, whether it is a Ray Client's, the storage path)."""
+    from tactile_tune.orchestrator.cluster import check_store
+    from tactile_tune.orchestrator.ray_session import check_address, is_client_address
+
     uri = store.resolve_uri(opts.tracking_uri)
     store.check_reachable(uri)
-    from tactile_tune.orchestrator.cluster import check_cluster, check_store, fit_on_head
-    from tactile_tune.orchestrator.ray_session import check_address, connect, is_client_address
-
     address = opts.address or os.environ.get("RAY_ADDRESS")
     via_client = is_client_address(address)  # a Ray Client: the Tune driver runs on the head
     storage = _storage_path(opts.storage, via_client)
@@ -105,72 +132,82 @@ def _run_sweep(space: Space, plan: SweepPlan, opts: RunOptions) -> Outcome:
         _check_local_cpus(opts.cpus_per_trial)
         if opts.gpus_per_trial > 0:
             _check_local_gpus(opts.gpus_per_trial)
-    exp_dir = storage_uri.join(storage, name)
-    if space.check_data is not None:  # e.g. --shots against the data, before any is generated
-        space.check_data(plan, opts.data)
-    # Held to the end: a second live run of this name is refused; a killed run's is stale.
-    with sweep_lock(exp_dir, name):
-        if opts.data is not None and not opts.data.is_file():
-            raise InputError(f"data file {opts.data} does not exist")
-        state_exists = storage_uri.exists(storage, name, "tuner.pkl")
-        if opts.resume and not state_exists and not store.has_sweep(uri, plan.space, name):
-            raise InputError(f"no sweep named {name!r} to resume (no Ray Tune state in {exp_dir})")
-        if address:  # join the cluster now: what it needs is checked before anything is written
-            connect(address)
-            check_cluster(uri, storage, via_client, opts.cpus_per_trial, opts.gpus_per_trial)
-            prepared = space.prepare(plan, opts.data, opts.cache_dir)  # data errors surface here
-        else:
-            prepared = _prepare_while_ray_starts(space, plan, opts)
+    return uri, address, via_client, storage
 
-        import mlflow
-        from mlflow.tracking import MlflowClient
 
-        mlflow.set_tracking_uri(uri)
-        client = MlflowClient(uri)
-        exp_id = store.experiment_id(client, plan.space)
-        parent = store.find_parent(client, exp_id, name)
-        if opts.resume and parent is None:
-            raise InputError(f"no sweep named {name!r} to resume in {store.redact(uri)}")
-        # A sweep stopped before Ray Tune first saved its state (Ctrl-C as its trials were
-        # about to start) resumes as a new Tune experiment under its run: trials MLflow
-        # holds as finished are skipped in any case (see _fit).
-        tune_resume = opts.resume and state_exists
-        if not opts.resume and (state_exists or parent):
-            if not opts.overwrite:
-                raise InputError(f"a sweep named {name!r} already exists; add --resume to continue "
-                                 f"it or --overwrite to start it again")
-            _discard(client, exp_id, parent, storage, name, opts.cache_dir, opts.confirm_overwrite)
-            parent = None
+def _check_state(plan: SweepPlan, opts: RunOptions, uri: str, storage: str, name: str) -> bool:
+    """The data file, and a --resume's sweep, checked under the lock; whether Ray Tune's state exists."""
+    if opts.data is not None and not opts.data.is_file():
+        raise InputError(f"data file {opts.data} does not exist")
+    state_exists = storage_uri.exists(storage, name, "tuner.pkl")
+    if opts.resume and not state_exists and not store.has_sweep(uri, plan.space, name):
+        raise InputError(f"no sweep named {name!r} to resume (no Ray Tune state in {storage_uri.join(storage, name)})")
+    return state_exists
 
-        connect(address)
 
-        if parent is None:
-            parent = client.create_run(exp_id, run_name=name, tags={
-                f"{TAG}role": "sweep", f"{TAG}sweep": name, f"{TAG}data": prepared.data_tag,
-                f"{TAG}profile": plan.profile, f"{TAG}study": plan.study, f"{TAG}space": plan.space,
-                f"{TAG}trials": str(plan.total), "mlflow.note.content": _description(plan, name),
-                f"{TAG}plan": _plan_digest(plan),
-                **({f"{TAG}search": plan.search.to_json()} if plan.search else {}),
-                f"{TAG}options": json.dumps({k: v for k, v in plan.options.items() if k != "space_file"},
-                                            sort_keys=True, default=str),
-            })
-            if plan.options.get("space_file"):  # a user-defined space: rerunnable from its record
-                client.log_text(parent.info.run_id, plan.options["space_file"], "space.yaml")
-        else:
-            digest = _plan_digest(plan)
-            if parent.data.tags.get(f"{TAG}plan", digest) != digest:
-                raise InputError(f"--resume of {name!r} with a different plan (trials or their "
-                                 f"settings changed); resume with the original options, or use a new --name")
-            client.update_run(parent.info.run_id, status="RUNNING")
-        parent_id = parent.info.run_id
-        client.set_tag(parent_id, f"{TAG}state", "running")
+def _prepare(space: Space, plan: SweepPlan, opts: RunOptions, address: str | None, via_client: bool,
+             uri: str, storage: str) -> Prepared:
+    """The plan's data and trainable; on a cluster, joined now: what it needs is checked before
+    anything is written.  Data errors surface here."""
+    if not address:
+        return _prepare_while_ray_starts(space, plan, opts)
+    from tactile_tune.orchestrator.cluster import check_cluster
+    from tactile_tune.orchestrator.ray_session import connect
 
-        try:
-            return _phases(space, plan, prepared, opts, name, storage, uri, client, exp_id, parent_id,
-                           via_client, tune_resume)
-        except KeyboardInterrupt:  # Ctrl-C where Ray Tune's handler is not (yet, or any more)
-            _mark_stopped(client, exp_id, parent_id)
-            raise Interrupted(name) from None
+    connect(address)
+    check_cluster(uri, storage, via_client, opts.cpus_per_trial, opts.gpus_per_trial)
+    return space.prepare(plan, opts.data, opts.cache_dir)
+
+
+def _open_record(plan: SweepPlan, opts: RunOptions, uri: str, storage: str, name: str, state_exists: bool):
+    """The MLflow store, the space's experiment and the sweep's parent run (None: a new sweep);
+    a name in use is refused without --resume or --overwrite, and discarded with --overwrite."""
+    import mlflow
+    from mlflow.tracking import MlflowClient
+
+    mlflow.set_tracking_uri(uri)
+    client = MlflowClient(uri)
+    exp_id = store.experiment_id(client, plan.space)
+    parent = store.find_parent(client, exp_id, name)
+    if opts.resume and parent is None:
+        raise InputError(f"no sweep named {name!r} to resume in {store.redact(uri)}")
+    if not opts.resume and (state_exists or parent):
+        if not opts.overwrite:
+            raise InputError(f"a sweep named {name!r} already exists; add --resume to continue "
+                             f"it or --overwrite to start it again")
+        _discard(client, exp_id, parent, storage, name, opts.cache_dir, opts.confirm_overwrite)
+        parent = None
+    return client, exp_id, parent
+
+
+def _start_parent(client, exp_id: str, parent, plan: SweepPlan, prepared: Prepared, name: str) -> str:
+    """The sweep's parent run, created, or (a resume) checked against the plan and reopened; its id."""
+    if parent is None:
+        parent = _create_parent(client, exp_id, plan, prepared, name)
+    else:
+        digest = _plan_digest(plan)
+        if parent.data.tags.get(f"{TAG}plan", digest) != digest:
+            raise InputError(f"--resume of {name!r} with a different plan (trials or their "
+                             f"settings changed); resume with the original options, or use a new --name")
+        client.update_run(parent.info.run_id, status="RUNNING")
+    parent_id = parent.info.run_id
+    client.set_tag(parent_id, f"{TAG}state", "running")
+    return parent_id
+
+
+def _create_parent(client, exp_id: str, plan: SweepPlan, prepared: Prepared, name: str):
+    parent = client.create_run(exp_id, run_name=name, tags={
+        f"{TAG}role": "sweep", f"{TAG}sweep": name, f"{TAG}data": prepared.data_tag,
+        f"{TAG}profile": plan.profile, f"{TAG}study": plan.study, f"{TAG}space": plan.space,
+        f"{TAG}trials": str(plan.total), "mlflow.note.content": _description(plan, name),
+        f"{TAG}plan": _plan_digest(plan),
+        **({f"{TAG}search": plan.search.to_json()} if plan.search else {}),
+        f"{TAG}options": json.dumps({k: v for k, v in plan.options.items() if k != "space_file"},
+                                    sort_keys=True, default=str),
+    })
+    if plan.options.get("space_file"):  # a user-defined space: rerunnable from its record
+        client.log_text(parent.info.run_id, plan.options["space_file"], "space.yaml")
+    return parent
 
 
 def _phases(space, plan, prepared, opts, name, storage, uri, client, exp_id, parent_id, via_client,
