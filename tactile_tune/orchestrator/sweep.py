@@ -58,7 +58,6 @@ class RunOptions:
 @dataclass
 class Outcome:
     name: str
-    parent_id: str
     total: int
     finished: int
     failed: dict[str, str]
@@ -290,7 +289,7 @@ def _finish(plan, prepared, name, client, exp_id, parent_id, loggers, uri,
     client.set_tag(parent_id, f"{TAG}state", "interrupted" if interrupted else "finished")
     summary = publish(record_of(uri, client, parent_id)) if publish is not None else []
     client.set_terminated(parent_id, store.KILLED if interrupted else store.FINISHED)
-    return Outcome(name, parent_id, plan.total, finished, failed, interrupted,
+    return Outcome(name, plan.total, finished, failed, interrupted,
                    summary, prepared.summary_columns, uri, errors, plan.space, prepared.summary_caption)
 
 
