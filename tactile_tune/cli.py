@@ -359,8 +359,10 @@ def rerun(run_id, tracking_uri, data, tolerance):
 @main.command("list")
 def list_() -> None:
     """Search spaces, studies, models, profiles and methods."""
+    from tactile_tune.methods.registry import method_names
     from tactile_tune.models.registry import model_names
     from tactile_tune.orchestrator.spaces import all_spaces
+    from tactile_tune.search_spaces.nshot_search import knobs_of, searchable_methods
 
     for sp in all_spaces().values():
         click.echo(f"search space {sp.name}: {sp.summary}")
@@ -368,14 +370,9 @@ def list_() -> None:
         for p in sp.profiles().values():
             click.echo(f"  profile {p.name:6s} {p.description}")
     click.echo(f"models: {', '.join(model_names())}")
-    try:
-        from tactile_tune.methods.registry import method_names
-        from tactile_tune.search_spaces.nshot_search import knobs_of, searchable_methods
-        click.echo(f"n-shot methods: {', '.join(method_names())}")
-        click.echo("  knobs for nshot --search optuna --set method=NAME: "
-                   + "; ".join(f"{m} ({', '.join(knobs_of(m))})" for m in searchable_methods()))
-    except ImportError:
-        pass
+    click.echo(f"n-shot methods: {', '.join(method_names())}")
+    click.echo("  knobs for nshot --search optuna --set method=NAME: "
+               + "; ".join(f"{m} ({', '.join(knobs_of(m))})" for m in searchable_methods()))
 
 
 if __name__ == "__main__":
