@@ -53,7 +53,7 @@ def side(study: str, marks: Path, repeats: int | None) -> None:
     def wrap(module, name: str, label: str) -> None:
         setattr(module, name, timer(getattr(module, name), label))
 
-    from tactile_tune import cli
+    from tactile_tune import cli, reports
     from tactile_tune.orchestrator import glove_space, ray_session, sweep
     from tactile_tune.tracking import store
 
@@ -71,7 +71,7 @@ def side(study: str, marks: Path, repeats: int | None) -> None:
     wrap(store, "experiment_id", "mlflow store")
     wrap(sweep, "_finish", "finish")
     wrap(sweep, "_fit", "tune loop")
-    wrap(sweep, "publish", "report")
+    wrap(reports, "publish", "report")
     sys.argv = ["tactile-tune", "run", "glove_grid", "--profile", "quick", "--study", study,
                 "--name", "bench", *(["--set", f"repeats={repeats}"] if repeats else [])]
     cli.entry()

@@ -14,7 +14,10 @@ from tactile_tune.orchestrator.spaces import all_spaces
 from tactile_tune.search_spaces import nshot
 from tests.data import bombs
 
-all_spaces()  # their imports (torch, ray, mlflow) here, not in a timed test
+# The imports of a run (torch, ray, mlflow, the reports) here, not in a timed test.
+all_spaces()
+import tactile_tune.orchestrator.sweep  # noqa: E402, F401
+import tactile_tune.reports  # noqa: E402, F401
 
 
 def test_shots_beyond_the_synthetic_set_are_refused_before_it_is_generated(tmp_path, monkeypatch):

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from tactile_tune import trials
 from tactile_tune.data.materials import MATERIAL_NAMES, declared_samples
 from tactile_tune.errors import InputError
 from tactile_tune.orchestrator.spaces import Prepared, Space
@@ -28,10 +29,10 @@ def check_data(plan: SweepPlan, data: Path | None) -> None:
         nshot.check_against_data(plan, len(MATERIAL_NAMES), plan.options["samples_per_class"])
     elif data.is_file() and data.suffix.lower() in (".npz", ".mat"):
         samples = declared_samples(data)
-        most = samples // (nshot.TASK_CLASSES + 1)  # the smallest class's most, of at least C + 1
+        most = samples // (trials.TASK_CLASSES + 1)  # the smallest class's most, of at least C + 1
         if plan.options["max_shot"] > most - 1:
             raise InputError(f"--shots {plan.options['max_shot']} is too large: {data.name} holds {samples} "
-                             f"samples of at least {nshot.TASK_CLASSES + 1} classes, so n can be at most "
+                             f"samples of at least {trials.TASK_CLASSES + 1} classes, so n can be at most "
                              f"{most - 1}")
 
 
@@ -39,7 +40,11 @@ def prepare(plan: SweepPlan, data: Path | None, cache_dir: Path) -> Prepared:
     from tactile_tune.data.materials import load_materials, synthetic_materials
     from tactile_tune.tracking.nshot_artifacts import NShotArtifacts
     from tactile_tune.trainables.nshot import train_nshot
-    from tactile_tune.trainables.nshot_search import inner_knowledge, is_search_trial, train_nshot_search
+    from tactile_tune.trainables.nshot_search import (
+        inner_knowledge,
+        is_search_trial,
+        train_nshot_search,
+    )
 
     if data is None:
         ds = synthetic_materials(cache_dir / "data", seed=0,
@@ -53,14 +58,14 @@ def prepare(plan: SweepPlan, data: Path | None, cache_dir: Path) -> Prepared:
     if is_search_trial(spec):  # a search, or the rerun of one of its trials
         if len(ds.classes) < nshot_search.min_classes():
             raise InputError(f"the data has {len(ds.classes)} classes; an nshot search needs at least "
-                             f"{nshot_search.min_classes()} ({nshot.TASK_CLASSES} task, "
-                             f"{nshot_search.INNER_VAL_CLASSES} inner-validation, 2 inner-knowledge)")
+                             f"{nshot_search.min_classes()} ({trials.TASK_CLASSES} task, "
+                             f"{trials.INNER_VAL_CLASSES} inner-validation, 2 inner-knowledge)")
         return Prepared(
             trainable=train_nshot_search,
             params={"data": ds, "inner": inner_knowledge(ds, spec, cache_dir)},
             data_tag=ds.source,
             artifact_hook=NShotArtifacts(ds.X.shape[1]),
-            metric=nshot_search.METRIC,
+            metric=trials.INNER_METRIC,
             summary_columns=("method", "shots", "accuracy %", "±95% CI"),
         )
     return Prepared(

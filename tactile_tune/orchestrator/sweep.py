@@ -28,6 +28,7 @@ from tactile_tune.search_spaces.base import SweepPlan
 from tactile_tune.tracking import store
 from tactile_tune.tracking.record import SweepRecord, record_of
 from tactile_tune.tracking.store import TAG
+from tactile_tune.trials import TrialConfig
 
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
 
@@ -239,6 +240,8 @@ def _prepare_while_ray_starts(space: Space, plan: SweepPlan, opts: RunOptions):
     a Ray started from another thread hangs in its shutdown.)"""
     from concurrent.futures import ThreadPoolExecutor
 
+    import ray.tune  # noqa: F401  (here: the trainables import it on the thread, while Ray starts here)
+
     from tactile_tune.orchestrator.ray_session import connect
 
     with ThreadPoolExecutor(1, thread_name_prefix="prepare") as pool:
@@ -407,7 +410,7 @@ def _space(plan: SweepPlan, opts: RunOptions, name: str, metric: str) -> tuple[d
 
 def _plan_digest(plan: SweepPlan) -> str:
     """What a resume must match: every trial's key and config (precision included), the search."""
-    rows = [[t.key, {k: v for k, v in t.config.items() if k != "threads"}] for t in plan.trials]
+    rows = [[t.key, TrialConfig(t.config).without_runtime()] for t in plan.trials]
     text = json.dumps(rows, sort_keys=True, default=str)
     if plan.search is not None:
         text += plan.search.to_json()

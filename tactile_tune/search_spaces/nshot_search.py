@@ -25,8 +25,7 @@ from tactile_tune.methods.registry import method_class, method_names
 from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, check_profile, typed
 from tactile_tune.search_spaces.nshot import DEFAULTS, PROFILES, SETTABLE, NShotProfile, check_counts, parse_shots
 from tactile_tune.search_spaces.search import Dist, Search
-from tactile_tune.trials import INNER_METRIC as METRIC
-from tactile_tune.trials import INNER_SPLIT, INNER_VAL_CLASSES, TASK_CLASSES, TrialConfig, short_value
+from tactile_tune.trials import INNER_METRIC, INNER_SPLIT, INNER_VAL_CLASSES, TASK_CLASSES, TrialConfig, short_value
 
 TUNED = "-tuned"           # the confirmation's label of the best knobs: "OL-mean-tuned"
 
@@ -110,7 +109,7 @@ def search_plan(profile: str, sets: dict[str, str], threads: int, trials: int, s
                  "knobs": knobs, **fixed, "split": INNER_SPLIT, "shots": list(n_values), "runs": n_runs,
                  "threads": threads, "last_step": 1})
     search = Search(dists, trials, base, sampler=sampler, scheduler=scheduler, repeats=n_splits,
-                    metric=METRIC)
+                    metric=INNER_METRIC)
     return SweepPlan(
         "nshot", study, profile, [], search=search,
         options={"max_shot": max(n_values), "samples_per_class": prof.samples_per_class},

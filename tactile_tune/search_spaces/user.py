@@ -28,7 +28,7 @@ import yaml
 
 from tactile_tune.errors import InputError
 from tactile_tune.search_spaces import glove_grid
-from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, fmt, shown
+from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, check_profile, fmt, shown
 from tactile_tune.search_spaces.glove_profiles import PROFILES
 from tactile_tune.search_spaces.search import MAX_TRIALS, Dist
 
@@ -71,8 +71,7 @@ def glove_plan(spec: dict, path: Path, threads: int, sets: dict[str, str]) -> Sw
     if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_-]{0,40}", name) or name in ("search", "best"):
         raise InputError(f"bad name {shown(name)} in {where}: letters, digits, '_' or '-', not 'search' or 'best'")
     profile = _get(spec, "profile", str, where) or "quick"
-    if profile not in PROFILES:
-        raise InputError(f"unknown profile {shown(profile)} in {where}; known: {', '.join(PROFILES)}")
+    check_profile(profile, PROFILES, where)
     fixed = _settings(_get(spec, "fixed", dict, where) or {}, f"fixed in {where}")
     repeats = _get(spec, "repeats", int, where)
     if repeats is not None:
