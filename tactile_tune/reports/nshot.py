@@ -127,7 +127,7 @@ def build(rec: SweepRecord, out: Path) -> tuple[Report, list[tuple]]:
 
 def _search_sections(rec: SweepRecord, images: Path) -> list[Section]:
     from tactile_tune.reports.search import trials_section
-    from tactile_tune.search_spaces.nshot_search import INNER_SPLIT, INNER_VAL_CLASSES
+    from tactile_tune.trials import INNER_SPLIT, INNER_VAL_CLASSES
 
     base = json.loads(rec.parent.data.tags.get(f"{TAG}search", "{}")).get("base", {})
     columns = (("val_acc", "val acc"), *((f"val_acc_{n}shot", f"val acc n={n}") for n in base.get("shots", [])))
@@ -141,8 +141,8 @@ def _search_sections(rec: SweepRecord, images: Path) -> list[Section]:
 
 def _tuned(rec: SweepRecord, cell: dict, shots: list[int]) -> Section:
     """The best knobs beside the defaults, on the held-out task classes of the splits."""
-    from tactile_tune.search_spaces.nshot_search import INNER_SPLIT, TUNED
-    from tactile_tune.search_spaces.search import short_value
+    from tactile_tune.search_spaces.nshot_search import TUNED
+    from tactile_tune.trials import INNER_SPLIT, short_value
 
     runs = protocol_runs(rec)
     cfg = json.loads(runs[0].data.tags[f"{TAG}config"])

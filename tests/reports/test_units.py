@@ -7,7 +7,8 @@ import pytest
 from tactile_tune.errors import InputError
 from tactile_tune.reports.compare import verdict
 from tactile_tune.reports.document import Report, Section, Table, table_csv, to_html, to_markdown
-from tactile_tune.search_spaces.search import Dist, complete_spec
+from tactile_tune.search_spaces.search import Dist
+from tactile_tune.trials import complete_spec
 
 
 def _report():
