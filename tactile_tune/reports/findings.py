@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 from scipy import stats
 
-from tactile_tune.tracking.stats import summarize
+from tactile_tune.tracking.stats import fmt_short, summarize
 
 MAX_REPEATS = 1000  # beyond this the answer is "more than 1000"
 COLUMNS = ("study", "comparison", "test top-1 % (±95% CI)", "verdict")
@@ -124,17 +124,10 @@ def _mean(g: dict, metric: str) -> float:
     return -math.inf if math.isnan(s["mean"]) else s["mean"]
 
 
-def _short(values: list[float]) -> str:
-    s = summarize(values)
-    if s["n"] == 0:
-        return "—"
-    return f"{100 * s['mean']:.1f}" + ("" if math.isnan(s["ci95"]) else f" ±{100 * s['ci95']:.1f}")
-
-
 def _versus(study: str, comparison: str, a: dict, b: dict) -> Finding:
     diff, resolved, needed = separated(a["test_top1"], b["test_top1"])
-    return Finding(study, comparison, f"{_short(a['test_top1'])} vs {_short(b['test_top1'])}",
-                   diff, resolved, needed)
+    cells = " vs ".join(fmt_short(summarize(g["test_top1"]), mark_single=False) for g in (a, b))
+    return Finding(study, comparison, cells, diff, resolved, needed)
 
 
 def _numeric(values) -> list[str]:
@@ -167,9 +160,8 @@ def _cluster(cands: dict) -> list[Finding]:
         diffs = [c - r for r, c in zip(g["test_top1"], g["test_cluster_top1"])
                  if r is not None and c is not None]
         s, resolved, needed = paired(diffs)
-        cell = "—" if s["n"] == 0 else (f"{100 * s['mean']:+.1f}" +
-                                        ("" if math.isnan(s["ci95"]) else f" ±{100 * s['ci95']:.1f}"))
-        out.append(Finding("cluster", f"N={n}: cluster − random, paired", cell, s["mean"], resolved, needed))
+        out.append(Finding("cluster", f"N={n}: cluster − random, paired", fmt_short(s, signed=True, mark_single=False),
+                           s["mean"], resolved, needed))
     return out
 
 

@@ -103,11 +103,6 @@ def _epoch_map(profile: str) -> dict[int, int]:
     return {e: (prof.epochs(e) if prof else e) for e in paper.GLOVE_TABLE_3}
 
 
-def _short(r: dict, m: str) -> str:
-    ci = r[f"{m}_ci95"]
-    return f"{100 * r[f'{m}_mean']:.1f} (n=1)" if math.isnan(ci) else f"{100 * r[f'{m}_mean']:.1f} ±{100 * ci:.1f}"
-
-
 def _numeric(r: dict, keys=("study", "value", "epoch", "n")) -> dict:
     return {k: v for k, v in r.items() if not k.startswith("_") and (k in keys or "_" in k)}
 

@@ -19,6 +19,7 @@ import numpy as np  # noqa: E402
 from tactile_tune.reports import paper  # noqa: E402
 from tactile_tune.reports.document import Report, Section, Table  # noqa: E402
 from tactile_tune.tracking.record import SweepRecord  # noqa: E402
+from tactile_tune.tracking.stats import fmt_cell, fmt_pct  # noqa: E402
 from tactile_tune.tracking.store import TAG  # noqa: E402
 
 
@@ -121,7 +122,7 @@ def build(rec: SweepRecord, out: Path) -> tuple[Report, list[tuple]]:
         [f"Features u of the knowledge-trained network for the task classes of the hardest (split {hard}) "
          f"and the easiest (split {easy}) split by {ref} at n={shots[0]}."],
         images=[("tsne.png", "t-SNE of task-class features")]))
-    summary = [(r["method"], str(r["shots"]), f"{100 * r['mean']:.1f}", f"±{100 * r['ci95']:.1f}") for r in t1]
+    summary = [(r["method"], str(r["shots"]), fmt_pct(r["mean"]), f"±{fmt_pct(r['ci95'])}") for r in t1]
     return report, summary
 
 
@@ -150,7 +151,7 @@ def _tuned(rec: SweepRecord, cell: dict, shots: list[int]) -> Section:
     knobs = cfg["tuned"][method]
     rows, data = [], []
     for label, what in ((method, "default"), (method + TUNED, ", ".join(f"{k}={short_value(v)}" for k, v in knobs.items()))):
-        rows.append([label, what, *(_pct(cell[(label, n)]) if (label, n) in cell else "—" for n in shots)])
+        rows.append([label, what, *(_cell(cell[(label, n)]) if (label, n) in cell else "—" for n in shots)])
         data += [{"method": label, "knobs": what, **cell[(label, n)]} for n in shots if (label, n) in cell]
     return Section(f"Search: {method}'s best knobs against its defaults",
                    [f"The best trial's knobs (by val acc) and the method's defaults, each on the held-out task "
@@ -160,17 +161,15 @@ def _tuned(rec: SweepRecord, cell: dict, shots: list[int]) -> Section:
                    [Table("search_tuned", ["method", "knobs", *(f"n={n}" for n in shots)], rows, data=data)])
 
 
-def _pct(r: dict) -> str:
-    if r["tasks"] < 2:
-        return f"{100 * r['mean']:.1f} (n=1)"
-    return (f"{100 * r['mean']:.1f} ± {100 * r['std']:.1f} "
-            f"[{100 * (r['mean'] - r['ci95']):.1f}, {100 * (r['mean'] + r['ci95']):.1f}]")
+def _cell(r: dict) -> str:
+    """A ``table_one`` row as a cell: its tasks are the summary's n."""
+    return fmt_cell({**r, "n": r["tasks"]})
 
 
 def _table_i(cell: dict, methods: list[str], shots: list[int]) -> Section:
     rows = []
     for m in methods:
-        cells = [_pct(cell[(m, n)]) if (m, n) in cell else "—" for n in shots]
+        cells = [_cell(cell[(m, n)]) if (m, n) in cell else "—" for n in shots]
         ref = paper.NSHOT_TABLE_I.get(m)
         rows.append([m, *cells, "/".join(map(str, ref)) if ref else "—"])
     return Section("Table I: 6-way n-shot accuracy",
@@ -182,23 +181,23 @@ def _table_i(cell: dict, methods: list[str], shots: list[int]) -> Section:
 def _table_ii(splits, cell, ref: str, n: int, hard: int, easy: int) -> Section:
     means, nk = split_means(splits, ref, n), split_means(splits, "NK", n)
     p = paper.NSHOT_TABLE_II
-
-    def sd(v):
-        return "—" if math.isnan(v) else f"{100 * v:.1f}"
-
     rows = []
     for label, i in (("hard", hard), ("easy", easy)):
-        nk_cell = f"{100 * nk[i][0]:.1f} ({sd(nk[i][1])})" if i in nk else "—"
-        rows.append([f"{label} (split {i})", f"{100 * means[i][0]:.1f} ({sd(means[i][1])})", nk_cell,
+        rows.append([f"{label} (split {i})", _with_sigma(*means[i]), _with_sigma(*nk[i]) if i in nk else "—",
                      f"{p[label][0]} ({p[label][1]})", f"{p[label][2]}"])
     r_ref, r_nk = cell[(ref, n)], cell.get(("NK", n))
-    rows.append(["mean", f"{100 * r_ref['mean']:.1f} ({sd(r_ref['sigmaR'])})",
-                 f"{100 * r_nk['mean']:.1f} ({sd(r_nk['sigmaR'])})" if r_nk else "—",
+    rows.append(["mean", _with_sigma(r_ref["mean"], r_ref["sigmaR"]),
+                 _with_sigma(r_nk["mean"], r_nk["sigmaR"]) if r_nk else "—",
                  f"{p['mean'][0]} ({p['mean'][1]})", f"{p['mean'][2]} ({p['mean'][3]})"])
     return Section(f"Table II: hardest and easiest split, {ref} and NK at n={n}",
                    ["Accuracy in %, with sigma_R (std over the runs within a split) in brackets; "
                     "the mean row's sigma_R is averaged over splits."],
                    [Table("table2", ["split", ref, "NK", "paper OL-mean", "paper NK"], rows)])
+
+
+def _with_sigma(mean: float, sigma: float) -> str:
+    """``56.0 (5.5)`` in %: a mean with its sigma_R in brackets, ``—`` where one run has none."""
+    return f"{fmt_pct(mean)} ({'—' if math.isnan(sigma) else fmt_pct(sigma)})"
 
 
 def _efficiency(cell: dict, ref: str, shots: list[int]) -> Section:
@@ -209,7 +208,7 @@ def _efficiency(cell: dict, ref: str, shots: list[int]) -> Section:
         f = efficiency_factor(curve, r_ref["mean"])
         text.append("Sample efficiency: NK needs "
                     + (f"about {f:.1f}x the samples" if f else f"more than {max(shots)}x the samples")
-                    + f" to match 1-shot OL-mean ({100 * r_ref['mean']:.1f}%); the paper reports about "
+                    + f" to match 1-shot OL-mean ({fmt_pct(r_ref['mean'])}%); the paper reports about "
                     f"{paper.NSHOT_EFFICIENCY}x.")
     else:
         text.append("The sample-efficiency factor needs OL-mean at n=1 and NK in the same sweep.")

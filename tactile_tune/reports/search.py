@@ -20,8 +20,9 @@ from tactile_tune.reports import paper  # noqa: E402
 from tactile_tune.reports.document import Section, Table  # noqa: E402
 from tactile_tune.search_spaces.search import Dist, dists_from_json  # noqa: E402
 from tactile_tune.tracking.record import SweepRecord  # noqa: E402
-from tactile_tune.tracking.stats import fmt_cell, summarize  # noqa: E402
+from tactile_tune.tracking.stats import fmt_cell, fmt_pct, summarize  # noqa: E402
 from tactile_tune.tracking.store import FINISHED, TAG  # noqa: E402
+from tactile_tune.trials import short_value  # noqa: E402
 
 
 def sections(rec: SweepRecord, images: Path) -> list[Section]:
@@ -51,7 +52,7 @@ def trials_section(rec: SweepRecord, images: Path, columns: tuple[tuple[str, str
     rows = []
     for i, r in enumerate(runs):
         m, cfg = r.data.metrics, json.loads(r.data.tags.get(f"{TAG}config", "{}"))
-        rows.append([str(i), *(_v(cfg.get(k)) for k in dists), *(_pct(m.get(c)) for c, _ in columns),
+        rows.append([str(i), *(short_value(cfg.get(k)) for k in dists), *(fmt_pct(m.get(c)) for c, _ in columns),
                      r.data.tags.get(f"{TAG}outcome", r.info.status.lower())])
     text = [f"Optuna {spec['sampler']} sampler, scheduler {spec['scheduler']}, {spec['trials']} trials over "
             + ", ".join(f"{k} {d.describe()}" for k, d in dists.items()) + f", maximising {metric}. " + note
@@ -131,11 +132,3 @@ def _plot(study, fn: str, path: Path) -> bool:
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return True
-
-
-def _v(value) -> str:
-    return f"{value:.3g}" if isinstance(value, float) else str(value)
-
-
-def _pct(value) -> str:
-    return "—" if value is None else f"{100 * value:.1f}"

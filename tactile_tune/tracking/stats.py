@@ -26,20 +26,37 @@ def summarize(values) -> dict[str, float]:
             "ci95": float(stats.t.ppf(0.975, n - 1) * std / math.sqrt(n))}
 
 
-def fmt_cell(s: dict[str, float], scale: float = 100.0) -> str:
-    """``80.1 ± 1.2 [78.9, 81.3]`` in percent; the CI is omitted when undefined."""
+def fmt_pct(x: float | None, scale: float = 100.0, signed: bool = False) -> str:
+    """``80.1`` (``+2.3`` when ``signed``): a fraction in percent, one decimal; ``—`` when missing.
+
+    Every cell below builds on it, so all tables round the same way.
+    """
+    if x is None:
+        return "—"
+    return f"{x * scale:+.1f}" if signed else f"{x * scale:.1f}"
+
+
+def fmt_cell(s: dict[str, float], scale: float = 100.0, spread: bool = True) -> str:
+    """``80.1 ± 1.2 [78.9, 81.3]`` in percent: mean ± std [95% CI]; ``80.1 [78.9, 81.3]``
+    without ``spread`` (``compare``'s narrow column).  One value has no CI: ``80.1 (n=1)``."""
     if s["n"] == 0:
         return "—"
+    if s["n"] < 2:
+        return f"{fmt_pct(s['mean'], scale)} (n=1)"
     m, sd, ci = (s[k] * scale for k in ("mean", "std", "ci95"))
-    if math.isnan(sd):
-        return f"{m:.1f} (n=1)"
-    return f"{m:.1f} ± {sd:.1f} [{m - ci:.1f}, {m + ci:.1f}]"
+    return f"{m:.1f}{f' ± {sd:.1f}' if spread else ''} [{m - ci:.1f}, {m + ci:.1f}]"
 
 
-def fmt_short(s: dict[str, float], scale: float = 100.0) -> str:
-    """``80.1 ±1.2`` (the CI half-width), for narrow console tables."""
+def fmt_short(s: dict[str, float], scale: float = 100.0, signed: bool = False,
+              mark_single: bool = True) -> str:
+    """``80.1 ±1.2`` (the CI half-width), for narrow tables and sentences.
+
+    One value reads ``80.1 (n=1)``, or a bare ``80.1`` without ``mark_single`` (a finding's
+    cell, whose verdict already says that one repeat resolves nothing).
+    """
     if s["n"] == 0:
         return "—"
-    if math.isnan(s["ci95"]):
-        return f"{s['mean'] * scale:.1f} (n=1)"
-    return f"{s['mean'] * scale:.1f} ±{s['ci95'] * scale:.1f}"
+    mean = fmt_pct(s["mean"], scale, signed)
+    if s["n"] < 2:
+        return f"{mean} (n=1)" if mark_single else mean
+    return f"{mean} ±{fmt_pct(s['ci95'], scale)}"
