@@ -22,7 +22,6 @@ GLOVE_T_GPU_S = 0.058  # Table 4; the paper does not say per what
 NSHOT_TABLE_I = {"NK": (33.8, 57.0, 68.7), "Siamese": (66.7, 67.0, 75.6), "NN": (75.4, 84.4, 86.8),
                  "OL-FCL": (67.0, 83.8, 88.8), "OL": (75.0, 87.5, 89.9),
                  "OL-opt": (75.1, 87.6, 90.2), "OL-mean": (75.5, 87.9, 90.3)}
-NSHOT_SHOTS = (1, 5, 10)
 NSHOT_TABLE_II = {  # split -> (OL-mean, its sigma_R, NK, NK's sigma_R or None)
     "hard": (56.0, 5.5, 26.3, None), "easy": (90.4, 4.7, 43.7, None), "mean": (75.5, 5.5, 33.8, 5.3),
 }

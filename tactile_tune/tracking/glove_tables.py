@@ -7,13 +7,11 @@ resumed sweep's table covers every trial, whichever session ran it.
 
 from __future__ import annotations
 
-import csv
-import io
 from collections import defaultdict
 
 from mlflow.tracking import MlflowClient
 
-from tactile_tune.tracking.stats import fmt_cell, fmt_short, summarize
+from tactile_tune.tracking.stats import fmt_cell, summarize
 from tactile_tune.tracking.store import FINISHED, TAG
 
 METRICS = [f"{p}_{k}" for p in ("val", "test")
@@ -60,7 +58,6 @@ def table_rows(groups) -> list[dict]:
             row["n"] = s["n"]
             row.update({f"{m}_mean": s["mean"], f"{m}_std": s["std"], f"{m}_ci95": s["ci95"]})
             row[f"_{m}"] = fmt_cell(s)
-            row[f"_short_{m}"] = fmt_short(s)
         rows.append(row)
     return rows
 
@@ -70,25 +67,3 @@ def _order(value: str):
         return (0, float(value), "")
     except ValueError:
         return (1, 0.0, value)
-
-
-def to_csv(rows: list[dict]) -> str:
-    cols = [c for c in rows[0] if not c.startswith("_")] if rows else []
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, cols, extrasaction="ignore")
-    w.writeheader()
-    w.writerows(rows)
-    return buf.getvalue()
-
-
-def to_markdown(rows: list[dict], title: str) -> str:
-    out = [f"# {title}", "",
-           "Accuracy in %: mean ± std [95% CI of the mean, Student t] over repeats.", ""]
-    for study in dict.fromkeys(r["study"] for r in rows):
-        out += [f"## {study}", "", "| value | epoch | n | " + " | ".join(METRICS) + " |",
-                "|---|---|---|" + "---|" * len(METRICS)]
-        for r in (r for r in rows if r["study"] == study):
-            out.append(f"| {r['value']} | {r['epoch']} | {r['n']} | "
-                       + " | ".join(r[f"_{m}"] for m in METRICS) + " |")
-        out.append("")
-    return "\n".join(out)
