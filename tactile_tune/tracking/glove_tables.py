@@ -11,8 +11,8 @@ from collections import defaultdict
 
 from mlflow.tracking import MlflowClient
 
+from tactile_tune.tracking.record import usable
 from tactile_tune.tracking.stats import fmt_cell, summarize
-from tactile_tune.tracking.store import FINISHED, TAG
 
 METRICS = [f"{p}_{k}" for p in ("val", "test")
            for k in ("top1", "top3", "cluster_top1", "cluster_top3")]
@@ -23,8 +23,8 @@ def collect(client: MlflowClient, runs: list) -> dict[tuple[str, str, int], dict
     groups: dict[tuple[str, str, int], dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
     for run in runs:
         # Diverged runs (a non-finite loss) have no metrics for their last epochs: they are
-        # left out of the means and counted in the Markdown table's note instead.
-        if run.info.status != FINISHED or run.data.tags.get(f"{TAG}outcome") in ("crashed", "diverged", "stopped"):
+        # left out of the means, as are crashed and early-stopped ones.
+        if not usable(run):
             continue
         p = run.data.params
         read_at = [int(e) for e in p.get("read_at", p.get("epochs", "0")).split(",")]

@@ -21,6 +21,14 @@ from tactile_tune.errors import InputError
 from tactile_tune.tracking.store import (FAILED, FINISHED, TAG, check_reachable, children, redact,
                                          resolve_uri)
 
+# The outcomes of a finished run that has no usable result (mlflow_callback tags them).
+NO_RESULT = ("crashed", "diverged", "stopped")
+
+
+def usable(run) -> bool:
+    """A finished run with a result to count: not crashed, not diverged, not stopped early."""
+    return run.info.status == FINISHED and run.data.tags.get(f"{TAG}outcome") not in NO_RESULT
+
 
 @dataclass
 class SweepRecord:
@@ -55,8 +63,7 @@ class SweepRecord:
     @property
     def finished(self) -> list:
         """Finished child runs with a usable result (not crashed, not diverged)."""
-        return [r for r in self.runs if r.info.status == FINISHED
-                and r.data.tags.get(f"{TAG}outcome") not in ("crashed", "diverged", "stopped")]
+        return [r for r in self.runs if usable(r)]
 
     def counts(self) -> dict[str, int]:
         fin = sum(r.info.status == FINISHED for r in self.runs)
