@@ -22,7 +22,7 @@ import numpy as np  # noqa: E402
 from tactile_tune.reports import paper  # noqa: E402
 from tactile_tune.reports.document import Report, Section, Table  # noqa: E402
 from tactile_tune.reports.findings import COLUMNS as FINDING_COLUMNS, glove_findings  # noqa: E402
-from tactile_tune.tracking.glove_tables import METRICS, _order, collect, table_rows  # noqa: E402
+from tactile_tune.tracking.glove_tables import METRICS, collect, table_rows, value_order  # noqa: E402
 from tactile_tune.tracking.record import SweepRecord  # noqa: E402
 from tactile_tune.tracking.stats import fmt_cell, summarize  # noqa: E402
 from tactile_tune.tracking.store import TAG  # noqa: E402
@@ -252,7 +252,7 @@ def _curves(rec: SweepRecord, images: Path) -> Section | None:
     if not curves:
         return None
     rows, data = [], []
-    for (study, value), by_epoch in sorted(curves.items(), key=lambda kv: (kv[0][0], _order(kv[0][1]))):
+    for (study, value), by_epoch in sorted(curves.items(), key=lambda kv: (kv[0][0], value_order(kv[0][1]))):
         epochs = sorted(by_epoch)
         last, before = by_epoch[epochs[-1]], by_epoch[epochs[-2]]
         gain = summarize([a - b for a, b in zip(last, before)])

@@ -48,7 +48,8 @@ def collect(client: MlflowClient, runs: list) -> dict[tuple[str, str, int], dict
 
 def table_rows(groups) -> list[dict]:
     rows = []
-    for (study, value, epoch), metrics in sorted(groups.items(), key=lambda kv: (kv[0][0], _order(kv[0][1]), kv[0][2])):
+    for (study, value, epoch), metrics in sorted(groups.items(),
+                                                 key=lambda kv: (kv[0][0], value_order(kv[0][1]), kv[0][2])):
         # One frame: cluster selection is the anchor alone, so its columns copy top-1.
         row = {"study": study, "value": value, "epoch": epoch,
                "_n1": set(metrics.get("n_frames", ())) == {1}}
@@ -62,8 +63,9 @@ def table_rows(groups) -> list[dict]:
     return rows
 
 
-def _order(value: str):
+def value_order(value) -> tuple:
+    """A sort key for a configuration's value: numbers in numeric order, then words."""
     try:
         return (0, float(value), "")
-    except ValueError:
-        return (1, 0.0, value)
+    except (TypeError, ValueError):
+        return (1, 0.0, str(value))

@@ -8,6 +8,7 @@ from tactile_tune.errors import InputError
 from tactile_tune.reports.compare import verdict
 from tactile_tune.reports.document import Report, Section, Table, table_csv, to_html, to_markdown
 from tactile_tune.search_spaces.search import Dist
+from tactile_tune.tracking.glove_tables import value_order
 from tactile_tune.trials import complete_spec
 
 
@@ -28,6 +29,11 @@ def test_csv_prefers_numeric_rows():
     t = Table("t", ["a"], [["80.1 ± 1.0"]], data=[{"mean": 0.801, "ci95": 0.01}])
     assert table_csv(t).splitlines() == ["mean,ci95", "0.801,0.01"]
     assert table_csv(Table("u", ["a"], [["x"]])).splitlines() == ["a", "x"]
+
+
+def test_values_sort_as_numbers_then_as_words():
+    values = ["resnet18", "0.1", "1e-3", "10", None, "after"]
+    assert sorted(values, key=value_order) == ["1e-3", "0.1", "10", None, "after", "resnet18"]
 
 
 @pytest.mark.parametrize("a, b, want", [
