@@ -141,25 +141,30 @@ def _final(by: dict, study: str, value: str) -> dict | None:
 
 
 def _table_1(by: dict, split: str) -> Section | None:
-    cols = ("test_top1", "test_cluster_top1", "test_top3", "test_cluster_top3")
-    rows = []
-    for config in ("before", "after"):
-        r = _final(by, "optimized", config)
-        if r is None:
-            continue
-        rows.append([config, str(r["epoch"]), str(r["n"])]
-                    + [_vs_paper(r, m, p) for m, p in zip(cols, paper.GLOVE_TABLE_1[config])])
-    if not rows:
-        return None
     text = ["'before' is the STAG reference code's defaults (batch 32, 30 epochs, dropout 0.2, "
             "N 5, learning-rate period 100); 'after' is the paper's optimised configuration "
             "(batch 64, dropout 0.4, N 7, 200 epochs). The profile shortens training and caps N.",
             split_note(split)]
-    if any(r[0] for r in rows if by_n1(by, "optimized", r[0])):
-        text.append(_N1_NOTE)
-    return Section("Table 1: before vs after optimisation", text,
-                   [Table("table1", ["config", "epochs", "n", *(f"{_LABEL[m]}: ours / paper" for m in cols)],
-                          rows)])
+    return _beside_paper(by, "optimized", paper.GLOVE_TABLE_1, ("config", "epochs"),
+                         ("test_top1", "test_cluster_top1", "test_top3", "test_cluster_top3"),
+                         Section("Table 1: before vs after optimisation", text), "table1")
+
+
+def _beside_paper(by: dict, study: str, paper_rows: dict[str, tuple], header: tuple[str, str],
+                  cols: tuple[str, ...], section: Section, name: str) -> Section | None:
+    """``section`` with a table of our final row of each of the paper's configurations of
+    ``study`` beside the paper's numbers; None when the sweep ran none of them."""
+    rows = []
+    for value, ref in paper_rows.items():
+        r = _final(by, study, value)
+        if r is not None:
+            rows.append([value, str(r["epoch"]), str(r["n"]), *(_vs_paper(r, m, p) for m, p in zip(cols, ref))])
+    if not rows:
+        return None
+    if any(by_n1(by, study, row[0]) for row in rows):
+        section.text.append(_N1_NOTE)
+    section.tables.append(Table(name, [*header, "n", *(f"{_LABEL[m]}: ours / paper" for m in cols)], rows))
+    return section
 
 
 def _vs_paper(r: dict, m: str, paper_value: float) -> str:
@@ -178,22 +183,12 @@ _N1_NOTE = ("At N = 1 the cluster columns equal top-1 by construction (one frame
 
 
 def _table_2(by: dict, split: str) -> Section | None:
-    rows = []
-    for arch in paper.GLOVE_TABLE_3_ARCHS:
-        r = _final(by, "arch", arch)
-        if r is not None:
-            rows.append([arch, str(r["epoch"]), str(r["n"])]
-                        + [_vs_paper(r, m, p) for m, p in zip(TEST4, paper.GLOVE_TABLE_2[arch])])
-    if not rows:
-        return None
     text = ["Read at the end of each architecture's longest run (the paper: 200 epochs). ResNet18 and "
             "ResNet50 are the standard structures (7x7/2 stem); the paper's ResNet10-v1 has a 3x3/1 "
             "stem and two stages.", split_note(split)]
-    if any(by_n1(by, "arch", r[0]) for r in rows):
-        text.append(_N1_NOTE)
-    return Section("Table 2: architectures on the four test metrics", text,
-                   [Table("table2", ["arch", "epoch", "n", *(f"{_LABEL[m]}: ours / paper" for m in TEST4)],
-                          rows)])
+    return _beside_paper(by, "arch", {a: paper.GLOVE_TABLE_2[a] for a in paper.GLOVE_TABLE_3_ARCHS},
+                         ("arch", "epoch"), TEST4, Section("Table 2: architectures on the four test metrics", text),
+                         "table2")
 
 
 def _table_3(by: dict, epoch_of: dict[int, int], split: str) -> Section | None:
