@@ -3,7 +3,8 @@
 The builders (``glove``, ``nshot``) only decide what goes in; this module
 alone knows Markdown, HTML and CSV.  A written report is one file,
 ``report.md`` or ``report.html``, with ``images/`` beside it, or one CSV file
-per table for ``--format csv``.
+per table for ``--format csv``.  Every report opens with the same banner
+(:func:`banner`): what data the sweep ran on and what of it is missing.
 """
 
 from __future__ import annotations
@@ -13,6 +14,10 @@ import html
 import io
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from tactile_tune.tracking.record import SweepRecord
 
 FORMATS = ("md", "html", "csv")
 
@@ -60,6 +65,34 @@ class Report:
         else:
             raise ValueError(fmt)
         return path
+
+
+def banner(rec: SweepRecord, cells: str) -> list[str]:
+    """A report's opening lines: the data source, what is missing, how to read a cell."""
+    status = status_line(rec)
+    return [_data_line(rec), *([status] if status else []),
+            f"{cells} Sweep {rec.name}, MLflow parent run {rec.parent.info.run_id}."]
+
+
+def _data_line(rec: SweepRecord) -> str:
+    if rec.synthetic:
+        return ("Data: SYNTHETIC (tactile-tune's generated stand-in for the real set). "
+                "These are not the paper's results; the paper's own numbers are shown beside ours "
+                "for orientation only.")
+    return f"Data: {rec.tag('data')} (the real data file this sweep was run on)."
+
+
+def status_line(rec: SweepRecord) -> str | None:
+    """None for a complete sweep; otherwise what is missing, and why."""
+    c = rec.counts()
+    missing = c["total"] - c["finished"]
+    if missing <= 0 and rec.state == "finished":
+        return None
+    why = {"running": "is still running", "interrupted": "was interrupted",
+           "finished": "finished with failed trials"}.get(rec.state, f"is {rec.state}")
+    return (f"INCOMPLETE: sweep {rec.name} {why}; {missing} of {c['total']} trials are missing "
+            f"from these tables ({c['running']} running or interrupted, {c['failed']} failed, "
+            f"{c['pending']} not started).")
 
 
 def table_csv(t: Table) -> str:

@@ -20,7 +20,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from tactile_tune.reports import paper  # noqa: E402
-from tactile_tune.reports.document import Report, Section, Table  # noqa: E402
+from tactile_tune.reports.document import Report, Section, Table, banner  # noqa: E402
 from tactile_tune.reports.findings import COLUMNS as FINDING_COLUMNS, glove_findings  # noqa: E402
 from tactile_tune.tracking.glove_tables import METRICS, collect, table_rows, value_order  # noqa: E402
 from tactile_tune.tracking.record import SweepRecord  # noqa: E402
@@ -42,8 +42,8 @@ def build(rec: SweepRecord, out: Path, timing: bool = True) -> tuple[Report, lis
     images.mkdir(parents=True, exist_ok=True)
     groups = collect(rec.client, rec.finished)
     rows = table_rows(groups)
-    report = Report(f"Glove grid: sweep {rec.name} ({rec.tag('profile')} profile)", rec.banner(
-        f"Each cell: mean ± std [95% CI of the mean, Student t] over repeats, in %; '(n=1)' marks a "
+    report = Report(f"Glove grid: sweep {rec.name} ({rec.tag('profile')} profile)", banner(
+        rec, f"Each cell: mean ± std [95% CI of the mean, Student t] over repeats, in %; '(n=1)' marks a "
         f"single repeat, which has no spread. Chance top-1 is {CHANCE:.1f}%."))
     if not rows:
         report.sections.append(Section("No results yet", ["No trial of this sweep has finished."]))

@@ -17,7 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from tactile_tune.reports import paper  # noqa: E402
-from tactile_tune.reports.document import Report, Section, Table  # noqa: E402
+from tactile_tune.reports.document import Report, Section, Table, banner  # noqa: E402
 from tactile_tune.tracking.record import SweepRecord  # noqa: E402
 from tactile_tune.tracking.stats import fmt_cell, fmt_pct  # noqa: E402
 from tactile_tune.tracking.store import TAG  # noqa: E402
@@ -87,8 +87,8 @@ def build(rec: SweepRecord, out: Path) -> tuple[Report, list[tuple]]:
     """Tables I and II, the sample-efficiency curve, Fig. 5 and Fig. 6 (images in ``out/images``)."""
     images = out / "images"
     images.mkdir(parents=True, exist_ok=True)
-    report = Report(f"n-shot transfer: sweep {rec.name} ({rec.tag('profile')} profile)", rec.banner(
-        "Each cell: mean ± std [95% CI = 1.96 std/sqrt(tasks), the few-shot convention] over every "
+    report = Report(f"n-shot transfer: sweep {rec.name} ({rec.tag('profile')} profile)", banner(
+        rec, "Each cell: mean ± std [95% CI = 1.96 std/sqrt(tasks), the few-shot convention] over every "
         "split and run, in %."))
     searched = _search_sections(rec, images)
     report.sections += searched

@@ -75,31 +75,6 @@ class SweepRecord:
     def state(self) -> str:
         return self.tag("state", self.parent.info.status.lower())
 
-    def data_line(self) -> str:
-        if self.synthetic:
-            return ("Data: SYNTHETIC (tactile-tune's generated stand-in for the real set). "
-                    "These are not the paper's results; the paper's own numbers are shown beside ours "
-                    "for orientation only.")
-        return f"Data: {self.tag('data')} (the real data file this sweep was run on)."
-
-    def status_line(self) -> str | None:
-        """None for a complete sweep; otherwise what is missing, and why."""
-        c = self.counts()
-        missing = c["total"] - c["finished"]
-        if missing <= 0 and self.state == "finished":
-            return None
-        why = {"running": "is still running", "interrupted": "was interrupted",
-               "finished": "finished with failed trials"}.get(self.state, f"is {self.state}")
-        return (f"INCOMPLETE: sweep {self.name} {why}; {missing} of {c['total']} trials are missing "
-                f"from these tables ({c['running']} running or interrupted, {c['failed']} failed, "
-                f"{c['pending']} not started).")
-
-    def banner(self, cells: str) -> list[str]:
-        """A report's opening lines: the data source, what is missing, how to read a cell."""
-        status = self.status_line()
-        return [self.data_line(), *([status] if status else []),
-                f"{cells} Sweep {self.name}, MLflow parent run {self.parent.info.run_id}."]
-
     # -- artifacts -----------------------------------------------------------
     def artifact(self, run, path: str) -> Path:
         """A local path to one artifact of a run, downloading only when it is remote."""
