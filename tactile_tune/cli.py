@@ -58,8 +58,8 @@ def entry() -> None:
 
     Once the command is done and its exit handlers have run (Ray's shutdown, MLflow's,
     temp-file clean-up), the process ends without tearing the interpreter down module by
-    module: with torch, Ray and MLflow loaded that teardown took 1.9 s after every command
-    (``bench/fixed_costs.py``), and nothing is written in it.
+    module: with torch, Ray and MLflow loaded that teardown took most of a quick command's
+    time (``bench/fixed_costs.py``, docs/benchmarks.md), and nothing is written in it.
     """
     import atexit
     import os
@@ -275,6 +275,7 @@ def report(space, sweep, fmt, out, tracking_uri, log):
     """The paper's tables and figures for a sweep of SPACE, from its MLflow record."""
     from tactile_tune.orchestrator.spaces import get_space
     from tactile_tune.reports import log_report, render
+    from tactile_tune.reports.document import status_line
     from tactile_tune.tracking.record import open_sweep
 
     get_space(space)
@@ -282,7 +283,7 @@ def report(space, sweep, fmt, out, tracking_uri, log):
         # The sweep's name comes from the store: made safe before it names a folder.
         out = out or Path("reports") / (re.sub(r"[^A-Za-z0-9._-]", "_", rec.name).lstrip(".") or "sweep")
         paths, _ = render(rec, out, (fmt,))
-        status = rec.status_line()
+        status = status_line(rec)
         if status:
             click.echo(status)
         for path in paths:

@@ -8,6 +8,7 @@ import math
 from dataclasses import dataclass
 
 from tactile_tune.errors import InputError
+from tactile_tune.reports.document import status_line
 from tactile_tune.tracking.record import SweepRecord
 
 
@@ -44,7 +45,7 @@ def compare(a: SweepRecord, b: SweepRecord) -> Comparison:
         if a.tag(what) != b.tag(what):
             notes.append(f"{what} differs: {a.name} has {a.tag(what)}, {b.name} has {b.tag(what)}")
     for rec in (a, b):
-        status = rec.status_line()
+        status = status_line(rec)
         if status:
             notes.append(status)
     return Comparison(names, rows, sorted(ca.keys() - cb.keys(), key=_order),
