@@ -20,10 +20,10 @@ from pathlib import Path
 
 import torch
 
-from tactile_tune.data.glove_synth import synthetic_dataset
 from tactile_tune.checkpoints import build_model
-from tactile_tune.trainables.glove import _evaluate, _train_epoch, precise_bn
+from tactile_tune.data.glove_synth import synthetic_dataset
 from tactile_tune.glove_bundle import prepare_bundle
+from tactile_tune.trainables.glove import _evaluate, _train_epoch, precise_bn
 
 
 def train(bundle, x, cfg: dict, channels_last: bool) -> tuple[float, float]:

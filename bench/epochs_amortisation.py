@@ -13,9 +13,9 @@ from __future__ import annotations
 
 from collections import defaultdict
 
-from tactile_tune.search_spaces.glove_grid import STUDIES, plan
-
 from targets import check, verdict
+
+from tactile_tune.search_spaces.glove_grid import STUDIES, plan
 
 
 def main() -> None:

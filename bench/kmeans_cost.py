@@ -21,8 +21,8 @@ from tactile_tune import frames
 from tactile_tune.data.glove_synth import synthetic_dataset
 from tactile_tune.data.stag import partition
 from tactile_tune.frames import ClusterSelection, FramePools
-from tactile_tune.search_spaces.glove_profiles import PROFILES
 from tactile_tune.glove_bundle import EVAL_PARTS
+from tactile_tune.search_spaces.glove_profiles import PROFILES
 
 
 def fit_all(ds, pools: dict, n_values: list[int], inits: int) -> float:

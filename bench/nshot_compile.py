@@ -36,8 +36,8 @@ def _split():
 
     from tactile_tune.data.materials import synthetic_materials
     from tactile_tune.search_spaces.nshot import PROFILES
-    from tactile_tune.trials import draw_split
     from tactile_tune.trainables.nshot import class_rows
+    from tactile_tune.trials import draw_split
 
     ds = synthetic_materials(Path(CACHE) / "data", samples_per_class=PROFILES["quick"].samples_per_class)
     _, know = draw_split(0, len(ds.classes))

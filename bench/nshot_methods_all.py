@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 
 import torch
+from targets import check, verdict
 
 from tactile_tune.data.materials import synthetic_materials
 from tactile_tune.methods.base import KnowledgeContext
@@ -33,8 +34,6 @@ from tactile_tune.methods.registry import method_class, method_names
 from tactile_tune.search_spaces.nshot import PROFILES, plan
 from tactile_tune.trainables.nshot import class_rows, evaluate
 from tactile_tune.trials import draw_split
-
-from targets import check, verdict
 
 
 def main() -> None:

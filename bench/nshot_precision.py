@@ -21,12 +21,11 @@ import time
 
 import numpy as np
 import torch
+from tactnet_throughput import quick_knowledge
 
 from tactile_tune.methods.base import embed_frozen
 from tactile_tune.methods.knowledge import train_knowledge, train_siamese
 from tactile_tune.runtime import autocast
-
-from tactnet_throughput import quick_knowledge
 
 
 def main() -> None:

@@ -79,8 +79,8 @@ def plain(study: str, profile: str, work: Path) -> None:
     torch.set_num_threads(os.cpu_count() or 1)
     plan, bundle = _plan_and_bundle(study, profile, work / ".tactile_tune")
     x = torch.from_numpy(bundle.x)
-    from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU, EVAL_PARTS
     from tactile_tune.runtime import autocast, resolve_precision
+    from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU, EVAL_PARTS
 
     scaler = torch.amp.GradScaler("cuda", enabled=False)
     cpu = torch.device("cpu")

@@ -24,17 +24,16 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn.functional as F
+from step_flops import matmul_rate
 from torch.utils.flop_counter import FlopCounterMode
 
+from tactile_tune.checkpoints import build_model
 from tactile_tune.data.glove_synth import synthetic_dataset
 from tactile_tune.frames import random_selection
-from tactile_tune.models.registry import create_model
-from tactile_tune.checkpoints import build_model
-from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU, _train_epoch, precise_bn
 from tactile_tune.glove_bundle import prepare_bundle
+from tactile_tune.models.registry import create_model
 from tactile_tune.runtime import autocast
-
-from step_flops import matmul_rate
+from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU, _train_epoch, precise_bn
 
 CPU = torch.device("cpu")
 CASES = [("resnet10_v1", 1), ("resnet10_v1", 3), ("resnet18", 1), ("resnet50", 1)]

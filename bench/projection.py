@@ -29,10 +29,9 @@ import torch
 import torch.nn.functional as F
 
 from tactile_tune.models.registry import create_model
-from tactile_tune.search_spaces import glove_grid
-from tactile_tune.search_spaces.glove_profiles import PROFILES
-from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU
 from tactile_tune.runtime import autocast
+from tactile_tune.search_spaces import glove_grid
+from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU
 
 CLASSES = 27
 PAPER_TRAIN, PAPER_TEST, VAL_FRACTION = 1353 * CLASSES, 597 * CLASSES, 0.125

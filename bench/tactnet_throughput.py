@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn.functional as F
+from targets import check, verdict
 
 from tactile_tune.data.materials import synthetic_materials
 from tactile_tune.methods.knowledge import train_knowledge
@@ -30,8 +31,6 @@ from tactile_tune.models.tactnet import tactnet2
 from tactile_tune.search_spaces.nshot import PROFILES, plan
 from tactile_tune.trainables.nshot import class_rows
 from tactile_tune.trials import draw_split
-
-from targets import check, verdict
 
 
 def quick_knowledge(cache: str):

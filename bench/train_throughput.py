@@ -22,14 +22,13 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn.functional as F
+from targets import check, verdict
 
-from tactile_tune.data.glove_synth import synthetic_dataset
 from tactile_tune.checkpoints import build_model
-from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU, _train_epoch
+from tactile_tune.data.glove_synth import synthetic_dataset
 from tactile_tune.glove_bundle import prepare_bundle
 from tactile_tune.runtime import autocast
-
-from targets import check, verdict
+from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU, _train_epoch
 
 
 def main() -> None:

@@ -40,7 +40,7 @@ class Cli(click.Group):
         except click.ClickException as e:  # usage errors: unknown command, bad option
             _fail(e.format_message())
         except Exception as e:
-            from tactile_tune.orchestrator.disk_full import is_disk_full
+            from tactile_tune.files import is_disk_full
 
             if not is_disk_full(e):
                 raise
@@ -126,7 +126,7 @@ def run(space, profile, study, data, sets, methods, shots, splits, runs, name, r
         max_failures, search, trials, sampler, scheduler, quiet, progress_mode):
     """Run a sweep of SPACE (glove_grid or nshot), or of a space file (my_space.yaml)."""
     from tactile_tune.orchestrator.sweep import RunOptions, resume_hint, run_sweep
-    from tactile_tune.reports import publish
+    from tactile_tune.reports import publish_sweep
     from tactile_tune.search_spaces.base import parse_sets
 
     if resume and overwrite:
@@ -159,7 +159,7 @@ def run(space, profile, study, data, sets, methods, shots, splits, runs, name, r
                       gpus_per_trial=gpus_per_trial, max_concurrent=max_concurrent,
                       max_failures=max_failures,
                       resume=resume, retry_errored=retry_errored, overwrite=overwrite,
-                      confirm_overwrite=None if yes else _ask_before_discarding, publish=publish)
+                      confirm_overwrite=None if yes else _ask_before_discarding, publish=publish_sweep)
     out = run_sweep(sp, plan, opts)
     _print_summary(out)
     if out.interrupted:
@@ -252,7 +252,7 @@ def _print_summary(out) -> None:
 @click.option("--tracking-uri", help="MLflow tracking URI (default sqlite:///mlflow.db here)")
 def status(name, tracking_uri):
     """Trials finished / running / errored / pending of the sweep NAME, from the record."""
-    from tactile_tune.tracking.record import sweep_status
+    from tactile_tune.reports.record import sweep_status
 
     st = sweep_status(tracking_uri, name)
     click.echo(f"sweep {name} ({st['space']}, {st['profile']} profile, data: {st['data']}): "
@@ -276,7 +276,7 @@ def report(space, sweep, fmt, out, tracking_uri, log):
     from tactile_tune.orchestrator.spaces import get_space
     from tactile_tune.reports import log_report, render
     from tactile_tune.reports.document import status_line
-    from tactile_tune.tracking.record import open_sweep
+    from tactile_tune.reports.record import open_sweep
 
     get_space(space)
     with open_sweep(tracking_uri, sweep, space) as rec:
@@ -303,8 +303,9 @@ def compare(sweep_a, sweep_b, tracking_uri):
     from rich.console import Console
     from rich.table import Table
 
-    from tactile_tune.reports.compare import cell, compare as compare_records, label, verdict
-    from tactile_tune.tracking.record import open_sweep
+    from tactile_tune.reports.compare import cell, label, verdict
+    from tactile_tune.reports.compare import compare as compare_records
+    from tactile_tune.reports.record import open_sweep
 
     with open_sweep(tracking_uri, sweep_a) as a, open_sweep(tracking_uri, sweep_b) as b:
         cmp = compare_records(a, b)

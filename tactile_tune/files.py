@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import os
 import tempfile
 from collections.abc import Callable
@@ -65,3 +66,20 @@ def _sync_dir(folder: Path) -> None:
         pass
     finally:
         os.close(fd)
+
+
+# How a full disk shows in an error's text, where no OSError carries its errno (sqlite's, Ray's).
+DISK_FULL_SIGNS = ("no space left on device", "database or disk is full", "disk quota exceeded",
+          f"[errno {errno.ENOSPC}]", f"[errno {errno.EDQUOT}]")
+
+
+def is_disk_full(error: BaseException | str | None) -> bool:
+    """Whether an exception (or its chain), or a message, says the disk is full."""
+    seen = 0
+    while isinstance(error, BaseException) and seen < 10:
+        if isinstance(error, OSError) and error.errno in (errno.ENOSPC, errno.EDQUOT):
+            return True
+        if any(s in str(error).lower() for s in DISK_FULL_SIGNS):
+            return True
+        error, seen = error.__cause__ or error.__context__, seen + 1
+    return isinstance(error, str) and any(s in error.lower() for s in DISK_FULL_SIGNS)

@@ -21,14 +21,13 @@ import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
 import urllib.request
+from pathlib import Path
 
 import click
 
 from tactile_tune.errors import InputError
-from tactile_tune.tracking.record import open_store
-from tactile_tune.tracking.store import redact
+from tactile_tune.tracking.store import open_store, redact
 
 START_TIMEOUT_S = 60
 GUARD_STOP_S = 4.5  # the guard's stop takes at most 3 s and its polling; more means it hangs

@@ -2,8 +2,8 @@ import pytest
 import torch
 
 from tactile_tune import runtime
-from tactile_tune.trainables.glove import trial_precision
 from tactile_tune.runtime import autocast, native_bf16, resolve_precision
+from tactile_tune.trainables.glove import trial_precision
 
 CPU = torch.device("cpu")
 

@@ -18,8 +18,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-
-from tactile_tune.tracking.record import open_sweep
+from tactile_tune.reports.record import open_sweep
 
 
 def shoot(url: str, png: Path, height: int = 2400) -> None:

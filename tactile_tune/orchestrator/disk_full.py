@@ -17,11 +17,12 @@ line and the resume command.  Other records pass through untouched.
 from __future__ import annotations
 
 import contextlib
-import errno
 import logging
 import os
 import signal
 import threading
+
+from tactile_tune.files import DISK_FULL_SIGNS, is_disk_full
 
 # Where a full disk is logged, with tracebacks: a trial's failed task, Ray's state sync and
 # its experiment state, MLflow's sqlite session; then Ray's stop notice and its reading back
@@ -29,20 +30,6 @@ import threading
 LOGGERS = ("ray.tune.execution.tune_controller", "ray.train._internal.syncer",
            "ray.tune.execution.experiment_state", "mlflow.store.db.utils", "ray.tune.tune",
            "ray.tune.analysis.experiment_analysis")
-_SIGNS = ("no space left on device", "database or disk is full", "disk quota exceeded",
-          f"[errno {errno.ENOSPC}]", f"[errno {errno.EDQUOT}]")
-
-
-def is_disk_full(error: BaseException | str | None) -> bool:
-    """Whether an exception (or its chain), or a message, says the disk is full."""
-    seen = 0
-    while isinstance(error, BaseException) and seen < 10:
-        if isinstance(error, OSError) and error.errno in (errno.ENOSPC, errno.EDQUOT):
-            return True
-        if any(s in str(error).lower() for s in _SIGNS):
-            return True
-        error, seen = error.__cause__ or error.__context__, seen + 1
-    return isinstance(error, str) and any(s in error.lower() for s in _SIGNS)
 
 
 class Watch(logging.Filter):
@@ -101,5 +88,5 @@ def watch():
 def _line(error: BaseException | str) -> str:
     """The line that says the disk is full (a Ray task error puts it under a traceback)."""
     lines = [ln.strip() for ln in str(error).splitlines() if ln.strip()]
-    said = [ln for ln in lines if any(s in ln.lower() for s in _SIGNS)]
+    said = [ln for ln in lines if any(s in ln.lower() for s in DISK_FULL_SIGNS)]
     return (said or lines or [type(error).__name__])[-1][:200]

@@ -13,7 +13,7 @@ from tactile_tune.search_spaces.glove_profiles import PROFILES
 
 if TYPE_CHECKING:
     from tactile_tune.reports.document import Report
-    from tactile_tune.tracking.record import SweepRecord
+    from tactile_tune.reports.record import SweepRecord
 
 # The data, the trainable, the artifact hook and the report are imported where they are used:
 # the registry (a space file's parse, `tactile-tune list`) must not pay for Ray, MLflow or matplotlib.
@@ -59,8 +59,8 @@ def report(rec: SweepRecord, out: Path) -> tuple[Report, list[tuple]]:
 def compare_cells(rec: SweepRecord) -> tuple[tuple[str, ...], dict[tuple, dict[str, dict]]]:
     """A glove sweep's configurations (study, value, epoch read), on the four test metrics."""
     from tactile_tune.reports.glove import TEST4
-    from tactile_tune.tracking.glove_tables import collect
-    from tactile_tune.tracking.stats import summarize
+    from tactile_tune.reports.glove_tables import collect
+    from tactile_tune.reports.stats import summarize
 
     groups = collect(rec.client, rec.finished)
     return ("study", "value", "epoch"), {k: {m: summarize(g[m]) for m in TEST4} for k, g in groups.items()}

@@ -16,7 +16,7 @@ from tactile_tune.search_spaces.base import SweepPlan, typed
 
 if TYPE_CHECKING:
     from tactile_tune.reports.document import Report
-    from tactile_tune.tracking.record import SweepRecord
+    from tactile_tune.reports.record import SweepRecord
 
 # The trainables, the artifact hook and the report are imported where they are used: the
 # registry (a space file's parse, `tactile-tune list`) must not pay for Ray, MLflow or matplotlib.

@@ -19,8 +19,7 @@ from pathlib import Path
 from tactile_tune.errors import InputError
 from tactile_tune.orchestrator.spaces import Space, all_spaces, get_space
 from tactile_tune.search_spaces.base import SweepPlan, TrialSpec
-from tactile_tune.tracking.record import open_store
-from tactile_tune.tracking.store import TAG, redact
+from tactile_tune.tracking.store import TAG, open_store, redact
 
 
 @dataclass

@@ -18,7 +18,7 @@ from tactile_tune.search_spaces.base import SweepPlan
 
 if TYPE_CHECKING:
     from tactile_tune.reports.document import Report
-    from tactile_tune.tracking.record import SweepRecord
+    from tactile_tune.reports.record import SweepRecord
 
 
 @dataclass

@@ -18,6 +18,7 @@ import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from tactile_tune.errors import InputError, Interrupted, SweepFailure
 from tactile_tune.orchestrator import disk_full, storage_uri
@@ -26,7 +27,6 @@ from tactile_tune.orchestrator.lock import sweep_lock
 from tactile_tune.orchestrator.spaces import Prepared, Space
 from tactile_tune.search_spaces.base import SweepPlan
 from tactile_tune.tracking import store
-from tactile_tune.tracking.record import SweepRecord, record_of
 from tactile_tune.tracking.store import TAG
 from tactile_tune.trials import TrialConfig
 
@@ -51,9 +51,9 @@ class RunOptions:
     progress: str = "auto"  # live (a terminal), plain (lines), quiet; auto picks live or plain
     # --overwrite: called with what would be discarded, before anything is; raises to refuse
     confirm_overwrite: Callable[[str], None] | None = None
-    # The end of the sweep: its record -> the console summary rows (the CLI passes reports.publish,
-    # which writes and logs the report); None: no report, no summary.
-    publish: Callable[[SweepRecord], list[tuple]] | None = None
+    # The end of the sweep: (tracking URI, client, parent run id) -> the console summary rows (the
+    # CLI passes reports.publish_sweep, which writes and logs the report); None: no report, no summary.
+    publish: Callable[[str, Any, str], list[tuple]] | None = None
 
 
 @dataclass
@@ -280,7 +280,7 @@ def _confirmation(space: Space, plan: SweepPlan, client, exp_id, parent_id) -> S
 
 
 def _finish(plan, prepared, name, client, exp_id, parent_id, loggers, uri,
-            publish: Callable[[SweepRecord], list[tuple]] | None) -> Outcome:
+            publish: Callable[[str, Any, str], list[tuple]] | None) -> Outcome:
     runs = store.children(client, exp_id, parent_id)
     done = {r.data.tags.get(f"{TAG}trial_key") for r in runs if r.info.status == store.FINISHED}
     expected = {t.key for t in plan.trials} if plan.search is None else done
@@ -290,7 +290,7 @@ def _finish(plan, prepared, name, client, exp_id, parent_id, loggers, uri,
     interrupted = finished + len(failed) < plan.total or any(getattr(lg, "interrupted", False) for lg in loggers)
     client.set_tag(parent_id, f"{TAG}coverage", f"{finished} of {plan.total} trials")
     client.set_tag(parent_id, f"{TAG}state", "interrupted" if interrupted else "finished")
-    summary = publish(record_of(uri, client, parent_id)) if publish is not None else []
+    summary = publish(uri, client, parent_id) if publish is not None else []
     client.set_terminated(parent_id, store.KILLED if interrupted else store.FINISHED)
     return Outcome(name, plan.total, finished, failed, interrupted,
                    summary, prepared.summary_columns, uri, errors, plan.space, prepared.summary_caption)

@@ -11,7 +11,7 @@ from pathlib import Path
 from tactile_tune.errors import InputError
 from tactile_tune.files import atomic_write
 from tactile_tune.reports.document import FORMATS
-from tactile_tune.tracking.record import SweepRecord
+from tactile_tune.reports.record import SweepRecord, record_of
 
 
 def builder(space: str):
@@ -108,13 +108,18 @@ def _prune(out: Path, files: list[str]) -> None:
 
 
 def publish(rec: SweepRecord) -> list[tuple]:
-    """The end of a sweep (the CLI hands it to the sweep as ``RunOptions.publish``): the report
+    """The end of a sweep (through ``publish_sweep``): the report
     in every format, logged under ``report/`` on the parent run.  Returns the console summary rows."""
     with tempfile.TemporaryDirectory() as d:
         out = Path(d) / "report"
         _, summary = render(rec, out)
         _upload(rec, out)
     return summary
+
+
+def publish_sweep(uri: str, client, parent_id: str) -> list[tuple]:
+    """``publish`` of a live sweep's record: the hook the CLI hands the sweep (``RunOptions.publish``)."""
+    return publish(record_of(uri, client, parent_id))
 
 
 def log_report(rec: SweepRecord, out: Path) -> str | None:

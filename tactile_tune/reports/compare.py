@@ -9,7 +9,9 @@ from dataclasses import dataclass
 
 from tactile_tune.errors import InputError
 from tactile_tune.reports.document import status_line
-from tactile_tune.tracking.record import SweepRecord
+from tactile_tune.reports.glove_tables import value_order
+from tactile_tune.reports.record import SweepRecord
+from tactile_tune.reports.stats import fmt_cell
 
 
 @dataclass
@@ -69,11 +71,8 @@ def verdict(sa: dict, sb: dict) -> str:
 
 
 def cell(s: dict) -> str:
-    if s["n"] == 0:
-        return "—"
-    if math.isnan(s["ci95"]):
-        return f"{100 * s['mean']:.1f} (n=1)"
-    return f"{100 * s['mean']:.1f} [{100 * (s['mean'] - s['ci95']):.1f}, {100 * (s['mean'] + s['ci95']):.1f}]"
+    """``80.1 [78.9, 81.3]``: a mean and its 95% CI, in percent."""
+    return fmt_cell(s, spread=False)
 
 
 def label(names: tuple[str, ...], key: tuple) -> str:
@@ -84,10 +83,4 @@ def label(names: tuple[str, ...], key: tuple) -> str:
 
 
 def _order(key: tuple):
-    out = []
-    for part in key:
-        try:
-            out.append((0, float(part), ""))
-        except (TypeError, ValueError):
-            out.append((1, 0.0, str(part)))
-    return tuple(out)
+    return tuple(value_order(part) for part in key)

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from tactile_tune.tracking.record import SweepRecord
+    from tactile_tune.reports.record import SweepRecord
 
 FORMATS = ("md", "html", "csv")
 

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 from scipy import stats
 
-from tactile_tune.tracking.stats import fmt_short, summarize
+from tactile_tune.reports.stats import fmt_short, summarize
 
 MAX_REPEATS = 1000  # beyond this the answer is "more than 1000"
 COLUMNS = ("study", "comparison", "test top-1 % (±95% CI)", "verdict")

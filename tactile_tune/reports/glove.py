@@ -21,10 +21,11 @@ import numpy as np  # noqa: E402
 
 from tactile_tune.reports import paper  # noqa: E402
 from tactile_tune.reports.document import Report, Section, Table, banner  # noqa: E402
-from tactile_tune.reports.findings import COLUMNS as FINDING_COLUMNS, glove_findings  # noqa: E402
-from tactile_tune.tracking.glove_tables import METRICS, collect, table_rows, value_order  # noqa: E402
-from tactile_tune.tracking.record import SweepRecord  # noqa: E402
-from tactile_tune.tracking.stats import fmt_cell, summarize  # noqa: E402
+from tactile_tune.reports.findings import COLUMNS as FINDING_COLUMNS  # noqa: E402
+from tactile_tune.reports.findings import glove_findings
+from tactile_tune.reports.glove_tables import METRICS, collect, table_rows, value_order  # noqa: E402
+from tactile_tune.reports.record import SweepRecord  # noqa: E402
+from tactile_tune.reports.stats import fmt_cell, summarize  # noqa: E402
 from tactile_tune.tracking.store import TAG  # noqa: E402
 
 _KNOWN = {"lr", "epochs", "batch_size", "dropout", "nframes", "arch", "optimized", "best", "search"}

@@ -18,8 +18,8 @@ import numpy as np  # noqa: E402
 
 from tactile_tune.reports import paper  # noqa: E402
 from tactile_tune.reports.document import Report, Section, Table, banner  # noqa: E402
-from tactile_tune.tracking.record import SweepRecord  # noqa: E402
-from tactile_tune.tracking.stats import fmt_cell, fmt_pct  # noqa: E402
+from tactile_tune.reports.record import SweepRecord  # noqa: E402
+from tactile_tune.reports.stats import fmt_cell, fmt_pct  # noqa: E402
 from tactile_tune.tracking.store import TAG  # noqa: E402
 
 

@@ -18,9 +18,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from tactile_tune.reports import paper  # noqa: E402
 from tactile_tune.reports.document import Section, Table  # noqa: E402
+from tactile_tune.reports.record import SweepRecord  # noqa: E402
+from tactile_tune.reports.stats import fmt_cell, fmt_pct, summarize  # noqa: E402
 from tactile_tune.search_spaces.search import Dist, dists_from_json  # noqa: E402
-from tactile_tune.tracking.record import SweepRecord  # noqa: E402
-from tactile_tune.tracking.stats import fmt_cell, fmt_pct, summarize  # noqa: E402
 from tactile_tune.tracking.store import FINISHED, TAG  # noqa: E402
 from tactile_tune.trials import short_value  # noqa: E402
 

@@ -28,7 +28,7 @@ from mlflow.entities import Metric, Param, RunTag
 from mlflow.tracking import MlflowClient
 from ray.tune import Callback
 
-from tactile_tune.orchestrator.disk_full import is_disk_full
+from tactile_tune.files import is_disk_full
 from tactile_tune.tracking.store import FAILED, FINISHED, TAG, children
 from tactile_tune.trials import TrialConfig, complete_spec, trial_spec
 

@@ -202,3 +202,19 @@ def children(client: MlflowClient, exp_id: str, parent_id: str) -> list:
 FINISHED = RunStatus.to_string(RunStatus.FINISHED)
 FAILED = RunStatus.to_string(RunStatus.FAILED)
 KILLED = RunStatus.to_string(RunStatus.KILLED)
+
+
+def sqlite_path(uri: str) -> Path | None:
+    """The database file of a ``sqlite:///`` URI; None for another store."""
+    return Path(uri[len("sqlite:///"):]) if uri.startswith("sqlite:///") else None
+
+
+def open_store(uri: str | None) -> tuple[str, MlflowClient]:
+    """The resolved URI and a client, refusing a store that is not there."""
+    uri = resolve_uri(uri)
+    db = sqlite_path(uri)
+    if db is not None and not db.is_file():
+        raise InputError(f"no MLflow store at {uri} (run a sweep first, or pass --tracking-uri)")
+    # Read-only: another program's sqlite file is refused before MLflow adds its tables to it.
+    check_reachable(uri, read_only=True)
+    return uri, MlflowClient(uri)

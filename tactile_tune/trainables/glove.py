@@ -28,8 +28,8 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-import torch
 import ray
+import torch
 import torch.nn.functional as F
 from ray import tune
 
@@ -37,8 +37,7 @@ from tactile_tune.checkpoints import build_model, load_glove_state, save_glove_s
 from tactile_tune.frames import random_selection
 from tactile_tune.glove_bundle import EVAL_PARTS, GloveBundle
 from tactile_tune.models.batchnorm import recalibrate_batchnorm
-from tactile_tune.runtime import (autocast, device_label, resolve_precision, shared_tensor,
-                                             trial_device)
+from tactile_tune.runtime import autocast, device_label, resolve_precision, shared_tensor, trial_device
 from tactile_tune.trials import complete_spec
 
 AUGMENT_STD = 0.015  # the reference code's N(0, 0.015) training noise

@@ -25,15 +25,20 @@ import ray
 import torch
 from ray import tune
 
-from tactile_tune.checkpoints import (ACCURACIES_FILE, SPLIT_FILE, TASK_FEATURES_FILE, knowledge_net, load_knowledge,
-                                      save_knowledge)
+from tactile_tune.checkpoints import (
+    ACCURACIES_FILE,
+    SPLIT_FILE,
+    TASK_FEATURES_FILE,
+    knowledge_net,
+    load_knowledge,
+    save_knowledge,
+)
 from tactile_tune.data.materials import MaterialDataset
 from tactile_tune.methods.base import KnowledgeContext, embed_frozen, remember_features, rows_of
 from tactile_tune.methods.concept_learning import ol_prior
 from tactile_tune.methods.knowledge import train_knowledge, train_siamese
 from tactile_tune.methods.registry import create_method, method_class
-from tactile_tune.runtime import (device_label, resolve_precision, shared_tensor,
-                                              trial_device)
+from tactile_tune.runtime import device_label, resolve_precision, shared_tensor, trial_device
 from tactile_tune.trials import draw_split
 
 

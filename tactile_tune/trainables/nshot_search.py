@@ -29,8 +29,8 @@ from tactile_tune.files import atomic_write, make_dir
 from tactile_tune.methods.base import KnowledgeContext
 from tactile_tune.methods.knowledge import train_knowledge
 from tactile_tune.models.tactnet import tactnet2
-from tactile_tune.trainables.nshot import class_rows, evaluate, train_nshot
 from tactile_tune.runtime import device_label, shared_tensor, trial_device
+from tactile_tune.trainables.nshot import class_rows, evaluate, train_nshot
 from tactile_tune.trials import INNER_METRIC, INNER_SEED, complete_spec, inner_split
 
 _KNOWLEDGE_KEYS = ("split", "knowledge_epochs", "knowledge_lr", "l2", "feature_dim")

@@ -12,9 +12,9 @@ import os
 import random
 import secrets
 import select
-import socket
 import shutil
 import signal
+import socket
 import sqlite3
 import subprocess
 import sys

@@ -9,8 +9,8 @@ from mlflow.tracking import MlflowClient
 
 from tactile_tune.data.glove_synth import synthetic_dataset
 from tactile_tune.frames import random_selection
-from tactile_tune.tracking.glove_tables import METRICS
 from tactile_tune.glove_bundle import prepare_bundle
+from tactile_tune.reports.glove_tables import METRICS
 
 
 def test_glove_smoke_sweep_records_everything(cli, ray_address, tmp_path):

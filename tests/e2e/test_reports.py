@@ -17,7 +17,7 @@ from click.testing import CliRunner
 from mlflow.tracking import MlflowClient
 
 from tactile_tune.cli import main
-from tactile_tune.tracking.stats import summarize
+from tactile_tune.reports.stats import summarize
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

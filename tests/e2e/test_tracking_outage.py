@@ -10,6 +10,7 @@ from mlflow.tracking import MlflowClient
 
 from tests.e2e.helpers import mlflow_server, server_env, stop_server, sweep_progress
 
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

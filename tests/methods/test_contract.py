@@ -110,10 +110,9 @@ def test_nk_explicit_hparams_skip_the_search(fresh_knowledge, tiny_episode):
 
 def test_a_tensor_is_hashed_once_and_again_after_an_in_place_change():
     import gc
+    import hashlib
 
     from tactile_tune.methods import base
-
-    import hashlib
 
     x = torch.randn(7, 5)
     first = base.tensor_digest(x)

@@ -4,8 +4,7 @@ from collections import defaultdict
 import pytest
 from scipy import stats
 
-from tactile_tune.reports.findings import (MAX_REPEATS, glove_findings, paired, repeats_needed,
-                                           separated)
+from tactile_tune.reports.findings import MAX_REPEATS, glove_findings, paired, repeats_needed, separated
 
 
 def test_intervals_apart_are_resolved_and_overlapping_ones_are_not():

@@ -8,9 +8,9 @@ import pytest
 from tactile_tune.errors import InputError
 from tactile_tune.reports.compare import verdict
 from tactile_tune.reports.document import Report, Section, Table, banner, status_line, table_csv, to_html, to_markdown
+from tactile_tune.reports.glove_tables import value_order
+from tactile_tune.reports.record import SweepRecord
 from tactile_tune.search_spaces.search import Dist
-from tactile_tune.tracking.glove_tables import value_order
-from tactile_tune.tracking.record import SweepRecord
 from tactile_tune.trials import complete_spec
 
 

@@ -81,7 +81,7 @@ def test_unknown_names(study, profile, message):
 def test_studies_that_share_a_configuration_share_its_trials():
     from types import SimpleNamespace
 
-    from tactile_tune.tracking.glove_tables import collect
+    from tactile_tune.reports.glove_tables import collect
 
     p = plan("all", "paper", {})
     shared = {t.key: t.config["aliases"] for t in p.trials if t.config.get("aliases")}

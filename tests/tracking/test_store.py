@@ -8,8 +8,7 @@ from http.server import BaseHTTPRequestHandler, HTTPServer
 import pytest
 
 from tactile_tune.errors import InputError
-from tactile_tune.tracking.record import open_store
-from tactile_tune.tracking.store import check_reachable, redact
+from tactile_tune.tracking.store import check_reachable, open_store, redact
 
 
 def _sqlite(path, *tables):

@@ -14,7 +14,6 @@ from tactile_tune.checkpoints import CONFUSION_FILE, PER_CLASS_FILE, load_glove_
 from tactile_tune.trainables.glove import _evaluate, precise_bn, train_glove
 
 
-
 class Oracle(nn.Module):
     """Logits that rank the classes by their distance to the first frame's mean: always right."""
 

@@ -18,8 +18,7 @@ from urllib.parse import unquote, urlparse
 from mlflow.tracking import MlflowClient
 
 from tactile_tune.errors import InputError
-from tactile_tune.tracking.store import (FAILED, FINISHED, TAG, check_reachable, children, redact,
-                                         resolve_uri)
+from tactile_tune.tracking.store import FAILED, FINISHED, TAG, children, open_store, redact, sqlite_path
 
 # The outcomes of a finished run that has no usable result (mlflow_callback tags them).
 NO_RESULT = ("crashed", "diverged", "stopped")
@@ -105,7 +104,7 @@ class SweepRecord:
         root = Path(unquote(parsed.path))
         if root.exists():
             return root
-        db = _sqlite_path(self.uri)
+        db = sqlite_path(self.uri)
         if db is not None and "mlruns" in root.parts:  # the store was copied elsewhere
             i = len(root.parts) - 1 - root.parts[::-1].index("mlruns")
             moved = db.parent.joinpath(*root.parts[i:])
@@ -123,21 +122,6 @@ class SweepRecord:
 
     def __exit__(self, *exc):
         self.close()
-
-
-def _sqlite_path(uri: str) -> Path | None:
-    return Path(uri[len("sqlite:///"):]) if uri.startswith("sqlite:///") else None
-
-
-def open_store(uri: str | None) -> tuple[str, MlflowClient]:
-    """The resolved URI and a client, refusing a store that is not there."""
-    uri = resolve_uri(uri)
-    db = _sqlite_path(uri)
-    if db is not None and not db.is_file():
-        raise InputError(f"no MLflow store at {uri} (run a sweep first, or pass --tracking-uri)")
-    # Read-only: another program's sqlite file is refused before MLflow adds its tables to it.
-    check_reachable(uri, read_only=True)
-    return uri, MlflowClient(uri)
 
 
 def record_of(uri: str, client: MlflowClient, parent_id: str) -> SweepRecord:

@@ -3,7 +3,7 @@ import math
 import pytest
 from scipy import stats
 
-from tactile_tune.tracking.stats import fmt_cell, fmt_pct, fmt_short, summarize
+from tactile_tune.reports.stats import fmt_cell, fmt_pct, fmt_short, summarize
 
 
 def test_t_interval_by_hand():

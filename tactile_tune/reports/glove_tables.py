@@ -11,8 +11,8 @@ from collections import defaultdict
 
 from mlflow.tracking import MlflowClient
 
-from tactile_tune.tracking.record import usable
-from tactile_tune.tracking.stats import fmt_cell, summarize
+from tactile_tune.reports.record import usable
+from tactile_tune.reports.stats import fmt_cell, summarize
 
 METRICS = [f"{p}_{k}" for p in ("val", "test")
            for k in ("top1", "top3", "cluster_top1", "cluster_top3")]
