@@ -84,3 +84,21 @@ def test_plan_digests_through_without_runtime_are_the_recorded_ones():
         "db6fe9e675b2a524": nshot_search.search_plan("smoke", {"method": "OL-mean"}, 1, 3, "tpe", "fifo"),
     }
     assert {d: _digest(p) for d, p in plans.items()} == {d: d for d in plans}
+
+
+def test_a_searched_trial_gets_a_stable_identity_from_its_ray_id():
+    spec = {"space": "glove_grid", "arch": "resnet10_v1", "searched": ["lr"], "lr": 0.000123456}
+    a, b = complete_spec(spec, "abc123"), complete_spec(spec, "abc123")
+    assert a == b and a["key"] == "glove_grid/search/abc123" and a["value"] == "lr=0.000123"
+    assert complete_spec(spec, "abc124")["seed"] != a["seed"]
+    grid = {"key": "k", "seed": 3}
+    assert complete_spec(grid, "zzz") is grid  # a grid trial keeps its own key and seed
+
+
+def test_the_inner_classes_split_split_0s_knowledge_classes_and_avoid_its_task_classes():
+    task, know = draw_split(0, 36)
+    inner_know, inner_val = inner_split(36)
+    assert inner_split(36) == (inner_know, inner_val)  # a fixed draw
+    assert len(inner_val) == 6 and len(inner_know) == 24
+    assert sorted(inner_know + inner_val) == know
+    assert not set(task) & set(inner_know + inner_val)

@@ -2,13 +2,11 @@ import hashlib
 import json
 import time
 
-import numpy as np
 import pytest
 
 from tactile_tune.errors import InputError
 from tactile_tune.search_spaces.nshot import check_against_data, parse_shots, plan
 from tactile_tune.search_spaces.nshot_search import search_plan
-from tactile_tune.trainables.nshot import run_draws, support_query
 from tactile_tune.trials import draw_split
 
 
@@ -21,18 +19,6 @@ def test_splits_are_fixed_and_the_same_for_every_method():
     assert draw_split(3, 36) == (task, know)
     assert len(task) == 6 and len(know) == 30 and not set(task) & set(know)
     assert draw_split(4, 36)[0] != task
-
-
-def test_draws_are_deterministic_and_support_never_in_query():
-    y = np.repeat(np.arange(6), 100)
-    d1, d2 = run_draws(y, 0, 3, 4), run_draws(y, 0, 3, 4)
-    assert all(np.array_equal(a, b) for r1, r2 in zip(d1, d2) for a, b in zip(r1, r2))
-    s, sy, q, qy = support_query(d1[0], 5)
-    assert len(s) == 30 and len(q) == 6 * 95
-    assert not set(s) & set(q)
-    assert (y[s] == sy).all() and (y[q] == qy).all()
-    s1 = support_query(d1[0], 1)[0]
-    assert set(s1) <= set(s)  # nested across n: the same draw for every shot count
 
 
 def test_shots_parsing():

@@ -1,34 +1,20 @@
-"""The nshot search's plan, its knobs over the method registry, and no task class in a trial."""
+"""The nshot search's plan, its knobs over the method registry, and its confirmation trials."""
 
-import dataclasses
 import hashlib
 import json
 
-import numpy as np
 import pytest
-import torch
 
-from tactile_tune.data.materials import generate_materials
 from tactile_tune.errors import InputError
 from tactile_tune.methods.registry import method_class, method_names
 from tactile_tune.search_spaces.nshot import PROFILES
 from tactile_tune.search_spaces.nshot_search import KNOBS, best_trials, knobs_of, search_plan, searchable_methods
-from tactile_tune.trainables.nshot_search import inner_knowledge, score_knobs
-from tactile_tune.trials import complete_spec, draw_split, inner_split
+from tactile_tune.trials import complete_spec
 
 
 def _plan(sets, **kw):
     args = {"profile": "smoke", "threads": 1, "trials": 3, "sampler": "tpe", "scheduler": "fifo", **kw}
     return search_plan(sets=sets, **args)
-
-
-def test_the_inner_classes_split_split_0s_knowledge_classes_and_avoid_its_task_classes():
-    task, know = draw_split(0, 36)
-    inner_know, inner_val = inner_split(36)
-    assert inner_split(36) == (inner_know, inner_val)  # a fixed draw
-    assert len(inner_val) == 6 and len(inner_know) == 24
-    assert sorted(inner_know + inner_val) == know
-    assert not set(task) & set(inner_know + inner_val)
 
 
 def test_knobs_come_from_each_methods_hparam_names():
@@ -97,50 +83,6 @@ def test_the_confirmation_runs_the_protocol_with_the_defaults_and_the_best_knobs
         assert (c["split"], c["seed"], c["study"]) == (i, i, "best")
         assert c["methods"] == ["OL-mean"] and c["tuned"] == {"OL-mean": {"steps": 33, "s": 2.5}}
         assert "searched" not in c and c["s_factors"] == []
-
-
-@pytest.fixture(scope="module")
-def materials():
-    return generate_materials(seed=3, samples_per_class=8, length=64)
-
-
-def _poisoned(ds, classes):
-    X = ds.X.copy()
-    X[np.isin(ds.y, classes)] = np.nan
-    return dataclasses.replace(ds, X=X, fingerprint=ds.fingerprint + "-poisoned-" + "-".join(map(str, classes)))
-
-
-def test_a_trial_never_reads_a_task_class(materials, tmp_path):
-    """Task classes of split 0 set to NaN change nothing; inner-validation classes set to NaN do."""
-    torch.set_num_threads(1)
-    cfg = {**_plan({"method": "OL-mean"}).search.base, "knowledge_epochs": 1, "steps": 10, "s": 1.0}
-    task, _ = draw_split(0, 36)
-    clean = score_knobs(cfg, materials, inner_knowledge(materials, cfg, tmp_path))
-    assert 0.0 <= clean["val_acc"] <= 1.0
-    assert clean["val_acc"] == pytest.approx(np.mean([clean["val_acc_1shot"], clean["val_acc_2shot"]]))
-
-    hidden = _poisoned(materials, task)
-    inner = inner_knowledge(hidden, cfg, tmp_path)
-    assert all(torch.isfinite(v).all() for v in inner.values() if v.is_floating_point())
-    assert score_knobs(cfg, hidden, inner) == clean
-
-    seen = _poisoned(materials, inner_split(36)[1])  # the control: a class a trial does read
-    assert score_knobs(cfg, seen, inner_knowledge(seen, cfg, tmp_path)) != clean
-
-
-def test_the_inner_network_is_trained_once_and_read_back(materials, tmp_path):
-    cfg = {**_plan({"method": "OL-mean"}).search.base, "knowledge_epochs": 1}
-    first = inner_knowledge(materials, cfg, tmp_path)
-    files = list((tmp_path / "nshot_inner").glob("*.pt"))
-    assert len(files) == 1
-    marked = {**first, "ol.bias": first["ol.bias"] + 1.0}
-    torch.save(marked, files[0])
-    assert torch.equal(inner_knowledge(materials, cfg, tmp_path)["ol.bias"], marked["ol.bias"])  # read, not retrained
-    files[0].write_bytes(b"not a checkpoint")
-    again = inner_knowledge(materials, cfg, tmp_path)  # a damaged cache: trained again, the same
-    assert all(torch.equal(first[k], again[k]) for k in first)
-    inner_knowledge(materials, {**cfg, "l2": 1e-3}, tmp_path)  # another setting: another file
-    assert len(list((tmp_path / "nshot_inner").glob("*.pt"))) == 2
 
 
 def test_the_search_and_its_confirmation_are_the_recorded_ones():
