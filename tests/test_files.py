@@ -1,4 +1,5 @@
-"""atomic_write: the whole file or the old one, flushed to the disk, and one line when the disk refuses."""
+"""atomic_write: the whole file or the old one, flushed to the disk, and one line when the disk refuses;
+and what counts as a full disk."""
 
 import errno
 import os
@@ -6,7 +7,7 @@ import os
 import pytest
 
 from tactile_tune.errors import InputError
-from tactile_tune.files import atomic_write, make_dir
+from tactile_tune.files import atomic_write, is_disk_full, make_dir
 
 
 def _disk_full(f):
@@ -43,16 +44,25 @@ def test_the_file_is_synced_before_the_rename_and_the_folder_after(tmp_path, mon
     assert (tmp_path / "a.json").read_bytes() == b"{}"
 
 
-def test_the_material_cache_on_a_full_disk_is_one_line_and_leaves_nothing(tmp_path, monkeypatch):
-    import numpy as np
+@pytest.mark.parametrize("error, full", [
+    (OSError(errno.ENOSPC, "No space left on device"), True),
+    (OSError(errno.EDQUOT, "Disk quota exceeded"), True),
+    (OSError(errno.EACCES, "Permission denied"), False),
+    (InputError("cannot write /x/cache.npz: no space left on device"), True),
+    ("(sqlite3.OperationalError) database or disk is full", True),
+    ("OSError: [Errno 28] Error writing bytes to file.", True),
+    ("connection refused", False),
+    (None, False),
+])
+def test_what_counts_as_a_full_disk(error, full):
+    assert is_disk_full(error) is full
 
-    from tactile_tune.data import materials
 
-    def savez_on_a_full_disk(fh, **arrays):  # the disk, not the cache code, stands in
-        _disk_full(fh)
-
-    monkeypatch.setattr(np, "savez", savez_on_a_full_disk)
-    with pytest.raises(InputError, match=f"^cannot write {tmp_path}/cache/materials_.*\\.npz: "
-                                         "no space left on device$"):
-        materials.synthetic_materials(tmp_path / "cache", samples_per_class=2)
-    assert os.listdir(tmp_path / "cache") == []
+def test_a_full_disk_is_found_down_the_exception_chain():
+    try:
+        try:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        except OSError as inner:
+            raise RuntimeError("the task failed") from inner
+    except RuntimeError as outer:
+        assert is_disk_full(outer)

@@ -1,6 +1,9 @@
-"""The material-set loader (.npz / .mat, validated) and the synthetic generator."""
+"""The material-set loader (.npz / .mat, validated), the synthetic generator and its cache."""
 
 from __future__ import annotations
+
+import errno
+import os
 
 import numpy as np
 import pytest
@@ -259,3 +262,23 @@ def test_near_twins_are_closer_than_random_pairs():
     # typical within-class spread.
     spread = np.mean([np.linalg.norm(f[ds.y == c] - means[c], axis=1).mean() for c in range(36)])
     assert np.mean(twin) < spread
+
+
+def _disk_full(f):
+    f.write(b"half a file")
+    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+
+def test_the_material_cache_on_a_full_disk_is_one_line_and_leaves_nothing(tmp_path, monkeypatch):
+    import numpy as np
+
+    from tactile_tune.data import materials
+
+    def savez_on_a_full_disk(fh, **arrays):  # the disk, not the cache code, stands in
+        _disk_full(fh)
+
+    monkeypatch.setattr(np, "savez", savez_on_a_full_disk)
+    with pytest.raises(InputError, match=f"^cannot write {tmp_path}/cache/materials_.*\\.npz: "
+                                         "no space left on device$"):
+        materials.synthetic_materials(tmp_path / "cache", samples_per_class=2)
+    assert os.listdir(tmp_path / "cache") == []

@@ -1,37 +1,10 @@
-"""Recognising a full disk, and stopping Ray Tune at the first sign (its real stop handler)."""
+"""Stopping Ray Tune at the first sign of a full disk (its real stop handler), and nothing else."""
 
 import errno
 import logging
 import signal
 
-import pytest
-
-from tactile_tune.errors import InputError
 from tactile_tune.orchestrator import disk_full
-
-
-@pytest.mark.parametrize("error, full", [
-    (OSError(errno.ENOSPC, "No space left on device"), True),
-    (OSError(errno.EDQUOT, "Disk quota exceeded"), True),
-    (OSError(errno.EACCES, "Permission denied"), False),
-    (InputError("cannot write /x/cache.npz: no space left on device"), True),
-    ("(sqlite3.OperationalError) database or disk is full", True),
-    ("OSError: [Errno 28] Error writing bytes to file.", True),
-    ("connection refused", False),
-    (None, False),
-])
-def test_what_counts_as_a_full_disk(error, full):
-    assert disk_full.is_disk_full(error) is full
-
-
-def test_a_full_disk_is_found_down_the_exception_chain():
-    try:
-        try:
-            raise OSError(errno.ENOSPC, "No space left on device")
-        except OSError as inner:
-            raise RuntimeError("the task failed") from inner
-    except RuntimeError as outer:
-        assert disk_full.is_disk_full(outer)
 
 
 def test_the_first_full_disk_stops_ray_tune_and_its_tracebacks_are_dropped(monkeypatch):

@@ -1,4 +1,4 @@
-"""The sweep lock: a second live run is refused, a killed run's lock is stale; --overwrite asks."""
+"""The sweep lock: a second live run is refused, a killed run's lock is stale, other sweeps are not blocked."""
 
 import os
 import signal
@@ -47,28 +47,3 @@ def test_locks_of_other_sweeps_do_not_block(tmp_path):
         with pytest.raises(InputError, match="already running"):
             with sweep_lock(str(tmp_path / "a"), "a"):
                 pass
-
-
-@pytest.mark.parametrize("answer, accepted", [("n", False), ("y", True), ("", False)])
-def test_overwrite_on_a_terminal_asks_first(answer, accepted, monkeypatch):
-    """A real pseudo-terminal on stdin: the question is asked there, and only 'y' goes on."""
-    from tactile_tune.cli import _ask_before_discarding
-
-    master, slave = os.openpty()
-    with os.fdopen(slave, "r") as tty:
-        monkeypatch.setattr(sys, "stdin", tty)
-        os.write(master, f"{answer}\n".encode())
-        if accepted:
-            _ask_before_discarding("--overwrite discards sweep 'x'")
-        else:
-            with pytest.raises(InputError, match="nothing discarded"):
-                _ask_before_discarding("--overwrite discards sweep 'x'")
-    os.close(master)
-
-
-def test_overwrite_in_a_script_needs_yes(monkeypatch):
-    from tactile_tune.cli import _ask_before_discarding
-
-    monkeypatch.setattr(sys, "stdin", open(os.devnull))
-    with pytest.raises(InputError, match=r"discards sweep 'x'\. In a script, add --yes to confirm"):
-        _ask_before_discarding("--overwrite discards sweep 'x'")

@@ -1,35 +1,12 @@
-"""--shots against the data, refused before any data is generated or read and before Ray starts."""
-
-import os
-import time
+"""--shots against the data: refused from the file's headers, before its data is read and before Ray starts."""
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from tactile_tune.cli import main
 from tactile_tune.errors import InputError
 from tactile_tune.orchestrator import nshot_space
-from tactile_tune.orchestrator.spaces import all_spaces
 from tactile_tune.search_spaces import nshot
 from tests.data import bombs
-
-# The imports of a run (torch, ray, mlflow, the reports) here, not in a timed test.
-all_spaces()
-import tactile_tune.orchestrator.sweep  # noqa: E402, F401
-import tactile_tune.reports  # noqa: E402, F401
-
-
-def test_shots_beyond_the_synthetic_set_are_refused_before_it_is_generated(tmp_path, monkeypatch):
-    # It took 40 s, 1 GB and left a 220 MB cache behind (.tactile_tune/data/materials_*.npz).
-    monkeypatch.chdir(tmp_path)
-    start = time.perf_counter()
-    result = CliRunner().invoke(main, ["run", "nshot", "--quiet", "--shots", "300000"])
-    assert time.perf_counter() - start < 3
-    assert result.exit_code == 2
-    assert result.stderr.strip().splitlines() == [
-        "error: --shots 300000 is too large: the smallest class has 100 samples, so n can be at most 99"]
-    assert os.listdir(tmp_path) == []  # no cache, no store, no Ray Tune state
 
 
 def test_shots_beyond_a_files_declared_samples_are_refused_from_its_headers(tmp_path):

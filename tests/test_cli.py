@@ -1,12 +1,24 @@
-"""Bad input: one line naming the problem, exit 2, no traceback, nothing created."""
+"""The command line: bad input is one line naming the problem, exit 2, no traceback, nothing created;
+--shots is checked before any data is made; --overwrite asks first."""
 
 import os
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
 import scipy.io
+from click.testing import CliRunner
+
+from tactile_tune.cli import main
+from tactile_tune.errors import InputError
+from tactile_tune.orchestrator.spaces import all_spaces
+
+# The imports of a run (torch, ray, mlflow, the reports) here, not in a timed test.
+all_spaces()
+import tactile_tune.orchestrator.sweep  # noqa: E402, F401
+import tactile_tune.reports  # noqa: E402, F401
 
 GOOD = ["run", "glove_grid", "--profile", "smoke", "--study", "lr"]
 
@@ -151,3 +163,40 @@ def test_a_database_store_without_its_driver_is_one_line_without_the_password(cl
     assert len(lines) == 1 and "secret" not in lines[0]
     assert lines[0].startswith("error: tracking store postgresql://u:***@127.0.0.1:1/db ")
     assert "needs the database driver 'psycopg'" in lines[0] or "is unreachable" in lines[0]
+
+
+def test_shots_beyond_the_synthetic_set_are_refused_before_it_is_generated(tmp_path, monkeypatch):
+    # It took 40 s, 1 GB and left a 220 MB cache behind (.tactile_tune/data/materials_*.npz).
+    monkeypatch.chdir(tmp_path)
+    start = time.perf_counter()
+    result = CliRunner().invoke(main, ["run", "nshot", "--quiet", "--shots", "300000"])
+    assert time.perf_counter() - start < 3
+    assert result.exit_code == 2
+    assert result.stderr.strip().splitlines() == [
+        "error: --shots 300000 is too large: the smallest class has 100 samples, so n can be at most 99"]
+    assert os.listdir(tmp_path) == []  # no cache, no store, no Ray Tune state
+
+
+@pytest.mark.parametrize("answer, accepted", [("n", False), ("y", True), ("", False)])
+def test_overwrite_on_a_terminal_asks_first(answer, accepted, monkeypatch):
+    """A real pseudo-terminal on stdin: the question is asked there, and only 'y' goes on."""
+    from tactile_tune.cli import _ask_before_discarding
+
+    master, slave = os.openpty()
+    with os.fdopen(slave, "r") as tty:
+        monkeypatch.setattr(sys, "stdin", tty)
+        os.write(master, f"{answer}\n".encode())
+        if accepted:
+            _ask_before_discarding("--overwrite discards sweep 'x'")
+        else:
+            with pytest.raises(InputError, match="nothing discarded"):
+                _ask_before_discarding("--overwrite discards sweep 'x'")
+    os.close(master)
+
+
+def test_overwrite_in_a_script_needs_yes(monkeypatch):
+    from tactile_tune.cli import _ask_before_discarding
+
+    monkeypatch.setattr(sys, "stdin", open(os.devnull))
+    with pytest.raises(InputError, match=r"discards sweep 'x'\. In a script, add --yes to confirm"):
+        _ask_before_discarding("--overwrite discards sweep 'x'")
