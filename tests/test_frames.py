@@ -6,21 +6,13 @@ from sklearn.cluster import KMeans
 from sklearn.decomposition import PCA
 
 from tactile_tune.frames import KMEANS_INITS, ClusterSelection, FramePools, random_selection
+from tests.frame_toys import toy_frames
 
 
 @pytest.fixture
 def toy():
-    """4 recordings x 30 frames, two well-separated 'grasp styles' per recording."""
-    rng = np.random.default_rng(0)
-    recording = np.repeat(np.arange(4), 30)
-    x = rng.normal(0, 0.01, (120, 32, 32)).astype(np.float32)
-    x[np.arange(120) % 3 == 0, :8] += 1.0  # a second mode inside every recording
-    valid = np.ones(120, bool)
-    valid[::10] = False
-    balanced = valid & (np.arange(120) % 2 == 0)
-    part = np.where(recording < 3, 0, 2).astype(np.int8)
-    mask = np.ones((32, 32), bool)
-    return x, recording, valid, balanced, part, mask
+    """The toy set of tests/frame_toys.py: 4 recordings x 30 frames, two grasp styles each."""
+    return toy_frames()
 
 
 def test_random_selection_stays_in_the_anchors_recording_and_partition(toy):
@@ -145,29 +137,3 @@ def test_cluster_picks_come_in_shuffled_order(toy):
         for row in sel.chosen[recording[sel.chosen[:, 0]] == rec]:
             orders.add(label[int(row[1])] < label[int(row[2])])
     assert orders == {True, False}  # both orders of the two other clusters occur
-
-
-@pytest.mark.parametrize("damage", ["truncated", "empty", "text", "other frames"])
-def test_a_damaged_kmeans_cache_is_fitted_again_with_a_warning(toy, tmp_path, capsys, damage):
-    from types import SimpleNamespace
-
-    from tactile_tune.glove_bundle import cluster_artifact_path, cluster_selections
-
-    x, recording, valid, balanced, part, mask = toy
-    pools = FramePools.build(recording, valid, balanced, part, 2)
-    ds = SimpleNamespace(x=x, recording=recording, mask=mask, fingerprint="toy", normalization="stag")
-    fresh = cluster_selections(ds, pools, [2], "test", "by_recording", 0, tmp_path)[2][0]
-    npz = cluster_artifact_path(tmp_path, ds, "by_recording", "test", 2, 0, len(pools.anchors))
-    good = npz.read_bytes()
-    if damage == "other frames":  # a readable file, but not this partition's selection
-        other = FramePools.build(recording, valid, balanced, part, 0)
-        ClusterSelection.fit(x, recording, other, [2], seed=0, mask=mask)[2].save(npz.parent, npz.stem)
-    else:
-        npz.write_bytes({"truncated": good[: len(good) // 2], "empty": b"", "text": b"hello"}[damage])
-    capsys.readouterr()
-    again = cluster_selections(ds, pools, [2], "test", "by_recording", 0, tmp_path)[2][0]
-    np.testing.assert_array_equal(again.chosen, fresh.chosen)
-    assert f"warning: the K-means cache {npz} is " in capsys.readouterr().err
-    rebuilt = ClusterSelection.cached(npz, 2, pools.anchors)  # written again, in place
-    assert rebuilt is not None and np.array_equal(rebuilt.chosen, fresh.chosen)
-    assert sorted(p.name for p in npz.parent.iterdir()) == [f"{npz.stem}.json", npz.name]

@@ -3,7 +3,6 @@ import torch
 
 from tactile_tune import runtime
 from tactile_tune.runtime import autocast, native_bf16, resolve_precision
-from tactile_tune.trainables.glove import trial_precision
 
 CPU = torch.device("cpu")
 
@@ -35,9 +34,3 @@ def test_autocast_computes_in_the_asked_precision():
         assert conv(x).dtype == torch.float32
     with autocast(CPU, "bf16"):
         assert conv(x).dtype == torch.bfloat16
-
-
-def test_records_from_before_the_option_ran_fp32_or_fp16():
-    assert trial_precision({}) == "fp32"
-    assert trial_precision({"amp": True}) == "fp16"
-    assert trial_precision({"precision": "bf16", "amp": True}) == "bf16"

@@ -1,4 +1,5 @@
-"""The glove trainable on a hand-made bundle whose answers are known: scoring, precise BN, one epoch."""
+"""The glove trainable on a hand-made bundle whose answers are known: scoring, precise BN, one epoch;
+and its learning-rate schedule and the precision of records from before the option."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ import torch
 from torch import nn
 
 from tactile_tune.checkpoints import CONFUSION_FILE, PER_CLASS_FILE, load_glove_state
-from tactile_tune.trainables.glove import _evaluate, precise_bn, train_glove
+from tactile_tune.trainables.glove import _evaluate, lr_factor, precise_bn, train_glove, trial_precision
 
 
 class Oracle(nn.Module):
@@ -107,3 +108,17 @@ def test_train_glove_runs_an_epoch_and_checkpoints_it(tiny_bundle, ray_address, 
     with result.checkpoint.as_directory() as d:
         assert load_glove_state(d)["epoch"] == 1
         assert (Path(d) / CONFUSION_FILE).exists() and (Path(d) / PER_CLASS_FILE).exists()
+
+
+def test_paper_schedule():
+    assert lr_factor(0, 1000) == 1.0
+    assert lr_factor(1000, 1000) == pytest.approx(0.1)
+    assert lr_factor(100, 100) == pytest.approx(0.1)
+    assert lr_factor(200, 100) == pytest.approx(0.01)
+    assert lr_factor(30, 1000) == pytest.approx(math.exp(-30 * math.log(10) / 1000))
+
+
+def test_records_from_before_the_option_ran_fp32_or_fp16():
+    assert trial_precision({}) == "fp32"
+    assert trial_precision({"amp": True}) == "fp16"
+    assert trial_precision({"precision": "bf16", "amp": True}) == "bf16"
