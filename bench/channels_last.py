@@ -58,8 +58,16 @@ def main() -> None:
     times = {False: [], True: []}
     top1 = {False: [], True: []}
     for seed in range(a.seeds):
-        cfg = {"arch": a.arch, "n_frames": a.frames, "dropout": 0.4, "batch_size": 32, "lr": 1e-3,
-               "seed": seed, "epochs": a.epochs, "samples_per_epoch": 384}
+        cfg = {
+            "arch": a.arch,
+            "n_frames": a.frames,
+            "dropout": 0.4,
+            "batch_size": 32,
+            "lr": 1e-3,
+            "seed": seed,
+            "epochs": a.epochs,
+            "samples_per_epoch": 384,
+        }
         for fmt in (False, True):
             s, acc = train(bundle, x, cfg, fmt)
             times[fmt].append(s)

@@ -50,12 +50,14 @@ from pathlib import Path
 
 from targets import check, verdict
 
-for _k, _v in {"MLFLOW_DISABLE_TELEMETRY": "true", "RAY_USAGE_STATS_ENABLED": "0",
-               "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}.items():
+for _k, _v in {
+    "MLFLOW_DISABLE_TELEMETRY": "true",
+    "RAY_USAGE_STATS_ENABLED": "0",
+    "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
+}.items():
     os.environ.setdefault(_k, _v)
 
-METRICS = ("train_loss", "val_top1", "val_top3", "test_top1", "test_top3",
-           "test_cluster_top1", "test_cluster_top3")
+METRICS = ("train_loss", "val_top1", "val_top3", "test_top1", "test_top3", "test_cluster_top1", "test_cluster_top3")
 HISTORIES = (*METRICS, "reported_at", "epoch_seconds")  # "epoch" is the step, not a metric
 LOOPBACK = {"node_ip_address": "127.0.0.1"}
 
@@ -111,7 +113,7 @@ class Probe:
         self.completed = 0
         self.delivery: list[float] = []  # report -> driver callback, Ray's part of the lag
         self.last_report = 0.0
-        self.backlog = 0                 # writes still queued when Tune's loop ended
+        self.backlog = 0  # writes still queued when Tune's loop ended
         self.fit_end = self.flushed = 0.0
         self.repaired: list[str] = []
         self.writes: list[tuple[str, float]] = []  # (what, seconds) of each write the writer made
@@ -231,7 +233,7 @@ class Poller(threading.Thread):
         while not self.stop.is_set():
             started = time.time()
             lg = PROBE.logger  # the run ids come from the writer's own map, not from a search
-            for key, run_id in (list(lg.by_key.items()) if lg else []):
+            for key, run_id in list(lg.by_key.items()) if lg else []:
                 if run_id not in ended and run_id not in active and self._picked(key):
                     active[run_id], self.sampled = set(), self.sampled + 1
             for run_id, seen in list(active.items()):
@@ -265,9 +267,24 @@ def start_server(work: Path, port: int) -> subprocess.Popen:
     (work / "artifacts").mkdir()
     log = open(work / "mlflow-server.log", "w")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "mlflow", "server", "--backend-store-uri", f"sqlite:///{work / 'mlflow.db'}",
-         "--artifacts-destination", str(work / "artifacts"), "--host", "127.0.0.1", "--port", str(port)],
-        stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        [
+            sys.executable,
+            "-m",
+            "mlflow",
+            "server",
+            "--backend-store-uri",
+            f"sqlite:///{work / 'mlflow.db'}",
+            "--artifacts-destination",
+            str(work / "artifacts"),
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(port),
+        ],
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
     deadline = time.time() + 180
     while time.time() < deadline:
         if proc.poll() is not None:
@@ -304,8 +321,9 @@ def measure(args) -> dict:
         import ray
         from ray.cluster_utils import Cluster
 
-        cluster = Cluster(initialize_head=True, head_node_args={
-            "num_cpus": args.cpus, "include_dashboard": False, **LOOPBACK})
+        cluster = Cluster(
+            initialize_head=True, head_node_args={"num_cpus": args.cpus, "include_dashboard": False, **LOOPBACK}
+        )
         for _ in range(args.nodes - 1):
             cluster.add_node(num_cpus=args.cpus, **LOOPBACK)
         ray.init(address=cluster.address, log_to_driver=False, configure_logging=False)
@@ -341,18 +359,33 @@ def sweep(args, uri: str, work: Path, server_sid: int) -> dict:
     mlflow.set_tracking_uri(uri)  # as run_sweep does; the model hook logs through it
     client = MlflowClient(uri)
     name = f"driver-scale-{args.trials}"
-    trials = [TrialSpec(f"scale/idle/i={i}/repeat=0", "idle", 0, f"idle {i}",
-                        {"study": "idle", "value": str(i), "repeat": 0, "seed": i,
-                         "epochs": args.epochs, "sleep_s": args.sleep})
-              for i in range(args.trials)]
+    trials = [
+        TrialSpec(
+            f"scale/idle/i={i}/repeat=0",
+            "idle",
+            0,
+            f"idle {i}",
+            {"study": "idle", "value": str(i), "repeat": 0, "seed": i, "epochs": args.epochs, "sleep_s": args.sleep},
+        )
+        for i in range(args.trials)
+    ]
     plan = SweepPlan("driver_scale", "idle", "bench", trials, description="driver scale benchmark")
     exp_id = store.experiment_id(client, plan.space)
-    parent_id = client.create_run(exp_id, run_name=name, tags={
-        f"{TAG}role": "sweep", f"{TAG}sweep": name, f"{TAG}data": "none", f"{TAG}profile": plan.profile,
-        f"{TAG}study": plan.study, f"{TAG}space": plan.space, f"{TAG}trials": str(plan.total)}).info.run_id
+    parent_id = client.create_run(
+        exp_id,
+        run_name=name,
+        tags={
+            f"{TAG}role": "sweep",
+            f"{TAG}sweep": name,
+            f"{TAG}data": "none",
+            f"{TAG}profile": plan.profile,
+            f"{TAG}study": plan.study,
+            f"{TAG}space": plan.space,
+            f"{TAG}trials": str(plan.total),
+        },
+    ).info.run_id
     hook = log_checkpoint_and_model if args.log_model else log_checkpoint
-    prepared = Prepared(trainable=idle_trial, params={}, data_tag="none", artifact_hook=hook,
-                        metric="val_top1")
+    prepared = Prepared(trainable=idle_trial, params={}, data_tag="none", artifact_hook=hook, metric="val_top1")
     opts = sw.RunOptions(name=name, max_concurrent=args.concurrent, cache_dir=work / "cache")
     callback.MlflowSweepLogger = instrumented(callback.MlflowSweepLogger)  # _fit imports it at call time
     callback._with_retries = timed(callback._with_retries)  # the writer looks it up at each write
@@ -367,8 +400,7 @@ def sweep(args, uri: str, work: Path, server_sid: int) -> dict:
         tracemalloc.start(8)
         before = tracemalloc.take_snapshot()
     with open(work / "progress.log", "w") as out, contextlib.redirect_stdout(out):
-        logger = sw._fit(plan, prepared, opts, name, str(work / "ray_results"), uri, exp_id, parent_id,
-                         resume=False)
+        logger = sw._fit(plan, prepared, opts, name, str(work / "ray_results"), uri, exp_id, parent_id, resume=False)
     heap = heap_growth(before, tracemalloc.take_snapshot()) if args.tracemalloc else None
     wall, ru1 = time.time() - wall0, resource.getrusage(resource.RUSAGE_SELF)
     srv1, rss1 = session_cpu_s(server_sid), rss()
@@ -380,24 +412,41 @@ def sweep(args, uri: str, work: Path, server_sid: int) -> dict:
     n = args.trials
     lags = [lag for _, lag in poller.samples]
     return {
-        "trials": n, "nodes": args.nodes, "cpus": args.nodes * args.cpus, "concurrent": args.concurrent,
-        "epochs": args.epochs, "sleep_s": args.sleep, "log_model": args.log_model,
-        "wall_s": wall, "ideal_wall_s": math.ceil(n / args.concurrent) * args.epochs * args.sleep,
-        "cpu_s": cpu, "writer_cpu_s": sum(sampler.writer.values()) / os.sysconf("SC_CLK_TCK"),
-        "server_cpu_s": srv1 - srv0, "poll_cpu_s": poller.cpu_s,
-        "writes": len(PROBE.writes), "write_busy_s": sum(s for _, s in PROBE.writes),
-        "write_ms": {k: 1000 * statistics.median([s for w, s in PROBE.writes if w == k])
-                     for k in {w for w, _ in PROBE.writes}},
-        "lag": spread(lags), "delivery": spread(PROBE.delivery),
+        "trials": n,
+        "nodes": args.nodes,
+        "cpus": args.nodes * args.cpus,
+        "concurrent": args.concurrent,
+        "epochs": args.epochs,
+        "sleep_s": args.sleep,
+        "log_model": args.log_model,
+        "wall_s": wall,
+        "ideal_wall_s": math.ceil(n / args.concurrent) * args.epochs * args.sleep,
+        "cpu_s": cpu,
+        "writer_cpu_s": sum(sampler.writer.values()) / os.sysconf("SC_CLK_TCK"),
+        "server_cpu_s": srv1 - srv0,
+        "poll_cpu_s": poller.cpu_s,
+        "writes": len(PROBE.writes),
+        "write_busy_s": sum(s for _, s in PROBE.writes),
+        "write_ms": {
+            k: 1000 * statistics.median([s for w, s in PROBE.writes if w == k]) for k in {w for w, _ in PROBE.writes}
+        },
+        "lag": spread(lags),
+        "delivery": spread(PROBE.delivery),
         "poll_round_s": statistics.median(poller.rounds) if poller.rounds else None,
-        "poll_errors": poller.errors, "sampled_trials": poller.sampled,
-        "end_lag_s": PROBE.flushed - PROBE.last_report, "backlog_at_end": PROBE.backlog,
-        "flush_s": PROBE.flushed - PROBE.fit_end, "max_backlog": max((r[3] for r in sampler.rows), default=0),
-        "rss_start_mb": rss0 / 2**20, "rss_end_mb": rss1 / 2**20,
+        "poll_errors": poller.errors,
+        "sampled_trials": poller.sampled,
+        "end_lag_s": PROBE.flushed - PROBE.last_report,
+        "backlog_at_end": PROBE.backlog,
+        "flush_s": PROBE.flushed - PROBE.fit_end,
+        "max_backlog": max((r[3] for r in sampler.rows), default=0),
+        "rss_start_mb": rss0 / 2**20,
+        "rss_end_mb": rss1 / 2**20,
         "rss_peak_mb": max([rss1, *(r[2] for r in sampler.rows)]) / 2**20,
-        "maxrss_mb": ru1.ru_maxrss / 1024, **growth(sampler.rows, n),
+        "maxrss_mb": ru1.ru_maxrss / 1024,
+        **growth(sampler.rows, n),
         "by_decile": deciles(poller.samples, sampler.rows, n),
-        "write_errors": len(logger.write_errors), "repaired": len(PROBE.repaired),
+        "write_errors": len(logger.write_errors),
+        "repaired": len(PROBE.repaired),
         **({"heap_growth": heap} if heap is not None else {}),
         **verify(client, exp_id, parent_id, n, args.epochs),
     }
@@ -406,8 +455,14 @@ def sweep(args, uri: str, work: Path, server_sid: int) -> dict:
 def heap_growth(before, after, top: int = 12) -> list[dict]:
     """Where the driver's Python heap grew over the sweep, by file (tracemalloc)."""
     stats = after.compare_to(before, "filename")
-    return [{"file": str(st.traceback[0].filename).split("site-packages/")[-1],
-             "kb": st.size_diff / 1024, "blocks": st.count_diff} for st in stats[:top]]
+    return [
+        {
+            "file": str(st.traceback[0].filename).split("site-packages/")[-1],
+            "kb": st.size_diff / 1024,
+            "blocks": st.count_diff,
+        }
+        for st in stats[:top]
+    ]
 
 
 def spread(values: list[float]) -> dict:
@@ -435,10 +490,15 @@ def deciles(samples: list, rows: list, n: int) -> list[dict]:
         lo, hi = d * n / 10, (d + 1) * n / 10
         lags = [lag for done, lag in samples if lo <= done < hi or (d == 9 and done >= n)]
         part = [r for r in rows if lo <= r[1] < hi or (d == 9 and r[1] >= n)]
-        out.append({"finished": f"{int(lo)}-{int(hi)}",
-                    "lag_median": statistics.median(lags) if lags else None,
-                    "lag_max": max(lags, default=None), "queue_max": max((r[3] for r in part), default=None),
-                    "rss_mb": part[-1][2] / 2**20 if part else None})
+        out.append(
+            {
+                "finished": f"{int(lo)}-{int(hi)}",
+                "lag_median": statistics.median(lags) if lags else None,
+                "lag_max": max(lags, default=None),
+                "queue_max": max((r[3] for r in part), default=None),
+                "rss_mb": part[-1][2] / 2**20 if part else None,
+            }
+        )
     return out
 
 
@@ -451,19 +511,22 @@ def verify(client, exp_id: str, parent_id: str, n: int, epochs: int) -> dict:
     want = list(range(1, epochs + 1))
 
     def exact(run) -> bool:
-        return all(sorted(m.step for m in client.get_metric_history(run.info.run_id, k)) == want
-                   for k in HISTORIES)
+        return all(sorted(m.step for m in client.get_metric_history(run.info.run_id, k)) == want for k in HISTORIES)
 
     with ThreadPoolExecutor(4) as pool:
         ok = sum(pool.map(exact, runs))
     tags = [r.data.tags for r in runs]
     keys = {t.get(f"{TAG}trial_key") for t in tags}
-    finished = sum(r.info.status == store.FINISHED and r.data.tags.get(f"{TAG}outcome") == "completed"
-                   for r in runs)
-    return {"child_runs": len(runs), "unique_keys": len(keys), "finished": finished, "histories_ok": ok,
-            "artifacts_logged": sum(t.get(f"{TAG}artifacts") == "logged" for t in tags),
-            "nodes_used": len({t.get(f"{TAG}node") for t in tags} - {None}),
-            "problems": abs(len(runs) - n) + (len(runs) - len(keys)) + (n - finished) + (n - ok)}
+    finished = sum(r.info.status == store.FINISHED and r.data.tags.get(f"{TAG}outcome") == "completed" for r in runs)
+    return {
+        "child_runs": len(runs),
+        "unique_keys": len(keys),
+        "finished": finished,
+        "histories_ok": ok,
+        "artifacts_logged": sum(t.get(f"{TAG}artifacts") == "logged" for t in tags),
+        "nodes_used": len({t.get(f"{TAG}node") for t in tags} - {None}),
+        "problems": abs(len(runs) - n) + (len(runs) - len(keys)) + (n - finished) + (n - ok),
+    }
 
 
 # -- the report -----------------------------------------------------------------
@@ -480,27 +543,35 @@ ROWS = [
     ("wall s / trial", lambda r: f"{r['wall_s'] / r['trials']:.3f}"),
     ("driver CPU s / trial", lambda r: f"{r['cpu_s'] / r['trials']:.3f}"),
     ("  of it the writer thread", lambda r: f"{r['writer_cpu_s'] / r['trials']:.3f}"),
-    ("writer: writes; s spent writing (of the wall)",
-     lambda r: f"{r['writes']}; {r['write_busy_s']:.1f} ({r['wall_s']:.1f})"),
-    ("writer: median ms per write",
-     lambda r: ", ".join(f"{k} {v:.0f}" for k, v in sorted(r["write_ms"].items()))),
-    ("mlflow server CPU s / trial (with the poller's reads)",
-     lambda r: f"{r['server_cpu_s'] / r['trials']:.3f}"),
-    ("report -> driver callback s (median / p95 / max)",
-     lambda r: " / ".join(_f(r["delivery"][k]) for k in ("median", "p95", "max"))),
-    ("report -> readable in MLflow s (median / p95 / max)",
-     lambda r: " / ".join(_f(r["lag"][k]) for k in ("median", "p95", "max"))),
-    ("  sampled trials; lag samples; poll round s",
-     lambda r: f"{r['sampled_trials']}; {r['lag']['n']}; {_f(r['poll_round_s'], '{:.3f}')}"),
-    ("writer queue: max; at Tune's end (drained in s)",
-     lambda r: f"{r['max_backlog']}; {r['backlog_at_end']} ({r['flush_s']:.1f})"),
+    (
+        "writer: writes; s spent writing (of the wall)",
+        lambda r: f"{r['writes']}; {r['write_busy_s']:.1f} ({r['wall_s']:.1f})",
+    ),
+    ("writer: median ms per write", lambda r: ", ".join(f"{k} {v:.0f}" for k, v in sorted(r["write_ms"].items()))),
+    ("mlflow server CPU s / trial (with the poller's reads)", lambda r: f"{r['server_cpu_s'] / r['trials']:.3f}"),
+    (
+        "report -> driver callback s (median / p95 / max)",
+        lambda r: " / ".join(_f(r["delivery"][k]) for k in ("median", "p95", "max")),
+    ),
+    (
+        "report -> readable in MLflow s (median / p95 / max)",
+        lambda r: " / ".join(_f(r["lag"][k]) for k in ("median", "p95", "max")),
+    ),
+    (
+        "  sampled trials; lag samples; poll round s",
+        lambda r: f"{r['sampled_trials']}; {r['lag']['n']}; {_f(r['poll_round_s'], '{:.3f}')}",
+    ),
+    (
+        "writer queue: max; at Tune's end (drained in s)",
+        lambda r: f"{r['max_backlog']}; {r['backlog_at_end']} ({r['flush_s']:.1f})",
+    ),
     ("end lag s (last report -> last write)", lambda r: f"{r['end_lag_s']:.2f}"),
-    ("driver RSS MB: start / end / peak", lambda r: f"{r['rss_start_mb']:.0f} / {r['rss_end_mb']:.0f} / "
-                                                     f"{r['rss_peak_mb']:.0f}"),
-    ("RSS growth KB / finished trial (R^2)",
-     lambda r: f"{_f(r['rss_kb_per_trial'], '{:.1f}')} ({_f(r['rss_r2'])})"),
-    ("child runs / unique keys / completed",
-     lambda r: f"{r['child_runs']} / {r['unique_keys']} / {r['finished']}"),
+    (
+        "driver RSS MB: start / end / peak",
+        lambda r: f"{r['rss_start_mb']:.0f} / {r['rss_end_mb']:.0f} / {r['rss_peak_mb']:.0f}",
+    ),
+    ("RSS growth KB / finished trial (R^2)", lambda r: f"{_f(r['rss_kb_per_trial'], '{:.1f}')} ({_f(r['rss_r2'])})"),
+    ("child runs / unique keys / completed", lambda r: f"{r['child_runs']} / {r['unique_keys']} / {r['finished']}"),
     ("runs with each epoch exactly once", lambda r: f"{r['histories_ok']} of {r['trials']}"),
     ("artifacts logged; nodes used", lambda r: f"{r['artifacts_logged']}; {r['nodes_used']}"),
     ("write errors; repaired by reconcile", lambda r: f"{r['write_errors']}; {r['repaired']}"),
@@ -515,10 +586,17 @@ def table(results: list[dict]) -> str:
 
 
 def decile_table(r: dict) -> str:
-    lines = [f"{r['trials']} trials, by tenth of finished trials:", "",
-             "| finished | lag median s | lag max s | writer queue max | RSS MB |", "|---|---|---|---|---|"]
-    lines += [f"| {d['finished']} | {_f(d['lag_median'])} | {_f(d['lag_max'])} | "
-              f"{_f(d['queue_max'], '{}')} | {_f(d['rss_mb'], '{:.0f}')} |" for d in r["by_decile"]]
+    lines = [
+        f"{r['trials']} trials, by tenth of finished trials:",
+        "",
+        "| finished | lag median s | lag max s | writer queue max | RSS MB |",
+        "|---|---|---|---|---|",
+    ]
+    lines += [
+        f"| {d['finished']} | {_f(d['lag_median'])} | {_f(d['lag_max'])} | "
+        f"{_f(d['queue_max'], '{}')} | {_f(d['rss_mb'], '{:.0f}')} |"
+        for d in r["by_decile"]
+    ]
     return "\n".join(lines)
 
 
@@ -542,8 +620,9 @@ def main() -> None:
     ap.add_argument("--poll", type=float, default=0.25, help="seconds between the lag poller's rounds")
     ap.add_argument("--sampled", type=int, default=50, help="trials whose lag the poller follows")
     ap.add_argument("--log-model", action="store_true", help="log a tiny torch model per trial too")
-    ap.add_argument("--tracemalloc", action="store_true",
-                    help="also trace the driver's Python heap and say where it grew (slower)")
+    ap.add_argument(
+        "--tracemalloc", action="store_true", help="also trace the driver's Python heap and say where it grew (slower)"
+    )
     ap.add_argument("--json", type=Path, help="save the results here")
     ap.add_argument("--keep", action="store_true", help="keep the temp folder (logs, sqlite store)")
     ap.add_argument("--table", type=Path, nargs="+", help="print the table of saved results and stop")

@@ -1,17 +1,17 @@
 """The Python half of bench/gpu_check.sh: check GPU sweeps, time GPU epochs.
 
-    python bench/gpu_check.py verify mlflow.db SWEEP [SWEEP ...]
-        Every child run of each sweep finished and recorded a CUDA device
-        (tag tactile_tune.device = cuda:<card>); exit 1 otherwise.
+python bench/gpu_check.py verify mlflow.db SWEEP [SWEEP ...]
+    Every child run of each sweep finished and recorded a CUDA device
+    (tag tactile_tune.device = cuda:<card>); exit 1 otherwise.
 
-    python bench/gpu_check.py epochs [--archs resnet10_v1,resnet18,resnet50]
-                              [--samples 36531] [--frames 7] [--batch 64] [--pack 1,4] [--amp]
-        Seconds per training epoch of each model at the paper's size (36,531
-        training samples of N = 7 frames, batch 64), one trial alone on the GPU
-        and PACK trials sharing it (as --gpus-per-trial 1/PACK makes Ray do:
-        separate processes on one card), printed as a Markdown table for
-        docs/benchmarks.md.  Synthetic tensors, already on the GPU: this times
-        the model's forward, backward and optimiser step, not data handling.
+python bench/gpu_check.py epochs [--archs resnet10_v1,resnet18,resnet50]
+                          [--samples 36531] [--frames 7] [--batch 64] [--pack 1,4] [--amp]
+    Seconds per training epoch of each model at the paper's size (36,531
+    training samples of N = 7 frames, batch 64), one trial alone on the GPU
+    and PACK trials sharing it (as --gpus-per-trial 1/PACK makes Ray do:
+    separate processes on one card), printed as a Markdown table for
+    docs/benchmarks.md.  Synthetic tensors, already on the GPU: this times
+    the model's forward, backward and optimiser step, not data handling.
 """
 
 from __future__ import annotations
@@ -35,7 +35,8 @@ def verify(db: str, sweeps: list[str]) -> int:
                join tags s on s.run_uuid = r.run_uuid and s.key = 'tactile_tune.sweep'
                left join tags d on d.run_uuid = r.run_uuid and d.key = 'tactile_tune.device'
                where role.value = 'trial' and s.value = ? and r.lifecycle_stage = 'active'""",
-            (sweep,)).fetchall()
+            (sweep,),
+        ).fetchall()
         if not rows:
             print(f"FAIL {sweep}: no trial runs")
             bad += 1
@@ -83,8 +84,9 @@ def time_epoch(arch: str, pack: int, frames: int, batch: int, samples: int, amp:
     """Wall seconds until all ``pack`` concurrent processes have trained one epoch each."""
     ctx = mp.get_context("spawn")
     barrier, results = ctx.Barrier(pack), ctx.Queue()
-    procs = [ctx.Process(target=_epoch, args=(arch, frames, batch, samples, amp, barrier, results))
-             for _ in range(pack)]
+    procs = [
+        ctx.Process(target=_epoch, args=(arch, frames, batch, samples, amp, barrier, results)) for _ in range(pack)
+    ]
     for p in procs:
         p.start()
     times = [results.get(timeout=600) for _ in procs]
@@ -102,8 +104,7 @@ def table(rows: list[tuple[str, dict[int, float]]], samples: int) -> str:
     head += [f"throughput x{p} packed vs alone" for p in packs[1:]]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for arch, secs in rows:
-        gains = [f"{(p * samples / secs[p]) / (packs[0] * samples / secs[packs[0]]):.2f}x"
-                 for p in packs[1:]]
+        gains = [f"{(p * samples / secs[p]) / (packs[0] * samples / secs[packs[0]]):.2f}x" for p in packs[1:]]
         lines.append("| " + " | ".join([arch] + [f"{secs[p]:.1f}" for p in packs] + gains) + " |")
     return "\n".join(lines)
 
@@ -128,8 +129,10 @@ def epochs(argv: list[str]) -> int:
         secs = {p: time_epoch(arch, p, a.frames, a.batch, a.samples, a.amp) for p in packs}
         rows.append((arch, secs))
         print(f"{arch}: " + ", ".join(f"{p} on the GPU {s:.1f} s" for p, s in secs.items()), flush=True)
-    print(f"\n{torch.cuda.get_device_name()}, torch {torch.__version__}, one training epoch of "
-          f"{a.samples} samples, N = {a.frames}, batch {a.batch}, {'AMP' if a.amp else 'fp32/TF32'}:\n")
+    print(
+        f"\n{torch.cuda.get_device_name()}, torch {torch.__version__}, one training epoch of "
+        f"{a.samples} samples, N = {a.frames}, batch {a.batch}, {'AMP' if a.amp else 'fp32/TF32'}:\n"
+    )
     print(table(rows, a.samples))
     return 0
 

@@ -42,8 +42,9 @@ def main() -> None:
     prof = PROFILES[a.profile]
     ds = synthetic_dataset(Path(a.cache) / "data", profile=prof.synth_size)
     part = partition(ds, "by_recording", seed=0)
-    pools = {name: FramePools.build(ds.recording, ds.valid, ds.balanced, part, which)
-             for name, which in EVAL_PARTS.items()}
+    pools = {
+        name: FramePools.build(ds.recording, ds.valid, ds.balanced, part, which) for name, which in EVAL_PARTS.items()
+    }
     n_values = [n for n in range(2, prof.max_frames + 1)]
     times: dict[int, list[float]] = {50: [], 4: []}
     for _ in range(a.rounds):
@@ -51,8 +52,10 @@ def main() -> None:
             times[inits].append(fit_all(ds, pools, n_values, inits))
     t50, t4 = (float(np.median(times[k])) for k in (50, 4))
     recordings = sum(len(np.unique(p.start)) for p in pools.values())
-    print(f"{a.profile}: {recordings} recordings x N in {n_values}: n_init 50 {t50:.2f} s, n_init 4 {t4:.2f} s, "
-          f"ratio {t50 / t4:.1f}x (median of {a.rounds})")
+    print(
+        f"{a.profile}: {recordings} recordings x N in {n_values}: n_init 50 {t50:.2f} s, n_init 4 {t4:.2f} s, "
+        f"ratio {t50 / t4:.1f}x (median of {a.rounds})"
+    )
 
 
 if __name__ == "__main__":

@@ -23,8 +23,7 @@ import threading
 import time
 from pathlib import Path
 
-CMD = [sys.executable, "-m", "tactile_tune.cli", "run", "glove_grid", "--profile", "quick",
-       "--study", "nframes"]
+CMD = [sys.executable, "-m", "tactile_tune.cli", "run", "glove_grid", "--profile", "quick", "--study", "nframes"]
 
 
 def _mem(pid: int) -> tuple[int, int]:
@@ -59,8 +58,13 @@ def measure(concurrent: int) -> dict:
         if cache.exists():
             (Path(d) / ".tactile_tune").symlink_to(cache.resolve(), target_is_directory=True)
         env = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true", "RAY_USAGE_STATS_ENABLED": "0"}
-        proc = subprocess.Popen([*CMD, "--max-concurrent", str(concurrent)], cwd=d, env=env,
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        proc = subprocess.Popen(
+            [*CMD, "--max-concurrent", str(concurrent)],
+            cwd=d,
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         peak = {"driver_rss": 0, "driver_pss": 0, "worker_rss": 0, "worker_pss": 0, "workers_pss_sum": 0}
         stop = threading.Event()
 
@@ -88,14 +92,21 @@ def measure(concurrent: int) -> dict:
 
 def main() -> None:
     one, two = measure(1), measure(2)
-    mb = 1024 ** 2
-    print("| max concurrent | wall s | driver RSS MB | driver PSS MB | worker RSS MB | worker PSS MB | all workers PSS MB |")
+    mb = 1024**2
+    print(
+        "| max concurrent | wall s | driver RSS MB | driver PSS MB | worker RSS MB | worker PSS MB "
+        "| all workers PSS MB |"
+    )
     print("|---|---|---|---|---|---|---|")
     for n, r in ((1, one), (2, two)):
-        print(f"| {n} | {r['wall_s']:.0f} | {r['driver_rss'] / mb:.0f} | {r['driver_pss'] / mb:.0f} | "
-              f"{r['worker_rss'] / mb:.0f} | {r['worker_pss'] / mb:.0f} | {r['workers_pss_sum'] / mb:.0f} |")
-    print(f"all workers' PSS, 2 concurrent / 1: {two['workers_pss_sum'] / one['workers_pss_sum']:.2f}x; "
-          f"wall, 1 / 2 concurrent: {one['wall_s'] / two['wall_s']:.2f}x")
+        print(
+            f"| {n} | {r['wall_s']:.0f} | {r['driver_rss'] / mb:.0f} | {r['driver_pss'] / mb:.0f} | "
+            f"{r['worker_rss'] / mb:.0f} | {r['worker_pss'] / mb:.0f} | {r['workers_pss_sum'] / mb:.0f} |"
+        )
+    print(
+        f"all workers' PSS, 2 concurrent / 1: {two['workers_pss_sum'] / one['workers_pss_sum']:.2f}x; "
+        f"wall, 1 / 2 concurrent: {one['wall_s'] / two['wall_s']:.2f}x"
+    )
 
 
 if __name__ == "__main__":

@@ -70,8 +70,16 @@ def one(job: str, compile_: bool, seed: int, pairs: int) -> dict:
     if job == "siamese":
         knowledge.train_siamese(kx, ky, 1, pairs, cfg["margin"], seed, feature_dim=cfg["feature_dim"])
     else:
-        knowledge.train_knowledge(kx, ky, n_know, cfg["knowledge_epochs"], cfg["knowledge_lr"], cfg["l2"],
-                                  seed, feature_dim=cfg["feature_dim"])
+        knowledge.train_knowledge(
+            kx,
+            ky,
+            n_know,
+            cfg["knowledge_epochs"],
+            cfg["knowledge_lr"],
+            cfg["l2"],
+            seed,
+            feature_dim=cfg["feature_dim"],
+        )
     return {"seconds": time.perf_counter() - t}
 
 
@@ -94,15 +102,20 @@ def main() -> None:
         print(json.dumps(one(job, bool(int(c)), int(seed), int(pairs))))
         return
 
-    jobs = {"knowledge": "knowledge training, quick (10 epochs)",
-            "siamese": f"Siamese training, 1 epoch of {a.siamese_pairs} pairs"}
+    jobs = {
+        "knowledge": "knowledge training, quick (10 epochs)",
+        "siamese": f"Siamese training, 1 epoch of {a.siamese_pairs} pairs",
+    }
     for job, what in jobs.items():
         with tempfile.TemporaryDirectory() as cache:
             eager = run(job, False, pairs=a.siamese_pairs)["seconds"]
             cold = run(job, True, pairs=a.siamese_pairs, cache_dir=cache)["seconds"]
             warm = run(job, True, pairs=a.siamese_pairs, cache_dir=cache)["seconds"]
-        print(f"{what}: eager {eager:.1f}s; compiled {cold:.1f}s with an empty Inductor cache "
-              f"({eager / cold:.2f}x), {warm:.1f}s with the cache that run left ({eager / warm:.2f}x)")
+        print(
+            f"{what}: eager {eager:.1f}s; compiled {cold:.1f}s with an empty Inductor cache "
+            f"({eager / cold:.2f}x), {warm:.1f}s with the cache that run left ({eager / warm:.2f}x)"
+        )
+
 
 if __name__ == "__main__":
     main()

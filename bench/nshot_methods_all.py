@@ -54,22 +54,42 @@ def main() -> None:
     tx, ty = class_rows(X, ds.y, task)
 
     t = time.perf_counter()
-    model = train_knowledge(kx, ky, len(know), cfg["knowledge_epochs"], cfg["knowledge_lr"],
-                            cfg["l2"], cfg["seed"], feature_dim=cfg["feature_dim"])
+    model = train_knowledge(
+        kx,
+        ky,
+        len(know),
+        cfg["knowledge_epochs"],
+        cfg["knowledge_lr"],
+        cfg["l2"],
+        cfg["seed"],
+        feature_dim=cfg["feature_dim"],
+    )
     t_know = time.perf_counter() - t
     t = time.perf_counter()
-    siamese = train_siamese(kx, ky, cfg["siamese_epochs"], cfg["siamese_pairs"], cfg["margin"],
-                            cfg["seed"], feature_dim=cfg["feature_dim"])
+    siamese = train_siamese(
+        kx, ky, cfg["siamese_epochs"], cfg["siamese_pairs"], cfg["margin"], cfg["seed"], feature_dim=cfg["feature_dim"]
+    )
     t_siam = time.perf_counter() - t
+
     def context(model=model, siamese=siamese):
-        return KnowledgeContext(model=model, knowledge_x=kx, knowledge_y=ky, siamese=siamese,
-                                seed=cfg["seed"], l2_default=cfg["l2"],
-                                epochs_finetune=cfg["finetune_steps"], nk_epochs=cfg["nk_epochs"])
+        return KnowledgeContext(
+            model=model,
+            knowledge_x=kx,
+            knowledge_y=ky,
+            siamese=siamese,
+            seed=cfg["seed"],
+            l2_default=cfg["l2"],
+            epochs_finetune=cfg["finetune_steps"],
+            nk_epochs=cfg["nk_epochs"],
+        )
 
     per_method, nk_hparams = {}, {}
     for name in method_names():  # each alone, as the naive plan would run it: only its own nets
-        ctx = (context(model=None, siamese=None) if name == "NK" else
-               context(siamese=siamese if method_class(name).needs_siamese else None))
+        ctx = (
+            context(model=None, siamese=None)
+            if name == "NK"
+            else context(siamese=siamese if method_class(name).needs_siamese else None)
+        )
         t = time.perf_counter()
         evaluate(ctx, tx, ty, {**cfg, "methods": [name], "s_factors": []})
         per_method[name] = time.perf_counter() - t
@@ -92,22 +112,30 @@ def main() -> None:
     t = time.perf_counter()
     evaluate(context(siamese=None), tx, ty, {**cfg, "methods": transfer})
     t_transfer = time.perf_counter() - t
-    naive = sum(per_method[m] + (t_siam if method_class(m).needs_siamese else
-                                 (0.0 if m == "NK" else t_know)) for m in per_method)
-    print(f"profile {a.profile}, split {a.split}, {a.threads} thread(s): knowledge {t_know:.1f}s, "
-          f"siamese {t_siam:.1f}s, evaluation of all {len(per_method)} methods together "
-          f"(with the Fig. 5 strength sweep) {t_eval:.1f}s")
+    naive = sum(
+        per_method[m] + (t_siam if method_class(m).needs_siamese else (0.0 if m == "NK" else t_know))
+        for m in per_method
+    )
+    print(
+        f"profile {a.profile}, split {a.split}, {a.threads} thread(s): knowledge {t_know:.1f}s, "
+        f"siamese {t_siam:.1f}s, evaluation of all {len(per_method)} methods together "
+        f"(with the Fig. 5 strength sweep) {t_eval:.1f}s"
+    )
     for m, s in per_method.items():
         print(f"  {m:10s} alone {s:6.1f}s")
-    print(f"  NK without its search (hyperparameters fixed) {t_nk_fits:.1f}s, "
-          f"so its search {per_method['NK'] - t_nk_fits:.1f}s")
+    print(
+        f"  NK without its search (hyperparameters fixed) {t_nk_fits:.1f}s, "
+        f"so its search {per_method['NK'] - t_nk_fits:.1f}s"
+    )
     print(f"methods all / knowledge alone: {shared / t_know:.2f}x")
-    print(f"methods all / all knowledge-set training (knowledge net + Siamese twin): "
-          f"{shared / (t_know + t_siam):.2f}x")
-    print(f"--methods {','.join(transfer)} (no NK, no Siamese) / knowledge alone: "
-          f"{(t_know + t_transfer) / t_know:.2f}x")
-    print(f"protocol floor / knowledge alone: {(t_know + t_siam + t_nk_fits) / t_know:.2f}x "
-          f"(NK's search and every other method at zero cost)")
+    print(f"methods all / all knowledge-set training (knowledge net + Siamese twin): {shared / (t_know + t_siam):.2f}x")
+    print(
+        f"--methods {','.join(transfer)} (no NK, no Siamese) / knowledge alone: {(t_know + t_transfer) / t_know:.2f}x"
+    )
+    print(
+        f"protocol floor / knowledge alone: {(t_know + t_siam + t_nk_fits) / t_know:.2f}x "
+        f"(NK's search and every other method at zero cost)"
+    )
     print(f"naive plan (a network per method) / shared plan: {naive / shared:.2f}x")
     check("methods all / knowledge alone", shared / t_know, "<=", 1.3)
     verdict()

@@ -45,21 +45,51 @@ def main() -> None:
         return ends[-1] - ends[-2]
 
     loops = {
-        "knowledge": (n, lambda p, cb: train_knowledge(
-            kx, ky, len(know), 2, cfg["knowledge_lr"], cfg["l2"], 0, batch_size=64,
-            feature_dim=cfg["feature_dim"], on_epoch=cb, precision=p)),
-        "siamese": (2 * pairs, lambda p, cb: train_siamese(
-            kx, ky, 2, pairs, cfg["margin"], 0, feature_dim=cfg["feature_dim"], on_epoch=cb, precision=p)),
-        "nk (25 samples)": (25, lambda p, cb: train_knowledge(
-            nk_x, nk_y, 5, 2, 1e-3, cfg["l2"], 0, batch_size=25, feature_dim=cfg["feature_dim"],
-            on_epoch=cb, precision=p)),
+        "knowledge": (
+            n,
+            lambda p, cb: train_knowledge(
+                kx,
+                ky,
+                len(know),
+                2,
+                cfg["knowledge_lr"],
+                cfg["l2"],
+                0,
+                batch_size=64,
+                feature_dim=cfg["feature_dim"],
+                on_epoch=cb,
+                precision=p,
+            ),
+        ),
+        "siamese": (
+            2 * pairs,
+            lambda p, cb: train_siamese(
+                kx, ky, 2, pairs, cfg["margin"], 0, feature_dim=cfg["feature_dim"], on_epoch=cb, precision=p
+            ),
+        ),
+        "nk (25 samples)": (
+            25,
+            lambda p, cb: train_knowledge(
+                nk_x,
+                nk_y,
+                5,
+                2,
+                1e-3,
+                cfg["l2"],
+                0,
+                batch_size=25,
+                feature_dim=cfg["feature_dim"],
+                on_epoch=cb,
+                precision=p,
+            ),
+        ),
     }
     net = train_knowledge(kx[:64], ky[:64], len(know), 1, 1e-3, 0.0, 0, feature_dim=cfg["feature_dim"])
     times = {(name, p): [] for name in [*loops, "scoring"] for p in ("fp32", "bf16")}
     for r in range(a.rounds + 1):  # round 0 warms up and is not counted
         for name, (_, run) in loops.items():
             for p in ("fp32", "bf16"):
-                s = epoch_of(lambda cb: run(p, cb))
+                s = epoch_of(lambda cb, run=run, p=p: run(p, cb))
                 if r:
                     times[name, p].append(s)
         for p in ("fp32", "bf16"):

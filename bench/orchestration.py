@@ -36,8 +36,7 @@ from pathlib import Path
 
 from targets import check, verdict
 
-ENV = {"MLFLOW_DISABLE_TELEMETRY": "true", "RAY_USAGE_STATS_ENABLED": "0",
-       "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
+ENV = {"MLFLOW_DISABLE_TELEMETRY": "true", "RAY_USAGE_STATS_ENABLED": "0", "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
 
 
 def _plan_and_bundle(study: str, profile: str, cache: Path):
@@ -59,13 +58,20 @@ def handwritten(study: str, profile: str, concurrent: int, work: Path) -> None:
     trainable = tune.with_resources(tune.with_parameters(train_glove, bundle=bundle), {"cpu": 1})
     grid = [{**t.config, "key": t.key, "run_name": t.run_name} for t in plan.trials]
     tune.Tuner(
-        trainable, param_space={"trial": tune.grid_search(grid)},
+        trainable,
+        param_space={"trial": tune.grid_search(grid)},
         tune_config=tune.TuneConfig(max_concurrent_trials=concurrent),
         run_config=tune.RunConfig(
-            name="handwritten", storage_path=str(work / "ray_results"), verbose=0,
+            name="handwritten",
+            storage_path=str(work / "ray_results"),
+            verbose=0,
             checkpoint_config=tune.CheckpointConfig(num_to_keep=1),
-            callbacks=[MLflowLoggerCallback(tracking_uri=f"sqlite:///{work}/hand.db",
-                                            experiment_name="handwritten", save_artifact=False)]),
+            callbacks=[
+                MLflowLoggerCallback(
+                    tracking_uri=f"sqlite:///{work}/hand.db", experiment_name="handwritten", save_artifact=False
+                )
+            ],
+        ),
     ).fit()
 
 
@@ -99,8 +105,16 @@ def plain(study: str, profile: str, work: Path) -> None:
             full = epoch + 1 == cfg["epochs"] or epoch + 1 in cfg.get("read_at", ())
             with autocast(cpu, precision):
                 precise_bn(model, bundle, x, cfg, epoch, cpu)
-                _evaluate(model, bundle, x, cfg, cpu, keep_confusion=epoch + 1 == cfg["epochs"],
-                          parts=EVAL_PARTS if full else ("val",), cluster=full)
+                _evaluate(
+                    model,
+                    bundle,
+                    x,
+                    cfg,
+                    cpu,
+                    keep_confusion=epoch + 1 == cfg["epochs"],
+                    parts=EVAL_PARTS if full else ("val",),
+                    cluster=full,
+                )
             torch.save({"model": model.state_dict(), "optim": opt.state_dict()}, work / "state.pt")
 
 
@@ -114,8 +128,7 @@ def _results(root: Path) -> list[list[dict]]:
     return out
 
 
-def fixed_costs(work: Path, trials: list[list[dict]], began: float, ended: float,
-                slots: int) -> dict[str, float]:
+def fixed_costs(work: Path, trials: list[list[dict]], began: float, ended: float, slots: int) -> dict[str, float]:
     """Where tactile-tune's wall time goes outside the trials' own clocks.
 
     * startup: the process starts -> the first trial's clock starts (imports, data,
@@ -136,21 +149,31 @@ def fixed_costs(work: Path, trials: list[list[dict]], began: float, ended: float
     busy = sum(rows[-1]["time_total_s"] for rows in trials)
     client = mlflow.MlflowClient(f"sqlite:///{work}/mlflow.db")
     exp = client.get_experiment_by_name("glove_grid")
-    ends = {r.data.tags.get("tactile_tune.trial_key"): r.info.end_time for r in
-            client.search_runs([exp.experiment_id]) if r.info.end_time}
-    latency = [ends[rows[0]["config"]["trial"]["key"]] / 1000 - rows[-1]["timestamp"]
-               for rows in trials if rows[0]["config"]["trial"]["key"] in ends]
-    return {"startup_s": first - began, "teardown_s": ended - last,
-            "per_trial_gap_s": (slots * (last - first) - busy) / len(trials),
-            "record_latency_s": statistics.median(latency), "first_epoch_s":
-            statistics.median(rows[0]["time_this_iter_s"] for rows in trials)}
+    ends = {
+        r.data.tags.get("tactile_tune.trial_key"): r.info.end_time
+        for r in client.search_runs([exp.experiment_id])
+        if r.info.end_time
+    }
+    latency = [
+        ends[rows[0]["config"]["trial"]["key"]] / 1000 - rows[-1]["timestamp"]
+        for rows in trials
+        if rows[0]["config"]["trial"]["key"] in ends
+    ]
+    return {
+        "startup_s": first - began,
+        "teardown_s": ended - last,
+        "per_trial_gap_s": (slots * (last - first) - busy) / len(trials),
+        "record_latency_s": statistics.median(latency),
+        "first_epoch_s": statistics.median(rows[0]["time_this_iter_s"] for rows in trials),
+    }
 
 
 def _timed(cmd: list[str], cwd: Path, clock: dict | None = None) -> float:
     began = time.time()
     t = time.perf_counter()
-    subprocess.run(cmd, cwd=cwd, env={**os.environ, **ENV}, check=True,
-                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.run(
+        cmd, cwd=cwd, env={**os.environ, **ENV}, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     if clock is not None:
         clock.update(began=began, ended=time.time())
     return time.perf_counter() - t
@@ -177,15 +200,30 @@ def main() -> None:
         _plan_and_bundle(a.study, a.profile, work / ".tactile_tune")  # data and K-means cached for all three
         clock: dict = {}
         walls = {
-            "tactile-tune": _timed([str(Path(sys.executable).with_name("tactile-tune")), "run", "glove_grid",
-                                    "--profile", a.profile, "--study", a.study, "--name", "bench",
-                                    "--max-concurrent", str(a.concurrent)], work, clock),
+            "tactile-tune": _timed(
+                [
+                    str(Path(sys.executable).with_name("tactile-tune")),
+                    "run",
+                    "glove_grid",
+                    "--profile",
+                    a.profile,
+                    "--study",
+                    a.study,
+                    "--name",
+                    "bench",
+                    "--max-concurrent",
+                    str(a.concurrent),
+                ],
+                work,
+                clock,
+            ),
             "hand-written": _timed([*me, *common, "--side", "handwritten", "--work", str(work)], work),
             "plain": _timed([*me, *common, "--side", "plain", "--work", str(work)], work),
         }
         ours, hand = _results(work / "ray_results" / "bench"), _results(work / "ray_results" / "handwritten")
-        useful = {k: sum(rows[-1]["time_total_s"] for rows in v) for k, v in
-                  (("tactile-tune", ours), ("hand-written", hand))}
+        useful = {
+            k: sum(rows[-1]["time_total_s"] for rows in v) for k, v in (("tactile-tune", ours), ("hand-written", hand))
+        }
         fixed = fixed_costs(work, ours, clock["began"], clock["ended"], a.concurrent)
     print(f"{a.profile} profile, study {a.study}, {len(ours)} trials, {a.concurrent} concurrent, {cores} cores")
     print("| run | wall s | vs hand-written | useful trial s | efficiency |")

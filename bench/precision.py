@@ -89,8 +89,7 @@ def faithfulness(epochs: int, cache: Path) -> dict:
     """Train ResNet10-v1 (N = 1, bf16) on the quick set; score its test set both ways."""
     ds = synthetic_dataset(cache / "data", profile="quick")
     bundle = prepare_bundle(ds, "by_recording", {1}, 0, {"val": None, "test": None}, cache)
-    cfg = {"arch": "resnet10_v1", "n_frames": 1, "dropout": 0.4, "batch_size": 64, "seed": 0,
-           "samples_per_epoch": None}
+    cfg = {"arch": "resnet10_v1", "n_frames": 1, "dropout": 0.4, "batch_size": 64, "seed": 0, "samples_per_epoch": None}
     torch.manual_seed(0)
     model = build_model(cfg, 27).to(memory_format=torch.channels_last)
     opt = torch.optim.Adam(model.parameters(), lr=1e-3, fused=True)
@@ -108,8 +107,11 @@ def faithfulness(epochs: int, cache: Path) -> dict:
     for p in ("fp32", "bf16"):
         with autocast(CPU, p):
             preds[p] = model(xb).float().argmax(1)
-    return {"samples": len(labels), "agree": float((preds["fp32"] == preds["bf16"]).float().mean()),
-            **{f"top1_{p}": float((v == labels).float().mean()) for p, v in preds.items()}}
+    return {
+        "samples": len(labels),
+        "agree": float((preds["fp32"] == preds["bf16"]).float().mean()),
+        **{f"top1_{p}": float((v == labels).float().mean()) for p, v in preds.items()},
+    }
 
 
 def main() -> None:
@@ -121,10 +123,14 @@ def main() -> None:
     a = ap.parse_args()
     torch.set_num_threads(1)
     ceiling = {p: matmul_rate(dtype=d) for p, d in (("fp32", torch.float32), ("bf16", torch.bfloat16))}
-    print(f"matmul 2048^2, 1 thread: fp32 {ceiling['fp32'] / 1e9:.1f} GFLOP/s, bf16 "
-          f"{ceiling['bf16'] / 1e9:.1f} GFLOP/s ({ceiling['bf16'] / ceiling['fp32']:.2f}x)")
-    print("| network | N | fp32 samples/s | bf16 samples/s | bf16 / fp32 | fp32 of ceiling | "
-          "bf16 of ceiling | scoring fp32 /s | scoring bf16 /s |")
+    print(
+        f"matmul 2048^2, 1 thread: fp32 {ceiling['fp32'] / 1e9:.1f} GFLOP/s, bf16 "
+        f"{ceiling['bf16'] / 1e9:.1f} GFLOP/s ({ceiling['bf16'] / ceiling['fp32']:.2f}x)"
+    )
+    print(
+        "| network | N | fp32 samples/s | bf16 samples/s | bf16 / fp32 | fp32 of ceiling | "
+        "bf16 of ceiling | scoring fp32 /s | scoring bf16 /s |"
+    )
     print("|---|---|---|---|---|---|---|---|---|")
     for arch, n in CASES:
         rate, frac, score = {}, {}, {}
@@ -132,12 +138,17 @@ def main() -> None:
             rate[p], flops = step_rate(arch, n, p, a.batch, a.seconds)
             frac[p] = rate[p] * flops / ceiling[p]
             score[p] = score_rate(arch, n, p, a.seconds)
-        print(f"| {arch} | {n} | {rate['fp32']:.0f} | {rate['bf16']:.0f} | {rate['bf16'] / rate['fp32']:.2f}x | "
-              f"{frac['fp32']:.2f} | {frac['bf16']:.2f} | {score['fp32']:.0f} | {score['bf16']:.0f} |", flush=True)
+        print(
+            f"| {arch} | {n} | {rate['fp32']:.0f} | {rate['bf16']:.0f} | {rate['bf16'] / rate['fp32']:.2f}x | "
+            f"{frac['fp32']:.2f} | {frac['bf16']:.2f} | {score['fp32']:.0f} | {score['bf16']:.0f} |",
+            flush=True,
+        )
     f = faithfulness(a.epochs, Path(a.cache))
-    print(f"bf16 scoring of a ResNet10-v1 trained {a.epochs} epochs: test top-1 fp32 {100 * f['top1_fp32']:.2f}%, "
-          f"bf16 {100 * f['top1_bf16']:.2f}%, predictions agree on {100 * f['agree']:.2f}% of "
-          f"{f['samples']} test samples")
+    print(
+        f"bf16 scoring of a ResNet10-v1 trained {a.epochs} epochs: test top-1 fp32 {100 * f['top1_fp32']:.2f}%, "
+        f"bf16 {100 * f['top1_bf16']:.2f}%, predictions agree on {100 * f['agree']:.2f}% of "
+        f"{f['samples']} test samples"
+    )
 
 
 if __name__ == "__main__":

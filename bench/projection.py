@@ -112,14 +112,20 @@ def main() -> None:
         for arch in ("resnet10_v1", "resnet18", "resnet50"):
             for n in (1, 7):
                 table[(arch, n)] = speeds(arch, n, a.batch, a.seconds, precision)
-                print(f"{precision} {arch} N={n}: train {table[(arch, n)][0]:.1f}, eval "
-                      f"{table[(arch, n)][1]:.1f} samples/s (1 thread)", flush=True)
+                print(
+                    f"{precision} {arch} N={n}: train {table[(arch, n)][0]:.1f}, eval "
+                    f"{table[(arch, n)][1]:.1f} samples/s (1 thread)",
+                    flush=True,
+                )
         for profile in dict.fromkeys(("quick", a.profile)):
             trials, seconds = project(profile, table)
             wall = seconds / cores
-            print(f"{precision} {profile}: {trials} trials, {seconds / 3600:,.1f} h of one thread; on this "
-                  f"{cores}-core machine with {cores} trials at once: {wall / 60:,.1f} min = "
-                  f"{wall / 3600:,.1f} h = {wall / 86400:,.1f} days", flush=True)
+            print(
+                f"{precision} {profile}: {trials} trials, {seconds / 3600:,.1f} h of one thread; on this "
+                f"{cores}-core machine with {cores} trials at once: {wall / 60:,.1f} min = "
+                f"{wall / 3600:,.1f} h = {wall / 86400:,.1f} days",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

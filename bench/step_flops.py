@@ -33,8 +33,15 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from tactile_tune.models.registry import create_model
 
-CASES = [("resnet10_v1", 1), ("resnet10_v1", 7), ("resnet18", 1), ("resnet18", 7),
-         ("resnet50", 1), ("resnet50", 7), ("tactnet2", 1)]
+CASES = [
+    ("resnet10_v1", 1),
+    ("resnet10_v1", 7),
+    ("resnet18", 1),
+    ("resnet18", 7),
+    ("resnet50", 1),
+    ("resnet50", 7),
+    ("tactnet2", 1),
+]
 
 
 def matmul_rate(n: int = 2048, seconds: float = 2.0, dtype: torch.dtype = torch.float32) -> float:
@@ -45,7 +52,7 @@ def matmul_rate(n: int = 2048, seconds: float = 2.0, dtype: torch.dtype = torch.
     while time.perf_counter() - t < seconds:
         a @ b
         reps += 1
-    return 2 * n ** 3 * reps / (time.perf_counter() - t)
+    return 2 * n**3 * reps / (time.perf_counter() - t)
 
 
 def _inputs(arch: str, n: int, batch: int):
@@ -114,8 +121,10 @@ def main() -> None:
     torch.manual_seed(0)
     peak = matmul_rate()
     print(f"matmul 2048^2 float32, 1 thread: {peak / 1e9:.1f} GFLOP/s (the ceiling below)")
-    print("| model | N | GFLOP per step | samples/s | achieved GFLOP/s | fraction of matmul | "
-          "channels_last / default | compiled / default |")
+    print(
+        "| model | N | GFLOP per step | samples/s | achieved GFLOP/s | fraction of matmul | "
+        "channels_last / default | compiled / default |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     for arch, n in CASES:
         model, x, y = _inputs(arch, n, a.batch)
@@ -131,11 +140,16 @@ def main() -> None:
         if not a.no_compile and arch in ("resnet10_v1", "tactnet2") and n == 1:
             m3, _, _ = _inputs(arch, n, a.batch)
             comp = f"{samples_per_s(torch.compile(m3), x, y, a.seconds) / base:.2f}x"
-        print(f"| {arch} | {n if arch != 'tactnet2' else '-'} | {flops / 1e9:.2f} | {base:.1f} | "
-              f"{rate / 1e9:.1f} | {rate / peak:.2f} | {cl} | {comp} |", flush=True)
+        print(
+            f"| {arch} | {n if arch != 'tactnet2' else '-'} | {flops / 1e9:.2f} | {base:.1f} | "
+            f"{rate / 1e9:.1f} | {rate / peak:.2f} | {cl} | {comp} |",
+            flush=True,
+        )
     two_by_one, one_by_two = threads_split(a.batch, a.seconds)
-    print(f"resnet10_v1 N=1, aggregate: 2 trials x 1 thread {two_by_one:.1f} samples/s, "
-          f"1 trial x 2 threads {one_by_two:.1f} samples/s ({two_by_one / one_by_two:.2f}x)")
+    print(
+        f"resnet10_v1 N=1, aggregate: 2 trials x 1 thread {two_by_one:.1f} samples/s, "
+        f"1 trial x 2 threads {one_by_two:.1f} samples/s ({two_by_one / one_by_two:.2f}x)"
+    )
 
 
 if __name__ == "__main__":

@@ -52,8 +52,18 @@ def main() -> None:
 
     def trainable_epoch(r: int) -> float:
         ends: list[float] = []
-        train_knowledge(kx, ky, len(know), 2, cfg["knowledge_lr"], cfg["l2"], r, batch_size=bs,
-                        feature_dim=cfg["feature_dim"], on_epoch=lambda e, loss: ends.append(time.perf_counter()))
+        train_knowledge(
+            kx,
+            ky,
+            len(know),
+            2,
+            cfg["knowledge_lr"],
+            cfg["l2"],
+            r,
+            batch_size=bs,
+            feature_dim=cfg["feature_dim"],
+            on_epoch=lambda e, loss: ends.append(time.perf_counter()),
+        )
         return ends[1] - ends[0]
 
     net = tactnet2(len(know), feature_dim=cfg["feature_dim"])
@@ -64,7 +74,7 @@ def main() -> None:
         order = torch.randperm(n, generator=torch.Generator().manual_seed(r))
         t = time.perf_counter()
         for i in range(0, n, bs):
-            idx = order[i: i + bs]
+            idx = order[i : i + bs]
             loss = F.cross_entropy(net(kx[idx]), ky[idx])
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -79,8 +89,10 @@ def main() -> None:
                 times[side].append(s)
     sps = {k: n / float(np.median(v)) for k, v in times.items()}
     ratio = sps["trainable"] / sps["bare"]
-    print(f"tactnet2 batch={bs} threads=1: trainable (train_knowledge) {sps['trainable']:.0f} samples/s, "
-          f"bare loop {sps['bare']:.0f} samples/s, ratio {ratio:.3f}")
+    print(
+        f"tactnet2 batch={bs} threads=1: trainable (train_knowledge) {sps['trainable']:.0f} samples/s, "
+        f"bare loop {sps['bare']:.0f} samples/s, ratio {ratio:.3f}"
+    )
     check("knowledge training / bare loop samples/s", ratio, ">=", 0.95)
     verdict()
 

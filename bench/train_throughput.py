@@ -46,8 +46,14 @@ def main() -> None:
     ds = synthetic_dataset(Path(a.cache) / "data", profile="quick")
     bundle = prepare_bundle(ds, "by_recording", {a.frames}, 0, {"val": None, "test": None}, Path(a.cache))
     x = torch.from_numpy(bundle.x)
-    cfg = {"arch": a.arch, "n_frames": a.frames, "dropout": 0.4, "batch_size": a.batch,
-           "seed": 0, "samples_per_epoch": a.samples}
+    cfg = {
+        "arch": a.arch,
+        "n_frames": a.frames,
+        "dropout": 0.4,
+        "batch_size": a.batch,
+        "seed": 0,
+        "samples_per_epoch": a.samples,
+    }
     n = min(a.samples, len(bundle.pools["train"].anchors))
     bare_x = torch.rand(n, a.frames, 32, 32)
     bare_y = torch.randint(0, 27, (n,))
@@ -62,7 +68,7 @@ def main() -> None:
         model.train()
         for b in range(0, n, a.batch):
             with autocast(cpu, a.precision):
-                loss = F.cross_entropy(model(bare_x[b: b + a.batch]).float(), bare_y[b: b + a.batch])
+                loss = F.cross_entropy(model(bare_x[b : b + a.batch]).float(), bare_y[b : b + a.batch])
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -83,8 +89,10 @@ def main() -> None:
                 times[side].append(time.perf_counter() - t)
     sps = {k: n / np.median(v) for k, v in times.items()}
     ratio = sps["trainable"] / sps["bare"]
-    print(f"{a.arch} N={a.frames} batch={a.batch} threads={a.threads} {a.precision}: trainable {sps['trainable']:.1f} "
-          f"samples/s, bare loop {sps['bare']:.1f} samples/s, ratio {ratio:.3f}")
+    print(
+        f"{a.arch} N={a.frames} batch={a.batch} threads={a.threads} {a.precision}: trainable {sps['trainable']:.1f} "
+        f"samples/s, bare loop {sps['bare']:.1f} samples/s, ratio {ratio:.3f}"
+    )
     check("trainable / bare loop samples/s", ratio, ">=", 0.95)
     verdict()
 

@@ -31,15 +31,21 @@ SPLIT_FILE = "split.json"
 # -- glove -------------------------------------------------------------------------------------
 def build_model(cfg: dict, n_classes: int) -> torch.nn.Module:
     """The network of a glove trial's config, the one its checkpointed weights fit."""
-    return create_model(cfg["arch"], n_classes=n_classes, n_frames=cfg["n_frames"],
-                        dropout=cfg["dropout"])
+    return create_model(cfg["arch"], n_classes=n_classes, n_frames=cfg["n_frames"], dropout=cfg["dropout"])
 
 
 def save_glove_state(d: Path, model, opt, sched, epoch: int, scaler=None) -> None:
     """Model, optimiser, LR schedule and the epochs done; the fp16 loss scaler where there is one."""
-    torch.save({"model": model.state_dict(), "optim": opt.state_dict(),
-                "sched": sched.state_dict(), "epoch": epoch,
-                **({"scaler": scaler.state_dict()} if scaler is not None else {})}, Path(d) / STATE_FILE)
+    torch.save(
+        {
+            "model": model.state_dict(),
+            "optim": opt.state_dict(),
+            "sched": sched.state_dict(),
+            "epoch": epoch,
+            **({"scaler": scaler.state_dict()} if scaler is not None else {}),
+        },
+        Path(d) / STATE_FILE,
+    )
 
 
 def load_glove_state(d: Path, device="cpu") -> dict:
@@ -58,17 +64,17 @@ def write_glove_final(d: Path, confusion: np.ndarray, classes: tuple[str, ...]) 
     d = Path(d)
     np.save(d / CONFUSION_FILE, confusion)
     totals = confusion.sum(1)
-    per_class = {c: (float(confusion[i, i] / totals[i]) if totals[i] else None)
-                 for i, c in enumerate(classes)}
+    per_class = {c: (float(confusion[i, i] / totals[i]) if totals[i] else None) for i, c in enumerate(classes)}
     (d / PER_CLASS_FILE).write_text(json.dumps(per_class, indent=1))
 
 
 # -- nshot -------------------------------------------------------------------------------------
 def save_knowledge(d: Path, model: TactNet2, siamese: TactNet2 | None) -> None:
     """The split's knowledge network and, where one was trained, its Siamese twin."""
-    torch.save({"model": model.state_dict(),
-                "siamese": siamese.state_dict() if siamese is not None else None},
-               Path(d) / KNOWLEDGE_FILE)
+    torch.save(
+        {"model": model.state_dict(), "siamese": siamese.state_dict() if siamese is not None else None},
+        Path(d) / KNOWLEDGE_FILE,
+    )
 
 
 def load_knowledge(d: Path, device="cpu") -> dict:

@@ -44,8 +44,11 @@ class Cli(click.Group):
 
             if not is_disk_full(e):
                 raise
-            _fail(f"no space left on the disk: {str(e).splitlines()[0][:200]}; free some space, "
-                  f"then run the command again", code=1)
+            _fail(
+                f"no space left on the disk: {str(e).splitlines()[0][:200]}; free some space, "
+                f"then run the command again",
+                code=1,
+            )
 
 
 def _fail(msg: str, code: int = 2):
@@ -95,8 +98,12 @@ def main() -> None:
 @click.option("--runs", type=int, help="nshot: sample draws R per split")
 @click.option("--name", help="sweep name (default: <space>-<study>-<profile>)")
 @click.option("--resume", is_flag=True, help="continue the stored sweep of this name")
-@click.option("--retry-errored/--no-retry-errored", default=True, show_default=True,
-              help="with --resume: run errored trials again, from their last checkpoint")
+@click.option(
+    "--retry-errored/--no-retry-errored",
+    default=True,
+    show_default=True,
+    help="with --resume: run errored trials again, from their last checkpoint",
+)
 @click.option("--overwrite", is_flag=True, help="discard the stored sweep of this name and start again")
 @click.option("--yes", is_flag=True, help="with --overwrite: do not ask (a script must give it)")
 @click.option("--tracking-uri", help="MLflow tracking URI (default sqlite:///mlflow.db here)")
@@ -105,25 +112,72 @@ def main() -> None:
 @click.option("--cpus-per-trial", type=float, default=1.0, show_default=True)
 @click.option("--gpus-per-trial", type=float, default=0.0, show_default=True)
 @click.option("--max-concurrent", type=int, help="cap on trials running at once")
-@click.option("--precision", type=click.Choice(["auto", "fp32", "bf16", "fp16"]),
-              help="arithmetic of training (glove_grid: and scoring); auto (the default) is bf16 "
-                   "where the CPU or GPU has it natively, else fp32; fp16 needs CUDA and glove_grid")
+@click.option(
+    "--precision",
+    type=click.Choice(["auto", "fp32", "bf16", "fp16"]),
+    help="arithmetic of training (glove_grid: and scoring); auto (the default) is bf16 "
+    "where the CPU or GPU has it natively, else fp32; fp16 needs CUDA and glove_grid",
+)
 @click.option("--amp", is_flag=True, help="the same as --precision fp16 (CUDA mixed precision)")
 @click.option("--quiet", is_flag=True, help="print only errors and the final summary")
-@click.option("--progress", "progress_mode", type=click.Choice(["auto", "live", "plain"]), default="auto",
-              show_default=True, help="live: a progress bar (a terminal's default); plain: a line per "
-              "finished trial (the default when stdout is not a terminal)")
-@click.option("--max-failures", type=int, default=2, show_default=True,
-              help="retries of a failed trial from its last checkpoint (a lost node, or a crash)")
-@click.option("--search", type=click.Choice(["grid", "optuna"]), default="grid", show_default=True,
-              help="the paper's grids, or an Optuna search: glove_grid's parameters, or with nshot "
-                   "one method's knobs (--set method=NAME) on knowledge-set episodes")
+@click.option(
+    "--progress",
+    "progress_mode",
+    type=click.Choice(["auto", "live", "plain"]),
+    default="auto",
+    show_default=True,
+    help="live: a progress bar (a terminal's default); plain: a line per "
+    "finished trial (the default when stdout is not a terminal)",
+)
+@click.option(
+    "--max-failures",
+    type=int,
+    default=2,
+    show_default=True,
+    help="retries of a failed trial from its last checkpoint (a lost node, or a crash)",
+)
+@click.option(
+    "--search",
+    type=click.Choice(["grid", "optuna"]),
+    default="grid",
+    show_default=True,
+    help="the paper's grids, or an Optuna search: glove_grid's parameters, or with nshot "
+    "one method's knobs (--set method=NAME) on knowledge-set episodes",
+)
 @click.option("--trials", type=int, default=20, show_default=True, help="--search optuna: trials to run")
 @click.option("--sampler", default="tpe", show_default=True, help="--search optuna: tpe, random or qmc")
 @click.option("--scheduler", default="fifo", show_default=True, help="fifo, or asha to stop bad trials early")
-def run(space, profile, study, data, sets, methods, shots, splits, runs, name, resume, retry_errored, overwrite, yes,
-        tracking_uri, storage, address, cpus_per_trial, gpus_per_trial, max_concurrent, precision, amp,
-        max_failures, search, trials, sampler, scheduler, quiet, progress_mode):
+def run(
+    space,
+    profile,
+    study,
+    data,
+    sets,
+    methods,
+    shots,
+    splits,
+    runs,
+    name,
+    resume,
+    retry_errored,
+    overwrite,
+    yes,
+    tracking_uri,
+    storage,
+    address,
+    cpus_per_trial,
+    gpus_per_trial,
+    max_concurrent,
+    precision,
+    amp,
+    max_failures,
+    search,
+    trials,
+    sampler,
+    scheduler,
+    quiet,
+    progress_mode,
+):
     """Run a sweep of SPACE (glove_grid or nshot), or of a space file (my_space.yaml)."""
     from tactile_tune.orchestrator.sweep import RunOptions, resume_hint, run_sweep
     from tactile_tune.reports import publish_sweep
@@ -133,8 +187,11 @@ def run(space, profile, study, data, sets, methods, shots, splits, runs, name, r
         raise InputError("--resume and --overwrite exclude each other")
     if quiet and progress_mode != "auto":
         raise InputError(f"--quiet and --progress {progress_mode} exclude each other")
-    if not (math.isfinite(cpus_per_trial) and math.isfinite(gpus_per_trial)) \
-            or cpus_per_trial <= 0 or gpus_per_trial < 0:
+    if (
+        not (math.isfinite(cpus_per_trial) and math.isfinite(gpus_per_trial))
+        or cpus_per_trial <= 0
+        or gpus_per_trial < 0
+    ):
         raise InputError("--cpus-per-trial must be a number > 0 and --gpus-per-trial a number >= 0")
     if max_concurrent is not None and max_concurrent < 1:
         raise InputError(f"--max-concurrent={max_concurrent} is out of range: must be >= 1")
@@ -150,21 +207,47 @@ def run(space, profile, study, data, sets, methods, shots, splits, runs, name, r
         set_pairs["precision"] = precision
     if set_pairs.get("precision") == "fp16":
         _check_fp16(space, gpus_per_trial)
-    sp, plan = _plan(space, profile, study, set_pairs, max(1, int(cpus_per_trial)), search,
-                     trials, sampler, scheduler, methods=methods, shots=shots, splits=splits, runs=runs)
+    sp, plan = _plan(
+        space,
+        profile,
+        study,
+        set_pairs,
+        max(1, int(cpus_per_trial)),
+        search,
+        trials,
+        sampler,
+        scheduler,
+        methods=methods,
+        shots=shots,
+        splits=splits,
+        runs=runs,
+    )
     if not quiet:
         click.echo(f"{plan.description}")
-    opts = RunOptions(name=name, data=data, tracking_uri=tracking_uri, storage=storage,
-                      progress="quiet" if quiet else progress_mode, address=address, cpus_per_trial=cpus_per_trial,
-                      gpus_per_trial=gpus_per_trial, max_concurrent=max_concurrent,
-                      max_failures=max_failures,
-                      resume=resume, retry_errored=retry_errored, overwrite=overwrite,
-                      confirm_overwrite=None if yes else _ask_before_discarding, publish=publish_sweep)
+    opts = RunOptions(
+        name=name,
+        data=data,
+        tracking_uri=tracking_uri,
+        storage=storage,
+        progress="quiet" if quiet else progress_mode,
+        address=address,
+        cpus_per_trial=cpus_per_trial,
+        gpus_per_trial=gpus_per_trial,
+        max_concurrent=max_concurrent,
+        max_failures=max_failures,
+        resume=resume,
+        retry_errored=retry_errored,
+        overwrite=overwrite,
+        confirm_overwrite=None if yes else _ask_before_discarding,
+        publish=publish_sweep,
+    )
     out = run_sweep(sp, plan, opts)
     _print_summary(out)
     if out.interrupted:
-        click.echo(f"\nInterrupted: {out.finished} of {out.total} trials finished. Resume with:\n"
-                   f"  {resume_hint(sys.argv[1:] + (['--name', out.name] if not name else []))}")
+        click.echo(
+            f"\nInterrupted: {out.finished} of {out.total} trials finished. Resume with:\n"
+            f"  {resume_hint(sys.argv[1:] + (['--name', out.name] if not name else []))}"
+        )
         sys.exit(130)
     if out.failed or out.write_errors:
         sys.exit(1)
@@ -226,8 +309,10 @@ def _print_summary(out) -> None:
 
     console = Console()
     if out.summary:
-        table = Table(title=f"sweep {out.name}: mean ±95% CI half-width (full tables on the parent run)",
-                      caption=out.caption or None)
+        table = Table(
+            title=f"sweep {out.name}: mean ±95% CI half-width (full tables on the parent run)",
+            caption=out.caption or None,
+        )
         for col in out.columns:
             table.add_column(col)
         for row in out.summary:
@@ -237,8 +322,7 @@ def _print_summary(out) -> None:
     for key, msg in out.failed.items():
         click.echo(f"  FAILED {key}: {msg}")
     if out.write_errors:
-        click.echo(f"warning: {len(out.write_errors)} MLflow writes failed, the first: "
-                   f"{out.write_errors[0]}", err=True)
+        click.echo(f"warning: {len(out.write_errors)} MLflow writes failed, the first: {out.write_errors[0]}", err=True)
     from tactile_tune.tracking.store import redact, resolve_uri
 
     shown = redact(out.tracking_uri)  # a password in the URI is not echoed
@@ -255,10 +339,11 @@ def status(name, tracking_uri):
     from tactile_tune.reports.record import sweep_status
 
     st = sweep_status(tracking_uri, name)
-    click.echo(f"sweep {name} ({st['space']}, {st['profile']} profile, data: {st['data']}): "
-               f"{st['state']}")
-    click.echo(f"  {st['finished']} finished, {st['running']} running or interrupted, "
-               f"{st['failed']} errored, {st['pending']} pending, of {st['total']} trials")
+    click.echo(f"sweep {name} ({st['space']}, {st['profile']} profile, data: {st['data']}): {st['state']}")
+    click.echo(
+        f"  {st['finished']} finished, {st['running']} running or interrupted, "
+        f"{st['failed']} errored, {st['pending']} pending, of {st['total']} trials"
+    )
     for key, err in st["errors"].items():
         click.echo(f"  errored {key}: {err}")
 
@@ -269,8 +354,12 @@ def status(name, tracking_uri):
 @click.option("--format", "fmt", type=click.Choice(["md", "html", "csv"]), default="md", show_default=True)
 @click.option("--out", type=click.Path(path_type=Path), help="folder to write to (default: reports/<sweep>)")
 @click.option("--tracking-uri", help="MLflow tracking URI (default sqlite:///mlflow.db here)")
-@click.option("--log/--no-log", default=True, show_default=True,
-              help="also log the report on the sweep's parent run, under report/")
+@click.option(
+    "--log/--no-log",
+    default=True,
+    show_default=True,
+    help="also log the report on the sweep's parent run, under report/",
+)
 def report(space, sweep, fmt, out, tracking_uri, log):
     """The paper's tables and figures for a sweep of SPACE, from its MLflow record."""
     from tactile_tune.orchestrator.spaces import get_space
@@ -290,8 +379,11 @@ def report(space, sweep, fmt, out, tracking_uri, log):
             click.echo(f"report: {path}" + (f" ({len(list(path.glob('*.csv')))} tables)" if path.is_dir() else ""))
         if log:
             why = log_report(rec, out)
-            click.echo(f"logged on parent run {rec.parent.info.run_id} under report/" if why is None
-                       else f"not logged on the parent run: {why}")
+            click.echo(
+                f"logged on parent run {rec.parent.info.run_id} under report/"
+                if why is None
+                else f"not logged on the parent run: {why}"
+            )
 
 
 @main.command()
@@ -314,8 +406,9 @@ def compare(sweep_a, sweep_b, tracking_uri):
         table.add_column(col)
     for key, metric, sa, sb in cmp.rows:
         diff = "—" if sa["n"] == 0 or sb["n"] == 0 else f"{100 * (sb['mean'] - sa['mean']):+.1f}"
-        table.add_row(label(cmp.key_names, key), metric.removeprefix("test_"), cell(sa), cell(sb),
-                      diff, verdict(sa, sb))
+        table.add_row(
+            label(cmp.key_names, key), metric.removeprefix("test_"), cell(sa), cell(sb), diff, verdict(sa, sb)
+        )
     Console().print(table)
     for what, keys in (("only in A", cmp.only_a), ("only in B", cmp.only_b)):
         if keys:
@@ -341,8 +434,13 @@ def ui(port, host, tracking_uri):
 @click.argument("run_id")
 @click.option("--tracking-uri", help="MLflow tracking URI (default sqlite:///mlflow.db here)")
 @click.option("--data", type=click.Path(path_type=Path), help="the real data file the run used")
-@click.option("--tolerance", type=click.FloatRange(0, 1), default=1e-6, show_default=True,
-              help="largest accepted difference per metric (fractions)")
+@click.option(
+    "--tolerance",
+    type=click.FloatRange(0, 1),
+    default=1e-6,
+    show_default=True,
+    help="largest accepted difference per metric (fractions)",
+)
 def rerun(run_id, tracking_uri, data, tolerance):
     """Run one recorded trial again and check it reproduces its logged metrics."""
     from tactile_tune.orchestrator.rerun import rerun as rerun_trial
@@ -373,8 +471,10 @@ def list_() -> None:
             click.echo(f"  profile {p.name:6s} {p.description}")
     click.echo(f"models: {', '.join(model_names())}")
     click.echo(f"n-shot methods: {', '.join(method_names())}")
-    click.echo("  knobs for nshot --search optuna --set method=NAME: "
-               + "; ".join(f"{m} ({', '.join(knobs_of(m))})" for m in searchable_methods()))
+    click.echo(
+        "  knobs for nshot --search optuna --set method=NAME: "
+        + "; ".join(f"{m} ({', '.join(knobs_of(m))})" for m in searchable_methods())
+    )
 
 
 if __name__ == "__main__":

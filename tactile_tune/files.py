@@ -69,8 +69,13 @@ def _sync_dir(folder: Path) -> None:
 
 
 # How a full disk shows in an error's text, where no OSError carries its errno (sqlite's, Ray's).
-DISK_FULL_SIGNS = ("no space left on device", "database or disk is full", "disk quota exceeded",
-          f"[errno {errno.ENOSPC}]", f"[errno {errno.EDQUOT}]")
+DISK_FULL_SIGNS = (
+    "no space left on device",
+    "database or disk is full",
+    "disk quota exceeded",
+    f"[errno {errno.ENOSPC}]",
+    f"[errno {errno.EDQUOT}]",
+)
 
 
 def is_disk_full(error: BaseException | str | None) -> bool:

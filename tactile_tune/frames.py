@@ -50,14 +50,15 @@ class FramePools:
     """
 
     anchors: np.ndarray  # (M,) frame indices of the balanced frames
-    pool: np.ndarray     # (P,) valid frame indices, grouped by recording
-    start: np.ndarray    # (M,) offset of each anchor's recording in ``pool``
-    count: np.ndarray    # (M,) size of that pool
-    own: np.ndarray      # (M,) the anchor's own offset within that pool
+    pool: np.ndarray  # (P,) valid frame indices, grouped by recording
+    start: np.ndarray  # (M,) offset of each anchor's recording in ``pool``
+    count: np.ndarray  # (M,) size of that pool
+    own: np.ndarray  # (M,) the anchor's own offset within that pool
 
     @classmethod
-    def build(cls, recording: np.ndarray, valid: np.ndarray, balanced: np.ndarray,
-              part: np.ndarray, which: int) -> "FramePools":
+    def build(
+        cls, recording: np.ndarray, valid: np.ndarray, balanced: np.ndarray, part: np.ndarray, which: int
+    ) -> FramePools:
         pool = np.flatnonzero(valid & (part == which))
         pool = pool[np.argsort(recording[pool], kind="stable")]
         recs, first, sizes = np.unique(recording[pool], return_index=True, return_counts=True)
@@ -67,20 +68,21 @@ class FramePools:
         where[pool] = np.arange(len(pool))
         return cls(anchors, pool, first[slot], sizes[slot], where[anchors] - first[slot])
 
-    def subsample(self, per_class: int | None, y: np.ndarray, seed: int) -> "FramePools":
+    def subsample(self, per_class: int | None, y: np.ndarray, seed: int) -> FramePools:
         """Keep at most ``per_class`` anchors of each class (a fixed, seeded choice)."""
         if per_class is None:
             return self
         rng = np.random.default_rng(seed)
-        keep = np.concatenate([
-            rng.permutation(np.flatnonzero(y[self.anchors] == c))[:per_class]
-            for c in np.unique(y[self.anchors])])
+        keep = np.concatenate(
+            [rng.permutation(np.flatnonzero(y[self.anchors] == c))[:per_class] for c in np.unique(y[self.anchors])]
+        )
         keep.sort()
         return FramePools(self.anchors[keep], self.pool, self.start[keep], self.count[keep], self.own[keep])
 
 
-def random_selection(pools: FramePools, n_frames: int, rng: np.random.Generator,
-                     anchors: np.ndarray | None = None) -> np.ndarray:
+def random_selection(
+    pools: FramePools, n_frames: int, rng: np.random.Generator, anchors: np.ndarray | None = None
+) -> np.ndarray:
     """(M, N) frame indices: each anchor plus N-1 other frames of its recording's pool.
 
     The others are distinct and never the anchor (a uniform (N-1)-subset of the
@@ -126,8 +128,9 @@ def _embed(feats: np.ndarray, seed: int) -> tuple[PCA, np.ndarray, float, float]
     return pca, (emb - lo) / (span if span > 0 else 1.0), lo, span
 
 
-def _pick_other_clusters(frames: np.ndarray, labels: np.ndarray, own: list[int], n: int,
-                         rng: np.random.Generator) -> np.ndarray:
+def _pick_other_clusters(
+    frames: np.ndarray, labels: np.ndarray, own: list[int], n: int, rng: np.random.Generator
+) -> np.ndarray:
     """(len(own), N-1) frames per anchor: one random frame from each cluster but the anchor's,
     in shuffled order (STAG shuffles it); ``own`` holds each anchor's position in ``frames``."""
     k = min(n, len(frames))
@@ -172,8 +175,9 @@ class ClusterSelection:
     models: dict[int, dict[str, np.ndarray]]
 
     @classmethod
-    def fit(cls, x: np.ndarray, recording: np.ndarray, pools: FramePools,
-            n_values: list[int], seed: int, mask: np.ndarray) -> dict[int, "ClusterSelection"]:
+    def fit(
+        cls, x: np.ndarray, recording: np.ndarray, pools: FramePools, n_values: list[int], seed: int, mask: np.ndarray
+    ) -> dict[int, ClusterSelection]:
         """Fit every N in ``n_values`` at once: the PCA of a recording does not depend on N."""
         chosen = {n: np.repeat(pools.anchors[:, None], n, axis=1) for n in n_values}
         models: dict[int, dict[int, dict[str, np.ndarray]]] = {n: {} for n in n_values}
@@ -184,14 +188,15 @@ class ClusterSelection:
             warnings.simplefilter("ignore", RuntimeWarning)
             for s in np.unique(pools.start):
                 mine = np.flatnonzero(pools.start == s)
-                frames = pools.pool[s: s + pools.count[mine[0]]]
+                frames = pools.pool[s : s + pools.count[mine[0]]]
                 rec = int(recording[frames[0]])
                 pca, z, lo, span = _embed(x[frames][:, mask], seed)  # the active cells only
                 where = {f: i for i, f in enumerate(frames)}
                 own = [where[a] for a in pools.anchors[mine]]  # each anchor's row of the embedding
                 for n in n_values:
-                    km = KMeans(n_clusters=min(n, len(frames)), init="k-means++", n_init=KMEANS_INITS,
-                                random_state=seed).fit(z)
+                    km = KMeans(
+                        n_clusters=min(n, len(frames)), init="k-means++", n_init=KMEANS_INITS, random_state=seed
+                    ).fit(z)
                     # Seeded per recording and N, so a pick never depends on what else was fitted.
                     rng = np.random.default_rng([seed, rec, n])
                     chosen[n][mine, 1:] = _pick_other_clusters(frames, km.labels_, own, n, rng)
@@ -213,7 +218,9 @@ class ClusterSelection:
                     "cluster_sizes": m["cluster_sizes"].tolist(),
                     "inertia": float(m["inertia"]),
                     "explained_variance": float(m["explained_variance_ratio"].sum()),
-                } for rec, m in self.models.items()},
+                }
+                for rec, m in self.models.items()
+            },
         }
         npz, js = directory / f"{prefix}.npz", directory / f"{prefix}.json"
         atomic_write(npz, lambda f: np.savez_compressed(f, **arrays))
@@ -221,7 +228,7 @@ class ClusterSelection:
         return [npz, js]
 
     @classmethod
-    def cached(cls, npz: Path, n_frames: int, anchors: np.ndarray) -> "ClusterSelection | None":
+    def cached(cls, npz: Path, n_frames: int, anchors: np.ndarray) -> ClusterSelection | None:
         """The selection cached at ``npz`` for these anchors, or None to fit it again.
 
         None also where the cache is damaged (a truncated write, a full disk) or is not this
@@ -243,7 +250,7 @@ class ClusterSelection:
         return None
 
     @classmethod
-    def load(cls, npz: Path) -> "ClusterSelection":
+    def load(cls, npz: Path) -> ClusterSelection:
         with np.load(npz, allow_pickle=False) as z:
             chosen = z["chosen"]
             models: dict[int, dict[str, np.ndarray]] = {}
@@ -252,4 +259,3 @@ class ClusterSelection:
                     rec, name = key[3:].split("_", 1)
                     models.setdefault(int(rec), {})[name] = z[key]
         return cls(chosen.shape[1], chosen, models)
-

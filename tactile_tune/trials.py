@@ -22,10 +22,10 @@ BEST_SEED_BASE = 1_000_000  # confirmation repeats' seeds; search seeds are hash
 # -- the nshot class splits ----------------------------------------------------------------
 TASK_CLASSES = 6
 SPLIT_SEED = 2018  # the splits are a fixed draw, shared by every sweep and method
-INNER_SPLIT = 0            # the split whose knowledge classes an nshot search uses
+INNER_SPLIT = 0  # the split whose knowledge classes an nshot search uses
 INNER_VAL_CLASSES = TASK_CLASSES
-INNER_SEED = 1             # the draw of the inner-validation classes (fixed: every trial sees the same)
-INNER_METRIC = "val_acc"   # what an nshot search trial reports on those classes, and Optuna maximises
+INNER_SEED = 1  # the draw of the inner-validation classes (fixed: every trial sees the same)
+INNER_METRIC = "val_acc"  # what an nshot search trial reports on those classes, and Optuna maximises
 
 
 def draw_split(index: int, n_classes: int) -> tuple[list[int], list[int]]:
@@ -58,8 +58,14 @@ def complete_spec(spec: dict, trial_id: str) -> dict:
         return spec
     label = " ".join(f"{k}={short_value(spec[k])}" for k in spec["searched"])
     seed = int(hashlib.sha1(trial_id.encode()).hexdigest()[:7], 16) % BEST_SEED_BASE
-    return {**spec, "key": f"{spec['space']}/search/{trial_id}", "value": label, "seed": seed,
-            "repeat": 0, "run_name": f"{spec.get('arch', spec.get('method', spec['space']))} {label}"}
+    return {
+        **spec,
+        "key": f"{spec['space']}/search/{trial_id}",
+        "value": label,
+        "seed": seed,
+        "repeat": 0,
+        "run_name": f"{spec.get('arch', spec.get('method', spec['space']))} {label}",
+    }
 
 
 def trial_spec(trial) -> dict:

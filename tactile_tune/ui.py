@@ -62,8 +62,20 @@ def serve(uri: str | None, host: str, port: int) -> None:
     # (judges, trace roll-ups), which tactile-tune records none of, and on 2 busy cores they
     # held the server's first answer back past START_TIMEOUT_S (docs/reports.md, "ui").
     env = {"MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false", **os.environ, "MLFLOW_DISABLE_TELEMETRY": "true"}
-    cmd = [sys.executable, "-m", "mlflow", "server", "--backend-store-uri", uri,
-           "--host", host, "--port", str(chosen), "--workers", "1"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "mlflow",
+        "server",
+        "--backend-store-uri",
+        uri,
+        "--host",
+        host,
+        "--port",
+        str(chosen),
+        "--workers",
+        "1",
+    ]
     # Both stop us the same way, as KeyboardInterrupt in this thread, the one that waits on
     # the guard. SIGINT too where it came ignored, as a script's `tactile-tune ui &` gets it.
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -79,8 +91,7 @@ def serve(uri: str | None, host: str, port: int) -> None:
         for e in exps:
             click.echo(f"  {url}/#/experiments/{e.experiment_id}?workflowType=machine_learning  ({e.name})")
         if host not in ("127.0.0.1", "localhost", "::1"):
-            click.echo(f"warning: listening on {host}, reachable from the network, with no "
-                       f"authentication", err=True)
+            click.echo(f"warning: listening on {host}, reachable from the network, with no authentication", err=True)
         click.echo("Ctrl-C to stop.")
         proc.wait()  # returns only if the server ended by itself
         if proc.returncode not in (0, 128 + signal.SIGINT, 128 + signal.SIGTERM):
@@ -97,9 +108,14 @@ def _start_guarded(cmd: list[str], env: dict, log: Path) -> subprocess.Popen:
     try:
         with log.open("w") as fh:
             # A session of its own: a Ctrl-C or a kill sent to our group does not reach it.
-            proc = subprocess.Popen([sys.executable, "-m", "tactile_tune._ui_guard", *cmd], env=env,
-                                    stdin=read_end, stdout=fh, stderr=subprocess.STDOUT,
-                                    start_new_session=True)
+            proc = subprocess.Popen(
+                [sys.executable, "-m", "tactile_tune._ui_guard", *cmd],
+                env=env,
+                stdin=read_end,
+                stdout=fh,
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+            )
     except BaseException:
         os.close(write_end)
         log.unlink(missing_ok=True)
@@ -118,8 +134,10 @@ def _stop(proc: subprocess.Popen) -> None:
     except subprocess.TimeoutExpired:  # a hung guard: the server may be left, say so
         proc.kill()
         proc.wait()
-        click.echo("warning: the MLflow server's guard did not stop; check for a leftover "
-                   "'mlflow server' on the port", err=True)
+        click.echo(
+            "warning: the MLflow server's guard did not stop; check for a leftover 'mlflow server' on the port",
+            err=True,
+        )
     proc.log.unlink(missing_ok=True)
 
 

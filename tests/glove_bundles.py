@@ -21,8 +21,11 @@ def tiny_bundle(n_frames: int = 2) -> GloveBundle:
     part = np.array([TRAIN, VAL, TEST])[recording % 3]
     x = (y[:, None, None] + 0.01 * rng.standard_normal((len(y), 32, 32))).astype(np.float32)
     ones = np.ones(len(y), bool)
-    pools = {name: FramePools.build(recording, ones, ones, part, which)
-             for name, which in (("train", TRAIN), ("val", VAL), ("test", TEST))}
-    clusters = {(n, name): np.repeat(pools[name].anchors[:, None], n, 1)
-                for n in (1, n_frames) for name in ("val", "test")}
+    pools = {
+        name: FramePools.build(recording, ones, ones, part, which)
+        for name, which in (("train", TRAIN), ("val", VAL), ("test", TEST))
+    }
+    clusters = {
+        (n, name): np.repeat(pools[name].anchors[:, None], n, 1) for n in (1, n_frames) for name in ("val", "test")
+    }
     return GloveBundle(x, y.astype(np.int64), tuple("abcd"), pools, clusters, cluster_files={})

@@ -73,12 +73,14 @@ CASES = [
     ([*GOOD, "--cpus-per-trial", "nan"], "--cpus-per-trial must be a number > 0"),
     ([*GOOD, "--gpus-per-trial", "inf"], "--gpus-per-trial a number >= 0"),
     ([*GOOD, "--cpus-per-trial", "1000"], "--cpus-per-trial=1000 is more than this machine's"),
-    (["status", "it's"], "no sweep named \"it's\": a sweep name has no quotes"),
-    (["report", "glove_grid", "--sweep", "a'b"], "no sweep named \"a'b\": a sweep name has no quotes"),
+    (["status", "it's"], 'no sweep named "it\'s": a sweep name has no quotes'),
+    (["report", "glove_grid", "--sweep", "a'b"], 'no sweep named "a\'b": a sweep name has no quotes'),
     (["compare", "a`b", "c"], "no sweep named 'a`b': a sweep name has no quotes"),
     ([*GOOD, "--address", "ray://127.0.0.1:1"], "with a ray:// address, give --storage as a URI"),
-    ([*GOOD, "--address", "ray://127.0.0.1:1", "--storage", "file:///tmp/tactile-never"],
-     "is a local file, but through a ray:// address the sweep records from the cluster's head"),
+    (
+        [*GOOD, "--address", "ray://127.0.0.1:1", "--storage", "file:///tmp/tactile-never"],
+        "is a local file, but through a ray:// address the sweep records from the cluster's head",
+    ),
 ]
 
 
@@ -100,32 +102,40 @@ def test_a_gpu_trial_without_a_gpu_is_refused(cli, tmp_path):
     before = set(os.listdir(tmp_path))
     result = cli(*GOOD, "--gpus-per-trial", "0.5")
     assert result.exit_code == 2
-    assert result.stderr.strip() == ("error: --gpus-per-trial=0.5 but this machine has no CUDA GPU; "
-                                     "use --address to run on a cluster that has GPUs")
+    assert result.stderr.strip() == (
+        "error: --gpus-per-trial=0.5 but this machine has no CUDA GPU; use --address to run on a cluster that has GPUs"
+    )
     assert set(os.listdir(tmp_path)) == before
 
 
 def test_bad_input_from_a_real_process_has_no_traceback(tmp_path):
     env = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true", "RAY_USAGE_STATS_ENABLED": "0"}
-    proc = subprocess.run([sys.executable, "-m", "tactile_tune.cli", "run", "glove_grid",
-                           "--study", "colour"], cwd=tmp_path, env=env, capture_output=True,
-                          text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "tactile_tune.cli", "run", "glove_grid", "--study", "colour"],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [
-        "error: unknown study 'colour'; known: lr, epochs, batch_size, dropout, nframes, arch, optimized, all"]
+        "error: unknown study 'colour'; known: lr, epochs, batch_size, dropout, nframes, arch, optimized, all"
+    ]
     assert os.listdir(tmp_path) == []
 
 
 def test_the_console_script_keeps_exit_codes_and_runs_exit_handlers(tmp_path):
     """``entry`` ends the process with os._exit: the code and the exit handlers must survive."""
     marker = tmp_path / "handler-ran"
-    code = ("import atexit, pathlib, sys; from tactile_tune.cli import entry; "
-            f"atexit.register(pathlib.Path({str(marker)!r}).touch); "
-            "sys.argv = ['tactile-tune', 'run', 'no_such_space']; entry()")
+    code = (
+        "import atexit, pathlib, sys; from tactile_tune.cli import entry; "
+        f"atexit.register(pathlib.Path({str(marker)!r}).touch); "
+        "sys.argv = ['tactile-tune', 'run', 'no_such_space']; entry()"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 2
-    assert out.stderr.strip().splitlines() == [
-        "error: unknown search space 'no_such_space'; known: glove_grid, nshot"]
+    assert out.stderr.strip().splitlines() == ["error: unknown search space 'no_such_space'; known: glove_grid, nshot"]
     assert marker.exists()
 
 
@@ -135,7 +145,8 @@ def test_an_mlflow_db_that_is_not_sqlite_is_one_line(cli, tmp_path, args):
     result = cli(*args)
     assert result.exit_code == 2
     assert result.stderr.strip().splitlines() == [
-        f"error: {tmp_path / 'mlflow.db'} is not an MLflow sqlite store: file is not a database"]
+        f"error: {tmp_path / 'mlflow.db'} is not an MLflow sqlite store: file is not a database"
+    ]
     assert (tmp_path / "mlflow.db").read_bytes() == b"notes, not a database\n"
     assert sorted(os.listdir(tmp_path)) == [".tactile_tune", "mlflow.db"]  # no ray_results
 
@@ -152,7 +163,8 @@ def test_a_read_only_working_directory_names_the_path(cli, tmp_path, monkeypatch
     assert result.exit_code == 2
     assert result.stderr.strip().splitlines() == [
         f"error: tracking store sqlite:///{where}/mlflow.db is not writable: cannot create files in {where} "
-        f"({'no such file or directory' if where == '/proc' else 'permission denied'})"]
+        f"({'no such file or directory' if where == '/proc' else 'permission denied'})"
+    ]
 
 
 def test_a_database_store_without_its_driver_is_one_line_without_the_password(cli):
@@ -173,7 +185,8 @@ def test_shots_beyond_the_synthetic_set_are_refused_before_it_is_generated(tmp_p
     assert time.perf_counter() - start < 3
     assert result.exit_code == 2
     assert result.stderr.strip().splitlines() == [
-        "error: --shots 300000 is too large: the smallest class has 100 samples, so n can be at most 99"]
+        "error: --shots 300000 is too large: the smallest class has 100 samples, so n can be at most 99"
+    ]
     assert os.listdir(tmp_path) == []  # no cache, no store, no Ray Tune state
 
 

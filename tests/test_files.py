@@ -36,24 +36,28 @@ def test_a_folder_that_refuses_is_one_line_naming_it(tmp_path):
 def test_the_file_is_synced_before_the_rename_and_the_folder_after(tmp_path, monkeypatch):
     calls = []
     real_fsync, real_replace = os.fsync, os.replace
-    monkeypatch.setattr(os, "fsync", lambda fd: calls.append(("fsync", os.path.isdir(f"/proc/self/fd/{fd}")))
-                        or real_fsync(fd))
+    monkeypatch.setattr(
+        os, "fsync", lambda fd: calls.append(("fsync", os.path.isdir(f"/proc/self/fd/{fd}"))) or real_fsync(fd)
+    )
     monkeypatch.setattr(os, "replace", lambda a, b: calls.append(("replace",)) or real_replace(a, b))
     atomic_write(tmp_path / "a.json", lambda f: f.write(b"{}"))
     assert calls == [("fsync", False), ("replace",), ("fsync", True)]
     assert (tmp_path / "a.json").read_bytes() == b"{}"
 
 
-@pytest.mark.parametrize("error, full", [
-    (OSError(errno.ENOSPC, "No space left on device"), True),
-    (OSError(errno.EDQUOT, "Disk quota exceeded"), True),
-    (OSError(errno.EACCES, "Permission denied"), False),
-    (InputError("cannot write /x/cache.npz: no space left on device"), True),
-    ("(sqlite3.OperationalError) database or disk is full", True),
-    ("OSError: [Errno 28] Error writing bytes to file.", True),
-    ("connection refused", False),
-    (None, False),
-])
+@pytest.mark.parametrize(
+    "error, full",
+    [
+        (OSError(errno.ENOSPC, "No space left on device"), True),
+        (OSError(errno.EDQUOT, "Disk quota exceeded"), True),
+        (OSError(errno.EACCES, "Permission denied"), False),
+        (InputError("cannot write /x/cache.npz: no space left on device"), True),
+        ("(sqlite3.OperationalError) database or disk is full", True),
+        ("OSError: [Errno 28] Error writing bytes to file.", True),
+        ("connection refused", False),
+        (None, False),
+    ],
+)
 def test_what_counts_as_a_full_disk(error, full):
     assert is_disk_full(error) is full
 

@@ -103,8 +103,7 @@ def test_random_selection_is_uniform_over_the_others(toy):
     pools = FramePools.build(recording, valid, balanced, part, 0)
     first = np.flatnonzero(recording[pools.anchors] == 0)[0]
     rng = np.random.default_rng(3)
-    picks = np.concatenate([random_selection(pools, 4, rng, anchors=np.array([first]))[0, 1:]
-                            for _ in range(3000)])
+    picks = np.concatenate([random_selection(pools, 4, rng, anchors=np.array([first]))[0, 1:] for _ in range(3000)])
     counts = np.bincount(picks, minlength=30)[np.flatnonzero(valid[:30])]
     counts = counts[np.flatnonzero(valid[:30]) != pools.anchors[first]]
     assert counts.min() > 0.8 * counts.mean() and counts.max() < 1.2 * counts.mean()
@@ -118,7 +117,7 @@ def test_cluster_step_is_stags_recipe(toy):
     pools = FramePools.build(recording, valid, balanced, part, 0)
     sel = ClusterSelection.fit(x, recording, pools, [3], seed=0, mask=mask)[3]
     assert KMEANS_INITS == 50
-    for rec, m in sel.models.items():
+    for m in sel.models.values():
         feats = x[m["frames"]].reshape(len(m["frames"]), -1)
         emb = PCA(n_components=8, random_state=0).fit_transform(feats)
         z = (emb - emb.min()) / (emb.max() - emb.min())

@@ -13,14 +13,21 @@ def _rest(n, *parts):
 
 
 def test_class_splits_are_the_recorded_draws():
-    for (index, n), task in {(0, 36): [1, 12, 14, 16, 21, 34], (3, 36): [0, 5, 14, 16, 26, 28],
-                             (7, 36): [5, 10, 14, 16, 26, 27], (0, 30): [1, 4, 10, 14, 25, 28]}.items():
+    for (index, n), task in {
+        (0, 36): [1, 12, 14, 16, 21, 34],
+        (3, 36): [0, 5, 14, 16, 26, 28],
+        (7, 36): [5, 10, 14, 16, 26, 27],
+        (0, 30): [1, 4, 10, 14, 25, 28],
+    }.items():
         assert draw_split(index, n) == (task, _rest(n, task))
 
 
 def test_inner_splits_are_the_recorded_draws():
-    for (n, split), val in {(36, 0): [2, 6, 19, 20, 27, 35], (36, 2): [3, 5, 12, 24, 33, 35],
-                            (40, 0): [2, 23, 27, 28, 32, 36]}.items():
+    for (n, split), val in {
+        (36, 0): [2, 6, 19, 20, 27, 35],
+        (36, 2): [3, 5, 12, 24, 33, 35],
+        (40, 0): [2, 23, 27, 28, 32, 36],
+    }.items():
         task, _ = draw_split(split, n)
         assert inner_split(n, split) == (_rest(n, task, val), val)
     assert inner_split(36) == inner_split(36, 0)
@@ -39,13 +46,30 @@ def test_searched_trials_keep_their_recorded_keys_seeds_and_names():
 
 
 def test_short_value_spells_floats_to_three_digits_and_the_rest_as_is():
-    assert [short_value(v) for v in (0.00123456, 2.5, 1e-5, 64, "resnet18")] == \
-        ["0.00123", "2.5", "1e-05", "64", "resnet18"]
+    assert [short_value(v) for v in (0.00123456, 2.5, 1e-5, 64, "resnet18")] == [
+        "0.00123",
+        "2.5",
+        "1e-05",
+        "64",
+        "resnet18",
+    ]
 
 
-CFG = {"arch": "resnet18", "lr": 0.01, "study": "lr", "value": "lr=0.01", "aliases": ["dropout:0.4"],
-       "repeat": 2, "seed": 2, "threads": 4, "read_at": [3], "space": "glove_grid", "searched": ["lr"],
-       "key": "k", "run_name": "r"}
+CFG = {
+    "arch": "resnet18",
+    "lr": 0.01,
+    "study": "lr",
+    "value": "lr=0.01",
+    "aliases": ["dropout:0.4"],
+    "repeat": 2,
+    "seed": 2,
+    "threads": 4,
+    "read_at": [3],
+    "space": "glove_grid",
+    "searched": ["lr"],
+    "key": "k",
+    "run_name": "r",
+}
 
 
 def test_each_group_filter_keeps_the_order_and_drops_only_its_keys():
@@ -76,8 +100,9 @@ def test_plan_digests_through_without_runtime_are_the_recorded_ones():
     plans = {
         "6083d15b15f2d425": glove_grid.plan("all", "quick", {}, threads=1),
         "a542985f06a4fb27": glove_grid.plan("all", "smoke", {}, threads=2),
-        "5c22659f66402b9a": glove_grid.plan("lr", "smoke", {"repeats": "2", "normalization": "paper",
-                                                            "fail_at_epoch": "2"}, threads=1),
+        "5c22659f66402b9a": glove_grid.plan(
+            "lr", "smoke", {"repeats": "2", "normalization": "paper", "fail_at_epoch": "2"}, threads=1
+        ),
         "604b4181d19cbe43": nshot.plan("quick", threads=1),
         "5116f06ac68c5f8e": nshot.plan("smoke", methods="OL-mean,NN", shots="1,3", threads=2),
         "d844bd5d4ba67791": glove_grid.search_plan("smoke", {}, 1, 4, "tpe", "fifo"),

@@ -25,9 +25,22 @@ def shoot(url: str, png: Path, height: int = 2400) -> None:
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     if chromium is None:
         sys.exit("error: chromium is not installed (apt-get install chromium)")
-    subprocess.run([chromium, "--headless=new", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
-                    f"--window-size=1400,{height}", "--virtual-time-budget=20000",
-                    f"--screenshot={png}", url], check=True, capture_output=True, timeout=120)
+    subprocess.run(
+        [
+            chromium,
+            "--headless=new",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--hide-scrollbars",
+            f"--window-size=1400,{height}",
+            "--virtual-time-budget=20000",
+            f"--screenshot={png}",
+            url,
+        ],
+        check=True,
+        capture_output=True,
+        timeout=120,
+    )
     print(f"wrote {png}")
 
 
@@ -42,8 +55,22 @@ def main() -> None:
     uri = ["--tracking-uri", args.tracking_uri] if args.tracking_uri else []
     cli = [sys.executable, "-m", "tactile_tune.cli"]
     report_dir = args.out / "report"
-    subprocess.run([*cli, "report", args.space, "--sweep", args.sweep, "--format", "html",
-                    "--out", str(report_dir), "--no-log", *uri], check=True)
+    subprocess.run(
+        [
+            *cli,
+            "report",
+            args.space,
+            "--sweep",
+            args.sweep,
+            "--format",
+            "html",
+            "--out",
+            str(report_dir),
+            "--no-log",
+            *uri,
+        ],
+        check=True,
+    )
     shoot((report_dir / "report.html").resolve().as_uri(), args.out / "report.png", height=6000)
 
     rec = open_sweep(args.tracking_uri, args.sweep)
@@ -57,7 +84,11 @@ def main() -> None:
                 break
         exp, parent = rec.exp_id, rec.parent.info.run_id
         shoot(f"{url}#/experiments/{exp}?workflowType=machine_learning", args.out / "ui_runs.png", height=1000)
-        shoot(f"{url}#/experiments/{exp}/runs/{parent}?workflowType=machine_learning", args.out / "ui_parent.png", height=1400)
+        shoot(
+            f"{url}#/experiments/{exp}/runs/{parent}?workflowType=machine_learning",
+            args.out / "ui_parent.png",
+            height=1400,
+        )
     finally:
         ui.send_signal(signal.SIGINT)
         ui.wait(timeout=30)

@@ -22,16 +22,28 @@ MAX_DECLARED_BYTES = 4 << 30
 
 # Bytes per element as loaded; a char becomes a 4-byte unicode code point, and a cell or
 # struct element is a Python object (its contents are not declared in the file's headers).
-_MAT_ITEMSIZE = {"double": 8, "single": 4, "int8": 1, "uint8": 1, "int16": 2, "uint16": 2,
-                 "int32": 4, "uint32": 4, "int64": 8, "uint64": 8, "logical": 1, "char": 4}
+_MAT_ITEMSIZE = {
+    "double": 8,
+    "single": 4,
+    "int8": 1,
+    "uint8": 1,
+    "int16": 2,
+    "uint16": 2,
+    "int32": 4,
+    "uint32": 4,
+    "int64": 8,
+    "uint64": 8,
+    "logical": 1,
+    "char": 4,
+}
 _OBJECT_BYTES = 64
 
 
 @dataclass(frozen=True)
 class Field:
     shape: tuple[int, ...]
-    kind: str       # numpy's dtype.kind for .npz ('f', 'i', 'U', 'O', ...); MATLAB's class for .mat
-    nbytes: int     # the declared size once loaded
+    kind: str  # numpy's dtype.kind for .npz ('f', 'i', 'U', 'O', ...); MATLAB's class for .mat
+    nbytes: int  # the declared size once loaded
 
 
 def npz_fields(path: Path, names: tuple[str, ...]) -> tuple[dict[str, Field], list[str]]:

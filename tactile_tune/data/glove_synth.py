@@ -236,8 +236,9 @@ def _sequence(rng: np.random.Generator, n: int, styles: np.ndarray) -> dict[str,
     return {k: np.repeat(np.asarray(v), counts)[:n] for k, v in zip(names, cols[1:])}
 
 
-def _contact_pressure(cells: np.ndarray, centre: np.ndarray, force: np.ndarray, r_eff: np.ndarray,
-                      elong: np.ndarray, angle: np.ndarray) -> np.ndarray:
+def _contact_pressure(
+    cells: np.ndarray, centre: np.ndarray, force: np.ndarray, r_eff: np.ndarray, elong: np.ndarray, angle: np.ndarray
+) -> np.ndarray:
     """Hertzian pressure in kPa on the sensor cells.
 
     Args:
@@ -260,9 +261,15 @@ def _contact_pressure(cells: np.ndarray, centre: np.ndarray, force: np.ndarray, 
     return np.einsum("tk,tkc->tc", p0, np.sqrt(np.clip(1.0 - u * u - v * v, 0.0, None)))
 
 
-def _recording(rng: np.random.Generator, obj: str, n: int, glove: dict[str, np.ndarray],
-               tables: dict[str, np.ndarray], variant: dict[str, np.ndarray],
-               cells: np.ndarray) -> dict[str, np.ndarray]:
+def _recording(
+    rng: np.random.Generator,
+    obj: str,
+    n: int,
+    glove: dict[str, np.ndarray],
+    tables: dict[str, np.ndarray],
+    variant: dict[str, np.ndarray],
+    cells: np.ndarray,
+) -> dict[str, np.ndarray]:
     """Simulate one recording of ``obj`` on one glove session; ``variant``: :func:`_object_variant`.
 
     Returns per-frame arrays (n,) and ``counts``: (n, C) readings of the C sensor cells.
@@ -414,8 +421,9 @@ def _write(path: Path, fields: dict[str, np.ndarray]) -> None:
     atomic_write(path, write)
 
 
-def synthetic_dataset(cache_dir: Path, profile: str = "quick", seed: int = 0,
-                      normalization: str = "stag") -> GloveDataset:
+def synthetic_dataset(
+    cache_dir: Path, profile: str = "quick", seed: int = 0, normalization: str = "stag"
+) -> GloveDataset:
     """The synthetic set of size ``profile`` (a key of :data:`SIZES`), generated once and cached.
 
     A cache file that does not load (empty after a crash, truncated) is generated again.
@@ -433,7 +441,10 @@ def synthetic_dataset(cache_dir: Path, profile: str = "quick", seed: int = 0,
         try:
             return load_stag(path, source="synthetic", normalization=normalization)
         except InputError as e:  # our cache, damaged (empty after a crash, say): made again
-            print(f"warning: {str(e).replace('data file', 'the cache', 1)}; generating it again",
-                  file=sys.stderr, flush=True)
+            print(
+                f"warning: {str(e).replace('data file', 'the cache', 1)}; generating it again",
+                file=sys.stderr,
+                flush=True,
+            )
     generate(path, seed=seed, frames_per_recording=SIZES[profile].frames_per_recording)
     return load_stag(path, source="synthetic", normalization=normalization)

@@ -109,8 +109,17 @@ def _reader(path: Path):
 
 FIELDS = ("X", "y", "classes")
 # What a broken .npz makes zipfile, zlib and numpy's header reader raise.
-_NPZ_ERRORS = (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile, zlib.error, lzma.LZMAError,
-               NotImplementedError, RuntimeError)
+_NPZ_ERRORS = (
+    OSError,
+    EOFError,
+    ValueError,
+    KeyError,
+    zipfile.BadZipFile,
+    zlib.error,
+    lzma.LZMAError,
+    NotImplementedError,
+    RuntimeError,
+)
 
 
 def _read_npz(path: Path, load: bool = True) -> dict:
@@ -149,9 +158,7 @@ def _read_mat(path: Path, load: bool = True) -> dict:
             return fields
         mat = scipy.io.loadmat(path, squeeze_me=False, variable_names=FIELDS)
     except NotImplementedError:
-        raise InputError(
-            f"materials file {path.name}: MATLAB v7.3 (HDF5) is not supported; save with -v7"
-        ) from None
+        raise InputError(f"materials file {path.name}: MATLAB v7.3 (HDF5) is not supported; save with -v7") from None
     except InputError:
         raise
     except Exception as e:  # scipy raises many types (ValueError, TypeError, OSError) for bad files
@@ -164,8 +171,9 @@ def _check_declared(fields: dict[str, declared.Field], found: list[str], where: 
     too big to load: a small compressed file can declare an X of terabytes."""
     missing = [k for k in FIELDS if k not in fields]
     if missing:
-        raise InputError(f"materials file {where}: missing key(s) {', '.join(missing)}; "
-                         f"found {', '.join(found) or 'none'}")
+        raise InputError(
+            f"materials file {where}: missing key(s) {', '.join(missing)}; found {', '.join(found) or 'none'}"
+        )
     x, y = fields["X"].shape, fields["y"].shape
     if len(x) != 4 or x[2:] != GRID or x[1] < _MIN_LENGTH:
         raise InputError(_x_shape_error(where, x))
@@ -173,9 +181,11 @@ def _check_declared(fields: dict[str, declared.Field], found: list[str], where: 
         raise InputError(f"materials file {where}: y must have shape ({x[0]},), got {y}")
     big = declared.too_big(fields)
     if big is not None:
-        raise InputError(f"materials file {where}: {big!r} declares shape {fields[big].shape} "
-                         f"({declared.size_text(fields[big].nbytes)}); a material set may hold at most "
-                         f"{declared.size_text(declared.MAX_DECLARED_BYTES)}")
+        raise InputError(
+            f"materials file {where}: {big!r} declares shape {fields[big].shape} "
+            f"({declared.size_text(fields[big].nbytes)}); a material set may hold at most "
+            f"{declared.size_text(declared.MAX_DECLARED_BYTES)}"
+        )
 
 
 def _x_shape_error(where: str, shape: tuple) -> str:
@@ -440,9 +450,9 @@ def _synthesise_class(
     # Compose as batched matrix products (fast, float32): temporal components
     # (n, L, 3) times their spatial loadings (n, 3, 16), plus the texture.
     comps = np.stack([static, ft, ring], axis=-1).astype(np.float32)  # (n, L, 3)
-    loadings = np.stack(
-        [load * (1.0 + tilt.reshape(n, -1)), load * 0.5 * along.reshape(n, -1), load], axis=1
-    ).astype(np.float32)  # (n, 3, 16)
+    loadings = np.stack([load * (1.0 + tilt.reshape(n, -1)), load * 0.5 * along.reshape(n, -1), load], axis=1).astype(
+        np.float32
+    )  # (n, 3, 16)
     pressure = comps @ loadings  # (n, L, 16)
     tex_flat = tex.transpose(0, 3, 1, 2).reshape(n, length, -1).astype(np.float32)  # (n, L, 16)
     pressure += tex_flat * load[:, None, :].astype(np.float32)
@@ -462,8 +472,9 @@ def _sample_conditions(n: int, rng: np.random.Generator) -> tuple[np.ndarray, np
     return force, speed, centre
 
 
-def _texture(q: dict[str, np.ndarray], force: np.ndarray, speed: np.ndarray, length: int,
-             rng: np.random.Generator) -> np.ndarray:
+def _texture(
+    q: dict[str, np.ndarray], force: np.ndarray, speed: np.ndarray, length: int, rng: np.random.Generator
+) -> np.ndarray:
     """The texture each taxel reads, relative to its static load, shape (n, rows, cols, length).
 
     FFT synthesis with random phases.  One profile shared by the columns
@@ -495,8 +506,14 @@ def _texture(q: dict[str, np.ndarray], force: np.ndarray, speed: np.ndarray, len
     return tex
 
 
-def _stick_slip(p: dict[str, float], q: dict[str, np.ndarray], force: np.ndarray, speed: np.ndarray,
-                length: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def _stick_slip(
+    p: dict[str, float],
+    q: dict[str, np.ndarray],
+    force: np.ndarray,
+    speed: np.ndarray,
+    length: int,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray]:
     """The tangential stick-slip force and the finger's ringing after each slip, each (n, length).
 
     The tangential force builds at k v until it exceeds the static friction,
@@ -523,8 +540,9 @@ def _stick_slip(p: dict[str, float], q: dict[str, np.ndarray], force: np.ndarray
     return ft, ring
 
 
-def _contact(q: dict[str, np.ndarray], force: np.ndarray,
-             centre: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _contact(
+    q: dict[str, np.ndarray], force: np.ndarray, centre: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The static load of each taxel in counts (n, 16), its friction tilt (n, 4, 4) and the
     taxels' position along the sliding direction, in contact radii (n, 4, 4).
 

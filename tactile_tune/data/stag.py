@@ -209,8 +209,10 @@ def _check_declared(fields: dict[str, declared.Field], path: Path) -> None:
             raise InputError(f"data file {path} is missing field '{name}'")
     shape = fields["pressure"].shape
     if len(shape) not in (2, 3) or shape[-2:] != MAP_SHAPE:
-        raise InputError(f"data file {path} has 'pressure' of shape {shape} and type "
-                         f"{fields['pressure'].kind}, expected (F, 32, 32) numbers")
+        raise InputError(
+            f"data file {path} has 'pressure' of shape {shape} and type "
+            f"{fields['pressure'].kind}, expected (F, 32, 32) numbers"
+        )
     n = math.prod(shape[:-2])
     for name in _VECTOR_FIELDS:
         vec = fields[name].shape
@@ -218,9 +220,11 @@ def _check_declared(fields: dict[str, declared.Field], path: Path) -> None:
             raise InputError(f"data file {path} has '{name}' of shape {vec}, expected ({n},) like 'pressure'")
     big = declared.too_big({k: fields[k] for k in _FIELDS})
     if big is not None:
-        raise InputError(f"data file {path} has {big!r} of declared shape {fields[big].shape} "
-                         f"({declared.size_text(fields[big].nbytes)}); a glove data file may hold at most "
-                         f"{declared.size_text(declared.MAX_DECLARED_BYTES)}")
+        raise InputError(
+            f"data file {path} has {big!r} of declared shape {fields[big].shape} "
+            f"({declared.size_text(fields[big].nbytes)}); a glove data file may hold at most "
+            f"{declared.size_text(declared.MAX_DECLARED_BYTES)}"
+        )
 
 
 def _pressure(value: object, path: Path) -> np.ndarray:

@@ -132,8 +132,7 @@ def embed_key(tag: str, part: str, x: Tensor) -> tuple:
     return ("embed", tag, part, tensor_digest(x))
 
 
-def remember_features(knowledge: "KnowledgeContext", tag: str, part: str, x: Tensor,
-                      features: Tensor) -> None:
+def remember_features(knowledge: KnowledgeContext, tag: str, part: str, x: Tensor, features: Tensor) -> None:
     """Seed the memo with features computed elsewhere, e.g. rows of a whole-set embedding.
 
     In eval mode every sample's features are independent of its batch, so the

@@ -49,8 +49,13 @@ def fit_output_layer(
     W = W0.detach().double().clone().requires_grad_(True)
     b = b0.detach().double().clone().requires_grad_(True)
     opt = torch.optim.LBFGS(
-        [W, b], lr=1.0, max_iter=steps, history_size=20, line_search_fn="strong_wolfe",
-        tolerance_grad=1e-9, tolerance_change=1e-12,
+        [W, b],
+        lr=1.0,
+        max_iter=steps,
+        history_size=20,
+        line_search_fn="strong_wolfe",
+        tolerance_grad=1e-9,
+        tolerance_change=1e-12,
     )
 
     def closure() -> Tensor:

@@ -36,7 +36,7 @@ class ProtoNet(FewShotMethod):
         self._protos = class_means(u, support_y.to(u.device), n_way)
 
     def predict(self, query_x: Tensor) -> Tensor:
-        return -torch.cdist(self._embed(query_x), self._protos) ** 2
+        return -(torch.cdist(self._embed(query_x), self._protos) ** 2)
 
 
 @register_method

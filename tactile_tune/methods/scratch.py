@@ -68,8 +68,9 @@ class NoKnowledge(FewShotMethod):
     def _train(self, x: Tensor, y: Tensor, n_way: int, lr: float, epochs: int, seed: int):
         k = self.knowledge
         bs = int(self.hparams.get("batch_size", 16))
-        return train_knowledge(x, y, n_way, epochs, lr, k.l2_default, seed, k.device, batch_size=bs,
-                               precision=k.precision)
+        return train_knowledge(
+            x, y, n_way, epochs, lr, k.l2_default, seed, k.device, batch_size=bs, precision=k.precision
+        )
 
     def search(self, n_way: int, n_shot: int) -> dict[str, float]:
         """The best (lr, epochs) for n_way n_shot on knowledge episodes, memoised."""

@@ -17,8 +17,9 @@ from torch import Tensor, nn
 
 
 @torch.no_grad()
-def recalibrate_batchnorm(net: nn.Module, batches: Iterable[Tensor],
-                          forward: Callable[[Tensor], object] | None = None) -> None:
+def recalibrate_batchnorm(
+    net: nn.Module, batches: Iterable[Tensor], forward: Callable[[Tensor], object] | None = None
+) -> None:
     """Recompute every BatchNorm's running statistics over ``batches``, then keep them.
 
     ``forward`` (default: ``net`` itself) is what runs a batch, e.g. ``net.forward_features``

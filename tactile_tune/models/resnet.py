@@ -78,8 +78,9 @@ class Bottleneck(_Residual):
 
     def __init__(self, cin: int, width: int, stride: int = 1):
         cout = width * self.expansion
-        super().__init__([conv1x1(cin, width), conv3x3(width, width, stride), conv1x1(width, cout)],
-                         _shortcut(cin, cout, stride))
+        super().__init__(
+            [conv1x1(cin, width), conv3x3(width, width, stride), conv1x1(width, cout)], _shortcut(cin, cout, stride)
+        )
 
 
 def _shortcut(cin: int, cout: int, stride: int) -> nn.Module:
@@ -101,14 +102,23 @@ class ResNet(nn.Module):
             either is followed by BN, ReLU and a 3x3/2 max-pool.
     """
 
-    def __init__(self, block, layers: list[int], widths: list[int], n_classes: int = 27,
-                 n_frames: int = 1, dropout: float = 0.0, stem: str = "3x3"):
+    def __init__(
+        self,
+        block,
+        layers: list[int],
+        widths: list[int],
+        n_classes: int = 27,
+        n_frames: int = 1,
+        dropout: float = 0.0,
+        stem: str = "3x3",
+    ):
         super().__init__()
         self.n_frames = n_frames
-        first = (conv3x3(1, 64) if stem == "3x3"
-                 else nn.Conv2d(1, 64, 7, stride=2, padding=3, bias=False))  # 32 -> 16
+        first = conv3x3(1, 64) if stem == "3x3" else nn.Conv2d(1, 64, 7, stride=2, padding=3, bias=False)  # 32 -> 16
         self.stem = nn.Sequential(
-            first, nn.BatchNorm2d(64), nn.ReLU(inplace=True),
+            first,
+            nn.BatchNorm2d(64),
+            nn.ReLU(inplace=True),
             nn.MaxPool2d(3, stride=2, padding=1),  # 3x3: 32 -> 16; 7x7: 16 -> 8
         )
         stages, cin = [], 64
@@ -124,8 +134,11 @@ class ResNet(nn.Module):
         self.trunk = nn.Sequential(self.stem, *stages)
         self.feature_dim = cin
         # 1x1 fusion of the N concatenated maps; absent for N = 1 (the paper's network).
-        self.fuse = None if n_frames == 1 else nn.Sequential(
-            conv1x1(n_frames * cin, cin), nn.BatchNorm2d(cin), nn.ReLU(inplace=True))
+        self.fuse = (
+            None
+            if n_frames == 1
+            else nn.Sequential(conv1x1(n_frames * cin, cin), nn.BatchNorm2d(cin), nn.ReLU(inplace=True))
+        )
         self.pool = nn.AdaptiveAvgPool2d(1)
         self.fc = nn.Linear(cin, n_classes)
         for m in self.modules():

@@ -45,13 +45,17 @@ def check_store(uri: str, nodes: int, client: bool) -> None:
     if not is_local_store(uri):
         return
     if client:
-        raise InputError(f"tracking store {uri} is a local file, but through a ray:// address the "
-                         f"sweep records from the cluster's head node; use a tracking server "
-                         f"(--tracking-uri http://host:5000)")
+        raise InputError(
+            f"tracking store {uri} is a local file, but through a ray:// address the "
+            f"sweep records from the cluster's head node; use a tracking server "
+            f"(--tracking-uri http://host:5000)"
+        )
     if nodes > 1:
-        raise InputError(f"tracking store {uri} is a local file, but the Ray cluster has {nodes} "
-                         f"nodes; use a tracking server every node can reach "
-                         f"(--tracking-uri http://host:5000)")
+        raise InputError(
+            f"tracking store {uri} is a local file, but the Ray cluster has {nodes} "
+            f"nodes; use a tracking server every node can reach "
+            f"(--tracking-uri http://host:5000)"
+        )
 
 
 def check_storage(storage: str, nodes: int) -> None:
@@ -64,9 +68,12 @@ def check_storage(storage: str, nodes: int) -> None:
     cannot be told from here, so it is a warning, not a refusal.
     """
     if nodes > 1 and "://" not in storage:
-        print(f"warning: --storage {storage} is a plain path: every one of the {nodes} nodes must "
-              f"mount it as a shared filesystem (NFS), or use a URI (s3://, gs://)",
-              file=sys.stderr, flush=True)
+        print(
+            f"warning: --storage {storage} is a plain path: every one of the {nodes} nodes must "
+            f"mount it as a shared filesystem (NFS), or use a URI (s3://, gs://)",
+            file=sys.stderr,
+            flush=True,
+        )
 
 
 def check_resources(nodes: list[dict], cpus: float, gpus: float) -> None:
@@ -74,13 +81,15 @@ def check_resources(nodes: list[dict], cpus: float, gpus: float) -> None:
 
     A warning, not a refusal: an autoscaling cluster adds the node later.
     """
-    fits = [n for n in nodes if n["Resources"].get("CPU", 0) >= cpus
-            and n["Resources"].get("GPU", 0) >= gpus]
+    fits = [n for n in nodes if n["Resources"].get("CPU", 0) >= cpus and n["Resources"].get("GPU", 0) >= gpus]
     if not fits:
-        print(f"warning: no node of the Ray cluster has {cpus:g} CPU(s)"
-              + (f" and {gpus:g} GPU(s)" if gpus else "")
-              + " for one trial; the trials stay pending until a node that has them joins",
-              file=sys.stderr, flush=True)
+        print(
+            f"warning: no node of the Ray cluster has {cpus:g} CPU(s)"
+            + (f" and {gpus:g} GPU(s)" if gpus else "")
+            + " for one trial; the trials stay pending until a node that has them joins",
+            file=sys.stderr,
+            flush=True,
+        )
 
 
 def check_cluster(uri: str, storage: str, client: bool, cpus: float, gpus: float) -> int:
@@ -119,7 +128,8 @@ def fit_on_head(fit, plan, prepared, *args, **kwargs) -> FitReport:
     env = {k: v for k, v in os.environ.items() if k.startswith("MLFLOW_")}
     task = ray.remote(num_cpus=0, max_retries=0)(_fit_and_report).options(
         scheduling_strategy=NodeAffinitySchedulingStrategy(head_node_id(alive_nodes()), soft=False),
-        runtime_env={"env_vars": env})
+        runtime_env={"env_vars": env},
+    )
     ref = task.remote(fit, plan, prepared, *args, **kwargs)
     try:
         return ray.get(ref)

@@ -27,9 +27,14 @@ from tactile_tune.files import DISK_FULL_SIGNS, is_disk_full
 # Where a full disk is logged, with tracebacks: a trial's failed task, Ray's state sync and
 # its experiment state, MLflow's sqlite session; then Ray's stop notice and its reading back
 # of results that were never written.
-LOGGERS = ("ray.tune.execution.tune_controller", "ray.train._internal.syncer",
-           "ray.tune.execution.experiment_state", "mlflow.store.db.utils", "ray.tune.tune",
-           "ray.tune.analysis.experiment_analysis")
+LOGGERS = (
+    "ray.tune.execution.tune_controller",
+    "ray.train._internal.syncer",
+    "ray.tune.execution.experiment_state",
+    "mlflow.store.db.utils",
+    "ray.tune.tune",
+    "ray.tune.analysis.experiment_analysis",
+)
 
 
 class Watch(logging.Filter):

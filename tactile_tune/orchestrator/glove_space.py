@@ -36,8 +36,14 @@ def prepare(plan: SweepPlan, data: Path | None, cache_dir: Path) -> Prepared:
         if data.suffix.lower() != ".mat":
             raise InputError(f"glove data must be a STAG metadata .mat file, got {data}")
         ds = load_stag(data, normalization=norm)
-    bundle = prepare_bundle(ds, plan.options["split"], set(plan.options["n_values"]), seed=0,
-                            eval_per_class=prof.eval_per_class, cache_dir=cache_dir)
+    bundle = prepare_bundle(
+        ds,
+        plan.options["split"],
+        set(plan.options["n_values"]),
+        seed=0,
+        eval_per_class=prof.eval_per_class,
+        cache_dir=cache_dir,
+    )
     return Prepared(
         trainable=train_glove,
         params={"bundle": bundle},
@@ -66,14 +72,14 @@ def compare_cells(rec: SweepRecord) -> tuple[tuple[str, ...], dict[tuple, dict[s
     return ("study", "value", "epoch"), {k: {m: summarize(g[m]) for m in TEST4} for k, g in groups.items()}
 
 
-def _plan(study: str = "all", profile: str = "quick", sets: dict | None = None, threads: int = 1,
-          **extra) -> SweepPlan:
+def _plan(study: str = "all", profile: str = "quick", sets: dict | None = None, threads: int = 1, **extra) -> SweepPlan:
     _refuse_options(extra)
     return glove_grid.plan(study, profile, sets or {}, threads)
 
 
-def _search_plan(profile: str, sets: dict, threads: int, trials: int, sampler: str, scheduler: str,
-                 **extra) -> SweepPlan:
+def _search_plan(
+    profile: str, sets: dict, threads: int, trials: int, sampler: str, scheduler: str, **extra
+) -> SweepPlan:
     _refuse_options(extra)
     return glove_grid.search_plan(profile, sets, threads, trials, sampler, scheduler)
 
@@ -88,7 +94,7 @@ def _refuse_options(extra: dict) -> None:
 # What each glove protocol version changed, for the refusal to name.
 PROTOCOL_CHANGES = {
     2: "ResNet18/ResNet50 with the paper's 7x7/2 stem, STAG's K-means step (one global scale, "
-       "n_init 50) and random frames without replacement",
+    "n_init 50) and random frames without replacement",
 }
 
 
@@ -101,8 +107,10 @@ def check_record(run_id: str, spec: dict) -> None:
         return
     if recorded != glove_grid.PROTOCOL:
         change = PROTOCOL_CHANGES.get(max(recorded, glove_grid.PROTOCOL), "")
-        raise InputError(f"run {run_id} was recorded under glove protocol {recorded}; this version runs "
-                         f"protocol {glove_grid.PROTOCOL} ({change}), so it cannot reproduce that trial")
+        raise InputError(
+            f"run {run_id} was recorded under glove protocol {recorded}; this version runs "
+            f"protocol {glove_grid.PROTOCOL} ({change}), so it cannot reproduce that trial"
+        )
 
 
 def rerun_options(options: dict, spec: dict) -> dict:

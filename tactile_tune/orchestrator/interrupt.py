@@ -30,8 +30,7 @@ def sigint_watch():
     ``interrupted`` stays False: a SIGINT there raises KeyboardInterrupt as usual.
     """
     watch = Watch()
-    if threading.current_thread() is not threading.main_thread() or \
-            int(os.getenv("TUNE_DISABLE_SIGINT_HANDLER", "0")):
+    if threading.current_thread() is not threading.main_thread() or int(os.getenv("TUNE_DISABLE_SIGINT_HANDLER", "0")):
         yield watch
         return
     previous = signal.getsignal(signal.SIGINT)

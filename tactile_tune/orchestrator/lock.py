@@ -41,8 +41,9 @@ def sweep_lock(state_folder: str, name: str):
     fd = _acquire(path, name)
     try:
         os.ftruncate(fd, 0)
-        os.write(fd, json.dumps({"sweep": name, "pid": os.getpid(), "since": time.time(),
-                                 "state": state_folder}).encode())
+        os.write(
+            fd, json.dumps({"sweep": name, "pid": os.getpid(), "since": time.time(), "state": state_folder}).encode()
+        )
         yield
     finally:
         # Unlink while holding it: a run waiting to open this file then finds it gone
@@ -59,8 +60,9 @@ def _acquire(path: Path, name: str) -> int:
         except BlockingIOError:
             holder = _holder(fd)
             os.close(fd)
-            raise InputError(f"a run of sweep {name!r} is already running{holder}; wait for it "
-                             f"to end, or stop it first") from None
+            raise InputError(
+                f"a run of sweep {name!r} is already running{holder}; wait for it to end, or stop it first"
+            ) from None
         try:  # the file we locked must still be the one at ``path``, not one unlinked since
             same = os.fstat(fd).st_ino == os.stat(path).st_ino
         except FileNotFoundError:

@@ -31,9 +31,11 @@ def check_data(plan: SweepPlan, data: Path | None) -> None:
         samples = declared_samples(data)
         most = samples // (trials.TASK_CLASSES + 1)  # the smallest class's most, of at least C + 1
         if plan.options["max_shot"] > most - 1:
-            raise InputError(f"--shots {plan.options['max_shot']} is too large: {data.name} holds {samples} "
-                             f"samples of at least {trials.TASK_CLASSES + 1} classes, so n can be at most "
-                             f"{most - 1}")
+            raise InputError(
+                f"--shots {plan.options['max_shot']} is too large: {data.name} holds {samples} "
+                f"samples of at least {trials.TASK_CLASSES + 1} classes, so n can be at most "
+                f"{most - 1}"
+            )
 
 
 def prepare(plan: SweepPlan, data: Path | None, cache_dir: Path) -> Prepared:
@@ -47,8 +49,7 @@ def prepare(plan: SweepPlan, data: Path | None, cache_dir: Path) -> Prepared:
     )
 
     if data is None:
-        ds = synthetic_materials(cache_dir / "data", seed=0,
-                                 samples_per_class=plan.options["samples_per_class"])
+        ds = synthetic_materials(cache_dir / "data", seed=0, samples_per_class=plan.options["samples_per_class"])
     else:
         if data.suffix.lower() not in (".npz", ".mat"):
             raise InputError(f"material data must be a .npz or .mat file, got {data}")
@@ -57,9 +58,11 @@ def prepare(plan: SweepPlan, data: Path | None, cache_dir: Path) -> Prepared:
     spec = plan.search.base if plan.search is not None else plan.trials[0].config
     if is_search_trial(spec):  # a search, or the rerun of one of its trials
         if len(ds.classes) < nshot_search.min_classes():
-            raise InputError(f"the data has {len(ds.classes)} classes; an nshot search needs at least "
-                             f"{nshot_search.min_classes()} ({trials.TASK_CLASSES} task, "
-                             f"{trials.INNER_VAL_CLASSES} inner-validation, 2 inner-knowledge)")
+            raise InputError(
+                f"the data has {len(ds.classes)} classes; an nshot search needs at least "
+                f"{nshot_search.min_classes()} ({trials.TASK_CLASSES} task, "
+                f"{trials.INNER_VAL_CLASSES} inner-validation, 2 inner-knowledge)"
+            )
         return Prepared(
             trainable=train_nshot_search,
             params={"data": ds, "inner": inner_knowledge(ds, spec, cache_dir)},
@@ -83,19 +86,31 @@ def _metric(plan: SweepPlan) -> str:
     return f"acc_{cfg['methods'][-1] if 'OL-mean' not in cfg['methods'] else 'OL-mean'}_{cfg['shots'][0]}shot"
 
 
-def _plan(study="all", profile="quick", sets=None, threads=1, methods=None, shots=None,
-          splits=None, runs=None, **extra) -> SweepPlan:
+def _plan(
+    study="all", profile="quick", sets=None, threads=1, methods=None, shots=None, splits=None, runs=None, **extra
+) -> SweepPlan:
     return nshot.plan(profile, methods, shots, splits, runs, sets, threads, study)
 
 
-def _search_plan(profile: str, sets: dict, threads: int, trials: int, sampler: str, scheduler: str,
-                 methods: str | None = None, shots: str | None = None, splits: int | None = None,
-                 runs: int | None = None) -> SweepPlan:
+def _search_plan(
+    profile: str,
+    sets: dict,
+    threads: int,
+    trials: int,
+    sampler: str,
+    scheduler: str,
+    methods: str | None = None,
+    shots: str | None = None,
+    splits: int | None = None,
+    runs: int | None = None,
+) -> SweepPlan:
     if methods:
-        raise InputError("--methods does not apply to nshot --search optuna: pick the one method "
-                         "to tune with --set method=NAME")
-    return nshot_search.search_plan(profile, sets, threads, trials, sampler, scheduler,
-                                    shots=shots, splits=splits, runs=runs)
+        raise InputError(
+            "--methods does not apply to nshot --search optuna: pick the one method to tune with --set method=NAME"
+        )
+    return nshot_search.search_plan(
+        profile, sets, threads, trials, sampler, scheduler, shots=shots, splits=splits, runs=runs
+    )
 
 
 def report(rec: SweepRecord, out: Path) -> tuple[Report, list[tuple]]:
@@ -111,15 +126,18 @@ def compare_cells(rec: SweepRecord) -> tuple[tuple[str, ...], dict[tuple, dict[s
 
     out = {}
     for r in table_one(load_rows(rec)):
-        out[(r["method"], r["shots"])] = {"accuracy": {"n": r["tasks"], "mean": r["mean"],
-                                                      "std": r["std"], "ci95": r["ci95"]}}
+        out[(r["method"], r["shots"])] = {
+            "accuracy": {"n": r["tasks"], "mean": r["mean"], "std": r["std"], "ci95": r["ci95"]}
+        }
     return ("method", "shots"), out
 
 
 def _space_file(spec: dict, path: Path, threads: int, sets: dict[str, str]) -> SweepPlan:
-    raise InputError(f"trainable 'nshot' in a space file is not supported yet ({path.name}); "
-                     f"use tactile-tune run nshot with --methods/--shots/--set, or "
-                     f"--search optuna --set method=NAME")
+    raise InputError(
+        f"trainable 'nshot' in a space file is not supported yet ({path.name}); "
+        f"use tactile-tune run nshot with --methods/--shots/--set, or "
+        f"--search optuna --set method=NAME"
+    )
 
 
 def check_settings(given: dict[str, str]) -> None:

@@ -54,9 +54,9 @@ class Eta:
     def __init__(self, costs: dict[str, float], skip: frozenset = frozenset(), total: int | None = None):
         self.costs = dict(costs)
         self.total = len(costs) if total is None else total
-        self.started: dict[str, float] = {}   # key -> when it started (monotonic)
+        self.started: dict[str, float] = {}  # key -> when it started (monotonic)
         self.ended: set[str] = set(skip)
-        self.spent = self.units = 0.0         # seconds and cost units of finished trials
+        self.spent = self.units = 0.0  # seconds and cost units of finished trials
 
     def start(self, key: str, now: float) -> None:
         if key not in self.ended:
@@ -83,8 +83,14 @@ class Eta:
 
 
 class ProgressLine(Callback):
-    def __init__(self, metric: str, total: int, costs: dict[str, float] | None = None,
-                 skip: frozenset = frozenset(), mode: str = "auto"):
+    def __init__(
+        self,
+        metric: str,
+        total: int,
+        costs: dict[str, float] | None = None,
+        skip: frozenset = frozenset(),
+        mode: str = "auto",
+    ):
         self.metric, self.total = metric, total
         self.best = (-math.inf, "")
         self.t0 = time.monotonic()
@@ -145,8 +151,7 @@ class ProgressLine(Callback):
         now = time.monotonic()
         left = self.eta.seconds_left(now, self.slots)
         best = f" | best {self.metric} {self.best[0]:.3f}" if self.best[1] else ""
-        return (f"{running} running, {pending} pending, {len(self.failed)} failed{best}"
-                f" | ETA {duration(left)}")
+        return f"{running} running, {pending} pending, {len(self.failed)} failed{best} | ETA {duration(left)}"
 
     def _report(self, trials, trial, what: str) -> None:
         key = trial_spec(trial)["key"]
@@ -160,17 +165,26 @@ class ProgressLine(Callback):
         running, pending = self._counts(trials)
         best = f" | best {self.metric} {self.best[0]:.3f} ({self.best[1]})" if self.best[1] else ""
         left = self.eta.seconds_left(time.monotonic(), self.slots)
-        print(f"[{time.monotonic() - self.t0:6.0f}s] {len(self.done)}/{self.total} done, "
-              f"{running} running, {pending} pending, {len(self.failed)} failed"
-              f" | {what}: {key}{best} | ETA {duration(left)}", flush=True, file=sys.stdout)
+        print(
+            f"[{time.monotonic() - self.t0:6.0f}s] {len(self.done)}/{self.total} done, "
+            f"{running} running, {pending} pending, {len(self.failed)} failed"
+            f" | {what}: {key}{best} | ETA {duration(left)}",
+            flush=True,
+            file=sys.stdout,
+        )
 
     def _start_live(self) -> None:
         if self._live is None:
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-            self._live = Progress(TextColumn("trials"), BarColumn(), MofNCompleteColumn(),
-                                  TimeElapsedColumn(), TextColumn("{task.description}"),
-                                  refresh_per_second=2)
+            self._live = Progress(
+                TextColumn("trials"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TimeElapsedColumn(),
+                TextColumn("{task.description}"),
+                refresh_per_second=2,
+            )
             self._task = self._live.add_task("starting", total=self.total)
             self._live.start()
 
@@ -178,5 +192,4 @@ class ProgressLine(Callback):
         if self.mode != "live":
             return
         self._start_live()
-        self._live.update(self._task, completed=len(self.done) + len(self.failed),
-                          description=self._status(trials))
+        self._live.update(self._task, completed=len(self.done) + len(self.failed), description=self._status(trials))

@@ -10,8 +10,10 @@ from contextlib import contextmanager
 
 from tactile_tune.errors import InputError
 
-AUTH_HINT = ("set RAY_AUTH_MODE=token and give the cluster's token in RAY_AUTH_TOKEN "
-             "(or a file in RAY_AUTH_TOKEN_PATH, default ~/.ray/auth_token)")
+AUTH_HINT = (
+    "set RAY_AUTH_MODE=token and give the cluster's token in RAY_AUTH_TOKEN "
+    "(or a file in RAY_AUTH_TOKEN_PATH, default ~/.ray/auth_token)"
+)
 
 
 def connect(address: str | None, num_cpus: int | None = None) -> str:
@@ -46,8 +48,7 @@ def connect(address: str | None, num_cpus: int | None = None) -> str:
             try:
                 with _stderr_held():
                     # A ray:// client streams the output of the sweep's driver task on the head.
-                    ray.init(address=address, log_to_driver=is_client_address(address),
-                             configure_logging=False)
+                    ray.init(address=address, log_to_driver=is_client_address(address), configure_logging=False)
                 break
             except (ConnectionError, RuntimeError, ValueError, TimeoutError) as e:
                 if attempt < attempts and _CLIENT_START_FAILED in str(e):
@@ -57,8 +58,13 @@ def connect(address: str | None, num_cpus: int | None = None) -> str:
     # Ray 2.60 turns its token authentication on for a local instance and says so in a
     # warning on every start; it is the safe default, not a problem to report.
     logging.getLogger("ray._private.authentication.authentication_token_setup").setLevel(logging.ERROR)
-    ray.init(num_cpus=num_cpus or os.cpu_count(), include_dashboard=False,
-             _node_ip_address="127.0.0.1", log_to_driver=False, configure_logging=False)
+    ray.init(
+        num_cpus=num_cpus or os.cpu_count(),
+        include_dashboard=False,
+        _node_ip_address="127.0.0.1",
+        log_to_driver=False,
+        configure_logging=False,
+    )
     gcs = ray.get_runtime_context().gcs_address
     if not gcs.startswith("127.0.0.1:"):
         ray.shutdown()

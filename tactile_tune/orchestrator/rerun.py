@@ -33,8 +33,7 @@ class Rerun:
         return bool(self.rows) and all(abs(a - b) <= self.tolerance for _, a, b in self.rows)
 
 
-def rerun(run_id: str, tracking_uri: str | None, data: Path | None, tolerance: float,
-          cache_dir: Path) -> Rerun:
+def rerun(run_id: str, tracking_uri: str | None, data: Path | None, tolerance: float, cache_dir: Path) -> Rerun:
     from mlflow.exceptions import MlflowException
 
     uri, client = open_store(tracking_uri)
@@ -59,15 +58,27 @@ def rerun(run_id: str, tracking_uri: str | None, data: Path | None, tolerance: f
         raise InputError(f"the sweep of run {run_id} has a damaged options tag ({TAG}options)") from None
     space = get_space(space_name)
     options = space.rerun_options(options, spec)
-    plan = SweepPlan(space.name, spec["study"], parent.get(f"{TAG}profile", "quick"),
-                     [TrialSpec(spec["key"], spec["study"], spec["repeat"], spec["run_name"], spec)],
-                     description=f"rerun of {run_id}", options=options)
+    plan = SweepPlan(
+        space.name,
+        spec["study"],
+        parent.get(f"{TAG}profile", "quick"),
+        [TrialSpec(spec["key"], spec["study"], spec["repeat"], spec["run_name"], spec)],
+        description=f"rerun of {run_id}",
+        options=options,
+    )
     prepared = space.prepare(plan, data, cache_dir)
     final = _run_once(prepared, spec)
     recorded = run.data.metrics
-    rows = [(m, recorded[m], float(final[m])) for m in sorted(recorded)
-            if m in final and m != "epoch_seconds" and isinstance(final[m], (int, float))
-            and not isinstance(final[m], bool) and math.isfinite(float(final[m])) and not m.startswith("time")]
+    rows = [
+        (m, recorded[m], float(final[m]))
+        for m in sorted(recorded)
+        if m in final
+        and m != "epoch_seconds"
+        and isinstance(final[m], (int, float))
+        and not isinstance(final[m], bool)
+        and math.isfinite(float(final[m]))
+        and not m.startswith("time")
+    ]
     return Rerun(run.info.run_name, rows, tolerance)
 
 
@@ -123,8 +134,9 @@ def _run_once(prepared, spec: dict) -> dict:
     connect(None)
     trainable = tune.with_resources(tune.with_parameters(prepared.trainable, **prepared.params), {"cpu": 1})
     with tempfile.TemporaryDirectory(prefix="tactile-tune-rerun-") as d:
-        tuner = tune.Tuner(trainable, param_space={"trial": spec},
-                           run_config=tune.RunConfig(name="rerun", storage_path=d, verbose=0))
+        tuner = tune.Tuner(
+            trainable, param_space={"trial": spec}, run_config=tune.RunConfig(name="rerun", storage_path=d, verbose=0)
+        )
         result = tuner.fit()[0]
         if result.error is not None:
             raise InputError(f"the rerun failed: {str(result.error).splitlines()[-1][:200]}")

@@ -25,13 +25,13 @@ if TYPE_CHECKING:
 class Prepared:
     """A plan made runnable: data loaded, trainable bound to it."""
 
-    trainable: Any                   # the function trainable: (config, done, **params) -> None
-    params: dict                     # its data, shipped once through the object store
-    data_tag: str                    # "synthetic" or the data file's name
-    artifact_hook: Callable | None   # logs a finished trial's files (see MlflowSweepLogger)
-    metric: str                      # the metric the live view calls "best"
+    trainable: Any  # the function trainable: (config, done, **params) -> None
+    params: dict  # its data, shipped once through the object store
+    data_tag: str  # "synthetic" or the data file's name
+    artifact_hook: Callable | None  # logs a finished trial's files (see MlflowSweepLogger)
+    metric: str  # the metric the live view calls "best"
     summary_columns: tuple[str, ...] = ()  # headers of the report's console summary rows
-    summary_caption: str = ""               # a line under the console summary
+    summary_caption: str = ""  # a line under the console summary
 
 
 def _as_recorded(options: dict, spec: dict) -> dict:
@@ -42,7 +42,7 @@ def _as_recorded(options: dict, spec: dict) -> dict:
 class Space:
     """One search space: its plans, its data and trainable, its report, and its record's checks."""
 
-    name: str     # the command line's SPACE, the MLflow experiment, every plan's ``space``
+    name: str  # the command line's SPACE, the MLflow experiment, every plan's ``space``
     summary: str  # its line in ``tactile-tune list``
     # The grid: (study, profile, sets, threads, **the CLI's space options) -> the plan; an option
     # that is not the space's (``--methods`` for glove_grid) is refused here, naming it.

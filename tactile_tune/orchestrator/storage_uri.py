@@ -73,8 +73,10 @@ def delete(storage: str, name: str) -> None:
         return
     where = join(storage, name)
     if not ours(storage, name):
-        raise InputError(f"--overwrite would delete {where}, which holds no marker of this sweep "
-                         f"({MARKER}); move it away yourself, or pick another --name")
+        raise InputError(
+            f"--overwrite would delete {where}, which holds no marker of this sweep "
+            f"({MARKER}); move it away yourself, or pick another --name"
+        )
     if "://" not in storage:
         shutil.rmtree(where)
         return

@@ -106,8 +106,9 @@ def _run_sweep(space: Space, plan: SweepPlan, opts: RunOptions) -> Outcome:
         connect(address)
         parent_id = _start_parent(client, exp_id, parent, plan, prepared, name)
         try:
-            return _phases(space, plan, prepared, opts, name, storage, uri, client, exp_id, parent_id,
-                           via_client, tune_resume)
+            return _phases(
+                space, plan, prepared, opts, name, storage, uri, client, exp_id, parent_id, via_client, tune_resume
+            )
         except KeyboardInterrupt:  # Ctrl-C where Ray Tune's handler is not (yet, or any more)
             _mark_stopped(client, exp_id, parent_id)
             raise Interrupted(name) from None
@@ -145,8 +146,9 @@ def _check_state(plan: SweepPlan, opts: RunOptions, uri: str, storage: str, name
     return state_exists
 
 
-def _prepare(space: Space, plan: SweepPlan, opts: RunOptions, address: str | None, via_client: bool,
-             uri: str, storage: str) -> Prepared:
+def _prepare(
+    space: Space, plan: SweepPlan, opts: RunOptions, address: str | None, via_client: bool, uri: str, storage: str
+) -> Prepared:
     """The plan's data and trainable; on a cluster, joined now: what it needs is checked before
     anything is written.  Data errors surface here."""
     if not address:
@@ -173,8 +175,9 @@ def _open_record(plan: SweepPlan, opts: RunOptions, uri: str, storage: str, name
         raise InputError(f"no sweep named {name!r} to resume in {store.redact(uri)}")
     if not opts.resume and (state_exists or parent):
         if not opts.overwrite:
-            raise InputError(f"a sweep named {name!r} already exists; add --resume to continue "
-                             f"it or --overwrite to start it again")
+            raise InputError(
+                f"a sweep named {name!r} already exists; add --resume to continue it or --overwrite to start it again"
+            )
         _discard(client, exp_id, parent, storage, name, opts.cache_dir, opts.confirm_overwrite)
         parent = None
     return client, exp_id, parent
@@ -187,8 +190,10 @@ def _start_parent(client, exp_id: str, parent, plan: SweepPlan, prepared: Prepar
     else:
         digest = _plan_digest(plan)
         if parent.data.tags.get(f"{TAG}plan", digest) != digest:
-            raise InputError(f"--resume of {name!r} with a different plan (trials or their "
-                             f"settings changed); resume with the original options, or use a new --name")
+            raise InputError(
+                f"--resume of {name!r} with a different plan (trials or their "
+                f"settings changed); resume with the original options, or use a new --name"
+            )
         client.update_run(parent.info.run_id, status="RUNNING")
     parent_id = parent.info.run_id
     client.set_tag(parent_id, f"{TAG}state", "running")
@@ -196,22 +201,31 @@ def _start_parent(client, exp_id: str, parent, plan: SweepPlan, prepared: Prepar
 
 
 def _create_parent(client, exp_id: str, plan: SweepPlan, prepared: Prepared, name: str):
-    parent = client.create_run(exp_id, run_name=name, tags={
-        f"{TAG}role": "sweep", f"{TAG}sweep": name, f"{TAG}data": prepared.data_tag,
-        f"{TAG}profile": plan.profile, f"{TAG}study": plan.study, f"{TAG}space": plan.space,
-        f"{TAG}trials": str(plan.total), "mlflow.note.content": _description(plan, name),
-        f"{TAG}plan": _plan_digest(plan),
-        **({f"{TAG}search": plan.search.to_json()} if plan.search else {}),
-        f"{TAG}options": json.dumps({k: v for k, v in plan.options.items() if k != "space_file"},
-                                    sort_keys=True, default=str),
-    })
+    parent = client.create_run(
+        exp_id,
+        run_name=name,
+        tags={
+            f"{TAG}role": "sweep",
+            f"{TAG}sweep": name,
+            f"{TAG}data": prepared.data_tag,
+            f"{TAG}profile": plan.profile,
+            f"{TAG}study": plan.study,
+            f"{TAG}space": plan.space,
+            f"{TAG}trials": str(plan.total),
+            "mlflow.note.content": _description(plan, name),
+            f"{TAG}plan": _plan_digest(plan),
+            **({f"{TAG}search": plan.search.to_json()} if plan.search else {}),
+            f"{TAG}options": json.dumps(
+                {k: v for k, v in plan.options.items() if k != "space_file"}, sort_keys=True, default=str
+            ),
+        },
+    )
     if plan.options.get("space_file"):  # a user-defined space: rerunnable from its record
         client.log_text(parent.info.run_id, plan.options["space_file"], "space.yaml")
     return parent
 
 
-def _phases(space, plan, prepared, opts, name, storage, uri, client, exp_id, parent_id, via_client,
-            tune_resume: bool):
+def _phases(space, plan, prepared, opts, name, storage, uri, client, exp_id, parent_id, via_client, tune_resume: bool):
     """The sweep's trials (a search: then its confirmation trials), then its record and report."""
     from tactile_tune.orchestrator.cluster import fit_on_head
 
@@ -221,15 +235,29 @@ def _phases(space, plan, prepared, opts, name, storage, uri, client, exp_id, par
         confirm = _confirmation(space, plan, client, exp_id, parent_id)
         if confirm is not None:
             if opts.progress != "quiet":
-                print(f"search done; the best configuration now runs as {confirm.total} confirmation "
-                      f"trial(s)", flush=True)
-            loggers.append(fit(confirm, prepared, opts, f"{name}-best", storage, uri, exp_id, parent_id,
-                               resume=storage_uri.exists(storage, f"{name}-best", "tuner.pkl")))
+                print(
+                    f"search done; the best configuration now runs as {confirm.total} confirmation trial(s)", flush=True
+                )
+            loggers.append(
+                fit(
+                    confirm,
+                    prepared,
+                    opts,
+                    f"{name}-best",
+                    storage,
+                    uri,
+                    exp_id,
+                    parent_id,
+                    resume=storage_uri.exists(storage, f"{name}-best", "tuner.pkl"),
+                )
+            )
     try:
         return _finish(plan, prepared, name, client, exp_id, parent_id, loggers, uri, opts.publish)
     except Exception as e:  # the store went away during the sweep
-        raise SweepFailure(f"the tracking store {store.redact(uri)} failed: {str(e).splitlines()[0][:200]}; "
-                           f"the results are kept in Ray Tune's state") from None
+        raise SweepFailure(
+            f"the tracking store {store.redact(uri)} failed: {str(e).splitlines()[0][:200]}; "
+            f"the results are kept in Ray Tune's state"
+        ) from None
 
 
 def _prepare_while_ray_starts(space: Space, plan: SweepPlan, opts: RunOptions):
@@ -256,31 +284,52 @@ def _prepare_while_ray_starts(space: Space, plan: SweepPlan, opts: RunOptions):
 
 def _description(plan: SweepPlan, name: str) -> str:
     """The parent run's description in the MLflow UI (Markdown)."""
-    return (f"{plan.description}\n\nEach child run is one trial. The paper's tables and figures are "
-            f"under Artifacts, `report/report.html` (or `report.md`), once the sweep ends; rebuild them "
-            f"with `tactile-tune report {plan.space} --sweep {name}`.")
+    return (
+        f"{plan.description}\n\nEach child run is one trial. The paper's tables and figures are "
+        f"under Artifacts, `report/report.html` (or `report.md`), once the sweep ends; rebuild them "
+        f"with `tactile-tune report {plan.space} --sweep {name}`."
+    )
 
 
 def _confirmation(space: Space, plan: SweepPlan, client, exp_id, parent_id) -> SweepPlan | None:
     """The best searched configuration again (glove: with fresh seeds; nshot: on the protocol's
     class splits); None while the search is unfinished."""
     metric = plan.search.metric
-    runs = [r for r in store.children(client, exp_id, parent_id)
-            if r.data.tags.get(f"{TAG}study") == plan.study]
+    runs = [r for r in store.children(client, exp_id, parent_id) if r.data.tags.get(f"{TAG}study") == plan.study]
     if sum(r.info.status in (store.FINISHED, store.FAILED) for r in runs) < plan.search.trials:
         return None
-    complete = [r for r in runs if r.info.status == store.FINISHED
-                and r.data.tags.get(f"{TAG}outcome") == "completed" and metric in r.data.metrics]
+    complete = [
+        r
+        for r in runs
+        if r.info.status == store.FINISHED
+        and r.data.tags.get(f"{TAG}outcome") == "completed"
+        and metric in r.data.metrics
+    ]
     if not complete:
         return None
     best = max(complete, key=lambda r: r.data.metrics[metric])
     spec = json.loads(best.data.tags[f"{TAG}config"])
-    return SweepPlan(plan.space, "best", plan.profile, space.best_trials(spec, plan.search.repeats),
-                     description=f"the best configuration of {plan.study}", options=plan.options)
+    return SweepPlan(
+        plan.space,
+        "best",
+        plan.profile,
+        space.best_trials(spec, plan.search.repeats),
+        description=f"the best configuration of {plan.study}",
+        options=plan.options,
+    )
 
 
-def _finish(plan, prepared, name, client, exp_id, parent_id, loggers, uri,
-            publish: Callable[[str, Any, str], list[tuple]] | None) -> Outcome:
+def _finish(
+    plan,
+    prepared,
+    name,
+    client,
+    exp_id,
+    parent_id,
+    loggers,
+    uri,
+    publish: Callable[[str, Any, str], list[tuple]] | None,
+) -> Outcome:
     runs = store.children(client, exp_id, parent_id)
     done = {r.data.tags.get(f"{TAG}trial_key") for r in runs if r.info.status == store.FINISHED}
     expected = {t.key for t in plan.trials} if plan.search is None else done
@@ -292,8 +341,19 @@ def _finish(plan, prepared, name, client, exp_id, parent_id, loggers, uri,
     client.set_tag(parent_id, f"{TAG}state", "interrupted" if interrupted else "finished")
     summary = publish(uri, client, parent_id) if publish is not None else []
     client.set_terminated(parent_id, store.KILLED if interrupted else store.FINISHED)
-    return Outcome(name, plan.total, finished, failed, interrupted,
-                   summary, prepared.summary_columns, uri, errors, plan.space, prepared.summary_caption)
+    return Outcome(
+        name,
+        plan.total,
+        finished,
+        failed,
+        interrupted,
+        summary,
+        prepared.summary_columns,
+        uri,
+        errors,
+        plan.space,
+        prepared.summary_caption,
+    )
 
 
 def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id, resume: bool):
@@ -302,36 +362,63 @@ def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id
     from tactile_tune.orchestrator.progress import ProgressLine, expected_cost
     from tactile_tune.tracking.mlflow_callback import MlflowSweepLogger
 
-    logger = MlflowSweepLogger(uri, exp_id, parent_id,
-                               {f"{TAG}data": prepared.data_tag, f"{TAG}profile": plan.profile,
-                                f"{TAG}sweep": name},
-                               prepared.artifact_hook)
+    logger = MlflowSweepLogger(
+        uri,
+        exp_id,
+        parent_id,
+        {f"{TAG}data": prepared.data_tag, f"{TAG}profile": plan.profile, f"{TAG}sweep": name},
+        prepared.artifact_hook,
+    )
     # Trials MLflow already holds as finished are skipped, even where Ray's own state
     # (snapshotted every few seconds) did not see them end before an interruption.
-    done = frozenset(r.data.tags[f"{TAG}trial_key"] for r in store.children(logger.client, exp_id, parent_id)
-                     if r.info.status == store.FINISHED and f"{TAG}trial_key" in r.data.tags)
-    progress = ProgressLine(prepared.metric, plan.total, {t.key: expected_cost(t.config) for t in plan.trials},
-                            skip=done, mode=opts.progress)
+    done = frozenset(
+        r.data.tags[f"{TAG}trial_key"]
+        for r in store.children(logger.client, exp_id, parent_id)
+        if r.info.status == store.FINISHED and f"{TAG}trial_key" in r.data.tags
+    )
+    progress = ProgressLine(
+        prepared.metric,
+        plan.total,
+        {t.key: expected_cost(t.config) for t in plan.trials},
+        skip=done,
+        mode=opts.progress,
+    )
     callbacks = [logger, progress]
     trainable = tune.with_resources(
         tune.with_parameters(prepared.trainable, done=done, **prepared.params),
-        {"cpu": opts.cpus_per_trial, "gpu": opts.gpus_per_trial})
+        {"cpu": opts.cpus_per_trial, "gpu": opts.gpus_per_trial},
+    )
     param_space, search_kwargs = _space(plan, opts, name, prepared.metric)
     if resume:
-        tuner = tune.Tuner.restore(storage_uri.join(storage, name), trainable, resume_unfinished=True,
-                                   resume_errored=opts.retry_errored, param_space=param_space)
+        tuner = tune.Tuner.restore(
+            storage_uri.join(storage, name),
+            trainable,
+            resume_unfinished=True,
+            resume_errored=opts.retry_errored,
+            param_space=param_space,
+        )
         # Rebind the callbacks: the pickled ones would write with the old session's settings.
         tuner._local_tuner.get_run_config().callbacks = callbacks
     else:
         storage_uri.mark(storage, name)  # proves the folder ours to a later --overwrite
         tuner = tune.Tuner(
-            trainable, param_space=param_space,
-            tune_config=tune.TuneConfig(reuse_actors=True, trial_dirname_creator=_trial_dirname,
-                                        trial_name_creator=_trial_dirname, **search_kwargs),
+            trainable,
+            param_space=param_space,
+            tune_config=tune.TuneConfig(
+                reuse_actors=True,
+                trial_dirname_creator=_trial_dirname,
+                trial_name_creator=_trial_dirname,
+                **search_kwargs,
+            ),
             run_config=tune.RunConfig(
-                name=name, storage_path=storage, callbacks=callbacks, verbose=0,
+                name=name,
+                storage_path=storage,
+                callbacks=callbacks,
+                verbose=0,
                 checkpoint_config=tune.CheckpointConfig(num_to_keep=1),
-                failure_config=tune.FailureConfig(max_failures=opts.max_failures)))
+                failure_config=tune.FailureConfig(max_failures=opts.max_failures),
+            ),
+        )
     # After a Ctrl-C, Ray warns once per trial that never started (it has no result file):
     # forty lines of noise under the resume command. The MLflow record says what ran.
     logging.getLogger("ray.tune.analysis.experiment_analysis").setLevel(logging.ERROR)
@@ -349,14 +436,18 @@ def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id
         if disk.full:
             _mark_stopped(logger.client, logger.exp_id, logger.parent_id)
     if disk.full:
-        raise SweepFailure(f"no space left on the disk ({disk.full}); the sweep stopped, and what "
-                           f"it finished is kept: free some space, then resume") from None
+        raise SweepFailure(
+            f"no space left on the disk ({disk.full}); the sweep stopped, and what "
+            f"it finished is kept: free some space, then resume"
+        ) from None
     logger.interrupted = watch.interrupted
     try:
         repaired = logger.reconcile(results)
     except Exception as e:
-        raise SweepFailure(f"the tracking store {store.redact(uri)} failed: {str(e).splitlines()[0][:200]}; "
-                           f"the results are kept in Ray Tune's state") from None
+        raise SweepFailure(
+            f"the tracking store {store.redact(uri)} failed: {str(e).splitlines()[0][:200]}; "
+            f"the results are kept in Ray Tune's state"
+        ) from None
     if repaired:
         print(f"recorded {len(repaired)} trial(s) Ray Tune had finished but MLflow had missed")
     return logger
@@ -381,9 +472,10 @@ def _space(plan: SweepPlan, opts: RunOptions, name: str, metric: str) -> tuple[d
     from ray import tune
 
     if plan.search is None:
-        return ({"trial": tune.grid_search([{**t.config, "key": t.key, "run_name": t.run_name}
-                                            for t in plan.trials])},
-                {"max_concurrent_trials": opts.max_concurrent})
+        return (
+            {"trial": tune.grid_search([{**t.config, "key": t.key, "run_name": t.run_name} for t in plan.trials])},
+            {"max_concurrent_trials": opts.max_concurrent},
+        )
     import optuna
     import ray
     from ray.tune.schedulers import ASHAScheduler
@@ -396,16 +488,25 @@ def _space(plan: SweepPlan, opts: RunOptions, name: str, metric: str) -> tuple[d
     optuna.logging.set_verbosity(optuna.logging.WARNING)  # its INFO lines would break the progress view
     db = opts.cache_dir / "optuna" / f"{name}.db"
     db.parent.mkdir(parents=True, exist_ok=True)
-    searcher = OptunaSearch(sampler=make_sampler(s.sampler, s.seed), study_name=name,
-                            storage=optuna.storages.RDBStorage(f"sqlite:///{db}"))
+    searcher = OptunaSearch(
+        sampler=make_sampler(s.sampler, s.seed), study_name=name, storage=optuna.storages.RDBStorage(f"sqlite:///{db}")
+    )
     slots = opts.max_concurrent or max(1, int(ray.cluster_resources().get("CPU", 1) // opts.cpus_per_trial))
-    scheduler = (ASHAScheduler(time_attr="epoch", max_t=s.base["epochs"], grace_period=1, reduction_factor=2)
-                 if s.scheduler == "asha" else None)
+    scheduler = (
+        ASHAScheduler(time_attr="epoch", max_t=s.base["epochs"], grace_period=1, reduction_factor=2)
+        if s.scheduler == "asha"
+        else None
+    )
     # A diverged trial's last result has no metric: Optuna records it as pruned.
     os.environ["TUNE_DISABLE_STRICT_METRIC_CHECKING"] = "1"
     space = {"trial": {**s.base, **{k: d.to_tune() for k, d in s.params.items()}}}
-    return space, {"search_alg": ConcurrencyLimiter(searcher, max_concurrent=slots),
-                   "num_samples": s.trials, "scheduler": scheduler, "metric": metric, "mode": "max"}
+    return space, {
+        "search_alg": ConcurrencyLimiter(searcher, max_concurrent=slots),
+        "num_samples": s.trials,
+        "scheduler": scheduler,
+        "metric": metric,
+        "mode": "max",
+    }
 
 
 def _plan_digest(plan: SweepPlan) -> str:
@@ -421,8 +522,10 @@ def _check_local_cpus(cpus: float) -> None:
     """A local Ray has this machine's CPUs; a trial asking for more would wait forever."""
     have = os.cpu_count() or 1
     if cpus > have:
-        raise InputError(f"--cpus-per-trial={cpus:g} is more than this machine's {have} CPUs; "
-                         f"use --address to run on a cluster with bigger nodes")
+        raise InputError(
+            f"--cpus-per-trial={cpus:g} is more than this machine's {have} CPUs; "
+            f"use --address to run on a cluster with bigger nodes"
+        )
 
 
 def _check_local_gpus(gpus: float) -> None:
@@ -430,8 +533,10 @@ def _check_local_gpus(gpus: float) -> None:
     import torch
 
     if torch.cuda.device_count() == 0:
-        raise InputError(f"--gpus-per-trial={gpus:g} but this machine has no CUDA GPU; "
-                         f"use --address to run on a cluster that has GPUs")
+        raise InputError(
+            f"--gpus-per-trial={gpus:g} but this machine has no CUDA GPU; "
+            f"use --address to run on a cluster that has GPUs"
+        )
 
 
 def _trial_dirname(trial) -> str:
@@ -443,8 +548,10 @@ def _storage_path(storage: str | None, client: bool = False) -> str:
     if storage and "://" in storage:
         return storage.rstrip("/")
     if client:
-        raise InputError("with a ray:// address, give --storage as a URI that this machine and "
-                         "every node reach (s3://bucket/path, gs://..., or file:///shared/path)")
+        raise InputError(
+            "with a ray:// address, give --storage as a URI that this machine and "
+            "every node reach (s3://bucket/path, gs://..., or file:///shared/path)"
+        )
     path = Path(storage or Path.cwd() / "ray_results").expanduser().resolve()
     probe = path
     while not probe.exists():
@@ -456,8 +563,9 @@ def _storage_path(storage: str | None, client: bool = False) -> str:
     return str(path)
 
 
-def _discard(client, exp_id, parent, storage: str, name: str, cache_dir: Path,
-             confirm: Callable[[str], None] | None = None) -> None:
+def _discard(
+    client, exp_id, parent, storage: str, name: str, cache_dir: Path, confirm: Callable[[str], None] | None = None
+) -> None:
     """``--overwrite``: delete the old sweep's runs (recoverable from MLflow's trash) and state.
 
     A state folder is deleted only where our marker proves it is this sweep's; all are
@@ -466,9 +574,11 @@ def _discard(client, exp_id, parent, storage: str, name: str, cache_dir: Path,
     folders = [n for n in (name, f"{name}-best") if storage_uri.exists(storage, n)]
     for n in folders:
         if not storage_uri.ours(storage, n):
-            raise InputError(f"--overwrite would delete {storage_uri.join(storage, n)}, which holds no "
-                             f"marker of this sweep ({storage_uri.MARKER}); move it away yourself, or "
-                             f"pick another --name")
+            raise InputError(
+                f"--overwrite would delete {storage_uri.join(storage, n)}, which holds no "
+                f"marker of this sweep ({storage_uri.MARKER}); move it away yourself, or "
+                f"pick another --name"
+            )
     runs = store.children(client, exp_id, parent.info.run_id) if parent is not None else []
     if confirm is not None:
         what = [f"{len(runs)} trial run(s) and the sweep's run, to MLflow's trash"] if parent else []
@@ -486,4 +596,3 @@ def _discard(client, exp_id, parent, storage: str, name: str, cache_dir: Path,
 def resume_hint(argv: list[str]) -> str:
     args = [a for a in argv if a not in ("--resume", "--overwrite", "--yes")]
     return " ".join(["tactile-tune", *args, "--resume"])
-

@@ -44,8 +44,9 @@ def render(rec: SweepRecord, out: Path, formats=FORMATS) -> tuple[list[Path], li
         files = sorted(str(p.relative_to(tmp)) for p in tmp.rglob("*") if p.is_file())
         clash = [f for f in files if (out / f).exists() and f not in previous]
         if clash:
-            raise InputError(f"--out {out} already holds {clash[0]}, which tactile-tune did not write; "
-                             f"give a new or empty folder")
+            raise InputError(
+                f"--out {out} already holds {clash[0]}, which tactile-tune did not write; give a new or empty folder"
+            )
         # Of our earlier report, the files this one rewrites and those in the folders it
         # writes (images/, tables/) go; another format's document (report.md beside a new
         # report.html) stays.
@@ -60,8 +61,9 @@ def render(rec: SweepRecord, out: Path, formats=FORMATS) -> tuple[list[Path], li
             for rel in files:
                 (out / rel).parent.mkdir(parents=True, exist_ok=True)
                 shutil.move(str(tmp / rel), str(out / rel))
-            text = json.dumps({"sweep": rec.name, "parent_run": rec.parent.info.run_id,
-                               "files": sorted({*kept, *files})}, indent=1).encode()
+            text = json.dumps(
+                {"sweep": rec.name, "parent_run": rec.parent.info.run_id, "files": sorted({*kept, *files})}, indent=1
+            ).encode()
             atomic_write(out / MARKER, lambda f: f.write(text))
         except OSError as e:
             raise InputError(f"cannot write the report to {out}: {e.strerror or e}") from None
@@ -83,15 +85,16 @@ def owned_files(out: Path) -> list[str]:
             return []
         text = (out / MARKER).read_text()
     except FileNotFoundError:
-        raise InputError(f"--out {out} is not empty and holds no report of tactile-tune's "
-                         f"(no {MARKER}); give a new or empty folder") from None
+        raise InputError(
+            f"--out {out} is not empty and holds no report of tactile-tune's (no {MARKER}); give a new or empty folder"
+        ) from None
     except OSError as e:
         raise InputError(f"cannot read --out {out}: {e.strerror or e}") from None
     try:
         files = json.loads(text)["files"]
         ok = isinstance(files, list) and all(
-            isinstance(f, str) and f and not Path(f).is_absolute() and ".." not in Path(f).parts
-            for f in files)
+            isinstance(f, str) and f and not Path(f).is_absolute() and ".." not in Path(f).parts for f in files
+        )
     except (ValueError, KeyError, TypeError):
         ok = False
     if not ok:

@@ -36,12 +36,12 @@ def cells(rec: SweepRecord) -> tuple[tuple[str, ...], dict[tuple, dict[str, dict
 
 def compare(a: SweepRecord, b: SweepRecord) -> Comparison:
     if a.space != b.space:
-        raise InputError(f"sweep {a.name} is {a.space} and {b.name} is {b.space}: only sweeps of "
-                         f"one search space compare")
+        raise InputError(
+            f"sweep {a.name} is {a.space} and {b.name} is {b.space}: only sweeps of one search space compare"
+        )
     names, ca = cells(a)
     _, cb = cells(b)
-    rows = [(k, m, ca[k][m], cb[k][m]) for k in sorted(ca.keys() & cb.keys(), key=_order)
-            for m in ca[k]]
+    rows = [(k, m, ca[k][m], cb[k][m]) for k in sorted(ca.keys() & cb.keys(), key=_order) for m in ca[k]]
     notes = []
     for what in ("data", "profile"):
         if a.tag(what) != b.tag(what):
@@ -50,8 +50,9 @@ def compare(a: SweepRecord, b: SweepRecord) -> Comparison:
         status = status_line(rec)
         if status:
             notes.append(status)
-    return Comparison(names, rows, sorted(ca.keys() - cb.keys(), key=_order),
-                      sorted(cb.keys() - ca.keys(), key=_order), notes)
+    return Comparison(
+        names, rows, sorted(ca.keys() - cb.keys(), key=_order), sorted(cb.keys() - ca.keys(), key=_order), notes
+    )
 
 
 def verdict(sa: dict, sb: dict) -> str:

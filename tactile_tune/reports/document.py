@@ -24,9 +24,9 @@ FORMATS = ("md", "html", "csv")
 
 @dataclass
 class Table:
-    name: str                 # the CSV file's stem
+    name: str  # the CSV file's stem
     header: list[str]
-    rows: list[list[str]]     # display cells
+    rows: list[list[str]]  # display cells
     caption: str = ""
     data: list[dict] | None = None  # numeric rows for the CSV; the display cells if None
 
@@ -42,7 +42,7 @@ class Section:
 @dataclass
 class Report:
     title: str
-    banner: list[str]          # data source and completeness, shown before anything else
+    banner: list[str]  # data source and completeness, shown before anything else
     sections: list[Section] = field(default_factory=list)
 
     def tables(self) -> list[Table]:
@@ -70,15 +70,20 @@ class Report:
 def banner(rec: SweepRecord, cells: str) -> list[str]:
     """A report's opening lines: the data source, what is missing, how to read a cell."""
     status = status_line(rec)
-    return [_data_line(rec), *([status] if status else []),
-            f"{cells} Sweep {rec.name}, MLflow parent run {rec.parent.info.run_id}."]
+    return [
+        _data_line(rec),
+        *([status] if status else []),
+        f"{cells} Sweep {rec.name}, MLflow parent run {rec.parent.info.run_id}.",
+    ]
 
 
 def _data_line(rec: SweepRecord) -> str:
     if rec.synthetic:
-        return ("Data: SYNTHETIC (tactile-tune's generated stand-in for the real set). "
-                "These are not the paper's results; the paper's own numbers are shown beside ours "
-                "for orientation only.")
+        return (
+            "Data: SYNTHETIC (tactile-tune's generated stand-in for the real set). "
+            "These are not the paper's results; the paper's own numbers are shown beside ours "
+            "for orientation only."
+        )
     return f"Data: {rec.tag('data')} (the real data file this sweep was run on)."
 
 
@@ -88,11 +93,16 @@ def status_line(rec: SweepRecord) -> str | None:
     missing = c["total"] - c["finished"]
     if missing <= 0 and rec.state == "finished":
         return None
-    why = {"running": "is still running", "interrupted": "was interrupted",
-           "finished": "finished with failed trials"}.get(rec.state, f"is {rec.state}")
-    return (f"INCOMPLETE: sweep {rec.name} {why}; {missing} of {c['total']} trials are missing "
-            f"from these tables ({c['running']} running or interrupted, {c['failed']} failed, "
-            f"{c['pending']} not started).")
+    why = {
+        "running": "is still running",
+        "interrupted": "was interrupted",
+        "finished": "finished with failed trials",
+    }.get(rec.state, f"is {rec.state}")
+    return (
+        f"INCOMPLETE: sweep {rec.name} {why}; {missing} of {c['total']} trials are missing "
+        f"from these tables ({c['running']} running or interrupted, {c['failed']} failed, "
+        f"{c['pending']} not started)."
+    )
 
 
 def table_csv(t: Table) -> str:
@@ -145,13 +155,20 @@ figcaption { font-style: italic; font-size: .9em; }
 
 def to_html(r: Report) -> str:
     e = html.escape
-    out = ["<!doctype html>", "<html lang='en'><head><meta charset='utf-8'>",
-           f"<title>{e(r.title)}</title><style>{_CSS}</style></head><body>", f"<h1>{e(r.title)}</h1>",
-           "<div class='banner'>" + "".join(
-               f"<p>{'<strong>' + e(line) + '</strong>' if i == 0 else e(line)}</p>"
-               for i, line in enumerate(r.banner)) + "</div>",
-           "<nav><p>Contents: " + " · ".join(f"<a href='#s{i}'>{e(s.title)}</a>"
-                                           for i, s in enumerate(r.sections)) + "</p></nav>"]
+    out = [
+        "<!doctype html>",
+        "<html lang='en'><head><meta charset='utf-8'>",
+        f"<title>{e(r.title)}</title><style>{_CSS}</style></head><body>",
+        f"<h1>{e(r.title)}</h1>",
+        "<div class='banner'>"
+        + "".join(
+            f"<p>{'<strong>' + e(line) + '</strong>' if i == 0 else e(line)}</p>" for i, line in enumerate(r.banner)
+        )
+        + "</div>",
+        "<nav><p>Contents: "
+        + " · ".join(f"<a href='#s{i}'>{e(s.title)}</a>" for i, s in enumerate(r.sections))
+        + "</p></nav>",
+    ]
     for i, s in enumerate(r.sections):
         out.append(f"<h2 id='s{i}'>{e(s.title)}</h2>")
         out += [f"<p>{e(p)}</p>" for p in s.text]
@@ -161,7 +178,8 @@ def to_html(r: Report) -> str:
             out += ["<tr>" + "".join(f"<td>{e(c)}</td>" for c in row) + "</tr>" for row in t.rows]
             out.append("</table>")
         for img, caption in s.images:
-            out.append(f"<figure><img src='images/{e(img)}' alt='{e(caption)}'>"
-                       f"<figcaption>{e(caption)}</figcaption></figure>")
+            out.append(
+                f"<figure><img src='images/{e(img)}' alt='{e(caption)}'><figcaption>{e(caption)}</figcaption></figure>"
+            )
     out.append("</body></html>")
     return "\n".join(out)

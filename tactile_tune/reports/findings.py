@@ -29,11 +29,11 @@ COLUMNS = ("study", "comparison", "test top-1 % (±95% CI)", "verdict")
 @dataclass(frozen=True)
 class Finding:
     study: str
-    comparison: str      # "N=3 vs N=1"
-    cells: str           # "62.1 ±3.2 vs 50.4 ±2.1", or a paired difference
-    difference: float    # first minus second, a fraction
+    comparison: str  # "N=3 vs N=1"
+    cells: str  # "62.1 ±3.2 vs 50.4 ±2.1", or a paired difference
+    difference: float  # first minus second, a fraction
     resolved: bool
-    needed: int | None   # repeats that would resolve it; None when resolved or not computable
+    needed: int | None  # repeats that would resolve it; None when resolved or not computable
 
     @property
     def verdict(self) -> str:
@@ -99,8 +99,7 @@ def glove_findings(groups: dict) -> list[Finding]:
     epochs = {str(e): g for (st, _, e), g in groups.items() if st == "epochs"}
     # An epoch read before the end of its trial's training was read off a learning curve.
     curve = {str(e) for (st, v, e) in groups if st == "epochs" and str(v) != str(e)}
-    for study, cands in (("epochs", epochs), *((s, finals.get(s, {})) for s in
-                                                ("batch_size", "dropout", "arch"))):
+    for study, cands in (("epochs", epochs), *((s, finals.get(s, {})) for s in ("batch_size", "dropout", "arch"))):
         out += _best_vs_worst(study, cands, curve if study == "epochs" else set())
     opt = finals.get("optimized", {})
     if "after" in opt and "before" in opt:
@@ -157,11 +156,18 @@ def _cluster(cands: dict) -> list[Finding]:
         if int(n) < 2:
             continue
         g = cands[n]
-        diffs = [c - r for r, c in zip(g["test_top1"], g["test_cluster_top1"])
-                 if r is not None and c is not None]
+        diffs = [c - r for r, c in zip(g["test_top1"], g["test_cluster_top1"]) if r is not None and c is not None]
         s, resolved, needed = paired(diffs)
-        out.append(Finding("cluster", f"N={n}: cluster − random, paired", fmt_short(s, signed=True, mark_single=False),
-                           s["mean"], resolved, needed))
+        out.append(
+            Finding(
+                "cluster",
+                f"N={n}: cluster − random, paired",
+                fmt_short(s, signed=True, mark_single=False),
+                s["mean"],
+                resolved,
+                needed,
+            )
+        )
     return out
 
 
@@ -174,4 +180,5 @@ def _best_vs_worst(study: str, cands: dict, curve: set[str] = frozenset()) -> li
 
     def label(v: str) -> str:
         return (f"epoch {v}" if study == "epochs" else v) + (" (curve)" if v in curve else "")
+
     return [_versus(study, f"best by val, {label(best)}, vs worst, {label(worst)}", cands[best], cands[worst])]

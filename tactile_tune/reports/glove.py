@@ -31,10 +31,21 @@ from tactile_tune.tracking.store import TAG  # noqa: E402
 _KNOWN = {"lr", "epochs", "batch_size", "dropout", "nframes", "arch", "optimized", "best", "search"}
 TEST4 = ("test_top1", "test_top3", "test_cluster_top1", "test_cluster_top3")
 CHANCE = 100 / 27  # top-1 of a uniform guess over the 27 classes, in %
-STUDY_TITLES = {"lr": "Base learning rate", "epochs": "Training length (epochs)",
-                "batch_size": "Batch size", "dropout": "Dropout p", "nframes": "Frames per sample N"}
-_LABEL = {"test_top1": "test top-1", "test_top3": "test top-3", "test_cluster_top1": "test cluster top-1",
-          "test_cluster_top3": "test cluster top-3", "val_top1": "val top-1", "val_top3": "val top-3"}
+STUDY_TITLES = {
+    "lr": "Base learning rate",
+    "epochs": "Training length (epochs)",
+    "batch_size": "Batch size",
+    "dropout": "Dropout p",
+    "nframes": "Frames per sample N",
+}
+_LABEL = {
+    "test_top1": "test top-1",
+    "test_top3": "test top-3",
+    "test_cluster_top1": "test cluster top-1",
+    "test_cluster_top3": "test cluster top-3",
+    "val_top1": "val top-1",
+    "val_top3": "val top-3",
+}
 
 
 def build(rec: SweepRecord, out: Path, timing: bool = True) -> tuple[Report, list[tuple]]:
@@ -43,9 +54,14 @@ def build(rec: SweepRecord, out: Path, timing: bool = True) -> tuple[Report, lis
     images.mkdir(parents=True, exist_ok=True)
     groups = collect(rec.client, rec.finished)
     rows = table_rows(groups)
-    report = Report(f"Glove grid: sweep {rec.name} ({rec.tag('profile')} profile)", banner(
-        rec, f"Each cell: mean ± std [95% CI of the mean, Student t] over repeats, in %; '(n=1)' marks a "
-        f"single repeat, which has no spread. Chance top-1 is {CHANCE:.1f}%."))
+    report = Report(
+        f"Glove grid: sweep {rec.name} ({rec.tag('profile')} profile)",
+        banner(
+            rec,
+            f"Each cell: mean ± std [95% CI of the mean, Student t] over repeats, in %; '(n=1)' marks a "
+            f"single repeat, which has no spread. Chance top-1 is {CHANCE:.1f}%.",
+        ),
+    )
     if not rows:
         report.sections.append(Section("No results yet", ["No trial of this sweep has finished."]))
         return report, []
@@ -56,45 +72,71 @@ def build(rec: SweepRecord, out: Path, timing: bool = True) -> tuple[Report, lis
     s = report.sections
     if findings:
         s.append(_findings(findings, split))
-    s += [_study(study, [r for r in rows if r["study"] == study], images)
-          for study in STUDY_TITLES if any(r["study"] == study for r in rows)]
+    s += [
+        _study(study, [r for r in rows if r["study"] == study], images)
+        for study in STUDY_TITLES
+        if any(r["study"] == study for r in rows)
+    ]
     custom = [st for st in dict.fromkeys(r["study"] for r in rows) if st not in _KNOWN]
     s += [_study(st, [r for r in rows if r["study"] == st], images) for st in custom]
     from tactile_tune.reports.search import sections as search_sections
 
     s += search_sections(rec, images)
     s += [x for x in (_table_1(by, split), _table_2(by, split), _table_3(by, epoch_of, split)) if x is not None]
-    s += [x for x in (_random_vs_cluster(groups, images), _curves(rec, images), _best(rec, rows, images))
-          if x is not None]
+    s += [
+        x for x in (_random_vs_cluster(groups, images), _curves(rec, images), _best(rec, rows, images)) if x is not None
+    ]
     if timing:
         s.append(_inference(rec, rows))
     s.append(_appendix(rows))
     return report, [f.row() for f in findings]
 
 
-SPLIT_NAMES = {"by_recording": "by recording (STAG's: test recordings are never trained on)",
-               "random_712": "random 7:1:2 of frames (the paper's, which leaks near-duplicate frames)"}
+SPLIT_NAMES = {
+    "by_recording": "by recording (STAG's: test recordings are never trained on)",
+    "random_712": "random 7:1:2 of frames (the paper's, which leaks near-duplicate frames)",
+}
 
 
 def split_note(split: str) -> str:
     """What a reader must know before putting our numbers beside the paper's."""
-    return (f"Split: {SPLIT_NAMES.get(split, split)}. The paper's numbers come from a random 7:1:2 "
-            f"split of frames, which puts near-duplicates of test frames in training. Validation "
-            f"frames are the tail of the training recordings, so a configuration chosen on "
-            f"validation reads optimistic on test.")
+    return (
+        f"Split: {SPLIT_NAMES.get(split, split)}. The paper's numbers come from a random 7:1:2 "
+        f"split of frames, which puts near-duplicates of test frames in training. Validation "
+        f"frames are the tail of the training recordings, so a configuration chosen on "
+        f"validation reads optimistic on test."
+    )
 
 
 def _findings(findings, split: str) -> Section:
-    return Section("Findings: what this sweep resolves", [
-        "A difference is resolved when the two 95% confidence intervals (Student t over repeats) "
-        "do not overlap; cluster against random frames is a paired difference (both score the "
-        "same trained model), resolved when its interval excludes zero. 'Best' and 'worst' are "
-        "chosen on validation top-1 and compared on test top-1. Where a difference is not "
-        "resolved, the repeats that would resolve it assume the observed means and spreads.",
-        split_note(split)],
-        [Table("findings", list(FINDING_COLUMNS), [list(f.row()) for f in findings],
-               data=[{"study": f.study, "comparison": f.comparison, "difference": f.difference,
-                      "resolved": f.resolved, "repeats_needed": f.needed} for f in findings])])
+    return Section(
+        "Findings: what this sweep resolves",
+        [
+            "A difference is resolved when the two 95% confidence intervals (Student t over repeats) "
+            "do not overlap; cluster against random frames is a paired difference (both score the "
+            "same trained model), resolved when its interval excludes zero. 'Best' and 'worst' are "
+            "chosen on validation top-1 and compared on test top-1. Where a difference is not "
+            "resolved, the repeats that would resolve it assume the observed means and spreads.",
+            split_note(split),
+        ],
+        [
+            Table(
+                "findings",
+                list(FINDING_COLUMNS),
+                [list(f.row()) for f in findings],
+                data=[
+                    {
+                        "study": f.study,
+                        "comparison": f.comparison,
+                        "difference": f.difference,
+                        "resolved": f.resolved,
+                        "repeats_needed": f.needed,
+                    }
+                    for f in findings
+                ],
+            )
+        ],
+    )
 
 
 def _epoch_map(profile: str) -> dict[int, int]:
@@ -114,13 +156,15 @@ def _study(study: str, rows: list[dict], images: Path) -> Section:
     metrics = [*TEST4, "val_top1"]
     vary = STUDIES[study].vary if study in STUDIES else "configuration"
     header = [vary, "epoch", "n", *(_LABEL[m] for m in metrics)]
-    table = Table(f"study_{study}", header,
-                  [[r["value"], str(r["epoch"]), str(r["n"]), *(r[f"_{m}"] for m in metrics)] for r in rows],
-                  data=[_numeric(r) for r in rows])
+    table = Table(
+        f"study_{study}",
+        header,
+        [[r["value"], str(r["epoch"]), str(r["n"]), *(r[f"_{m}"] for m in metrics)] for r in rows],
+        data=[_numeric(r) for r in rows],
+    )
     text = []
     best = max(rows, key=lambda r: _val(r, "val_top1"))
-    text.append(f"Best by validation top-1: {best['value']} at epoch {best['epoch']}, "
-                f"val top-1 {best['_val_top1']}.")
+    text.append(f"Best by validation top-1: {best['value']} at epoch {best['epoch']}, val top-1 {best['_val_top1']}.")
     if study == "dropout":
         p, v1, v3 = paper.GLOVE_DROPOUT_BEST
         text.append(f"Paper: best p = {p}, with val top-1 {v1} and val top-3 {v3} (its data).")
@@ -142,17 +186,32 @@ def _final(by: dict, study: str, value: str) -> dict | None:
 
 
 def _table_1(by: dict, split: str) -> Section | None:
-    text = ["'before' is the STAG reference code's defaults (batch 32, 30 epochs, dropout 0.2, "
-            "N 5, learning-rate period 100); 'after' is the paper's optimised configuration "
-            "(batch 64, dropout 0.4, N 7, 200 epochs). The profile shortens training and caps N.",
-            split_note(split)]
-    return _beside_paper(by, "optimized", paper.GLOVE_TABLE_1, ("config", "epochs"),
-                         ("test_top1", "test_cluster_top1", "test_top3", "test_cluster_top3"),
-                         Section("Table 1: before vs after optimisation", text), "table1")
+    text = [
+        "'before' is the STAG reference code's defaults (batch 32, 30 epochs, dropout 0.2, "
+        "N 5, learning-rate period 100); 'after' is the paper's optimised configuration "
+        "(batch 64, dropout 0.4, N 7, 200 epochs). The profile shortens training and caps N.",
+        split_note(split),
+    ]
+    return _beside_paper(
+        by,
+        "optimized",
+        paper.GLOVE_TABLE_1,
+        ("config", "epochs"),
+        ("test_top1", "test_cluster_top1", "test_top3", "test_cluster_top3"),
+        Section("Table 1: before vs after optimisation", text),
+        "table1",
+    )
 
 
-def _beside_paper(by: dict, study: str, paper_rows: dict[str, tuple], header: tuple[str, str],
-                  cols: tuple[str, ...], section: Section, name: str) -> Section | None:
+def _beside_paper(
+    by: dict,
+    study: str,
+    paper_rows: dict[str, tuple],
+    header: tuple[str, str],
+    cols: tuple[str, ...],
+    section: Section,
+    name: str,
+) -> Section | None:
     """``section`` with a table of our final row of each of the paper's configurations of
     ``study`` beside the paper's numbers; None when the sweep ran none of them."""
     rows = []
@@ -179,17 +238,28 @@ def by_n1(by: dict, study: str, value: str) -> bool:
     return bool(r and r.get("_n1"))
 
 
-_N1_NOTE = ("At N = 1 the cluster columns equal top-1 by construction (one frame: both selections "
-            "are the anchor alone); they are not a second measurement.")
+_N1_NOTE = (
+    "At N = 1 the cluster columns equal top-1 by construction (one frame: both selections "
+    "are the anchor alone); they are not a second measurement."
+)
 
 
 def _table_2(by: dict, split: str) -> Section | None:
-    text = ["Read at the end of each architecture's longest run (the paper: 200 epochs). ResNet18 and "
-            "ResNet50 are the standard structures (7x7/2 stem); the paper's ResNet10-v1 has a 3x3/1 "
-            "stem and two stages.", split_note(split)]
-    return _beside_paper(by, "arch", {a: paper.GLOVE_TABLE_2[a] for a in paper.GLOVE_TABLE_3_ARCHS},
-                         ("arch", "epoch"), TEST4, Section("Table 2: architectures on the four test metrics", text),
-                         "table2")
+    text = [
+        "Read at the end of each architecture's longest run (the paper: 200 epochs). ResNet18 and "
+        "ResNet50 are the standard structures (7x7/2 stem); the paper's ResNet10-v1 has a 3x3/1 "
+        "stem and two stages.",
+        split_note(split),
+    ]
+    return _beside_paper(
+        by,
+        "arch",
+        {a: paper.GLOVE_TABLE_2[a] for a in paper.GLOVE_TABLE_3_ARCHS},
+        ("arch", "epoch"),
+        TEST4,
+        Section("Table 2: architectures on the four test metrics", text),
+        "table2",
+    )
 
 
 def _table_3(by: dict, epoch_of: dict[int, int], split: str) -> Section | None:
@@ -202,12 +272,19 @@ def _table_3(by: dict, epoch_of: dict[int, int], split: str) -> Section | None:
         if all(c is None for c in cells):
             continue
         papers = dict(zip(paper.GLOVE_TABLE_3_ARCHS, paper.GLOVE_TABLE_3[pe]))
-        rows.append([str(pe), str(ours)] + [f"{c['_test_top1']} / {papers[a]:.1f}" if c else f"— / {papers[a]:.1f}"
-                                            for a, c in zip(archs, cells)])
-    return Section("Table 3: test top-1 by epochs",
-                   ["Read off each run's learning curve; 'epoch run' is the epoch this profile reads "
-                    "for the paper's epoch count.", split_note(split)],
-                   [Table("table3", ["paper epochs", "epoch run", *(f"{a}: ours / paper" for a in archs)], rows)])
+        rows.append(
+            [str(pe), str(ours)]
+            + [f"{c['_test_top1']} / {papers[a]:.1f}" if c else f"— / {papers[a]:.1f}" for a, c in zip(archs, cells)]
+        )
+    return Section(
+        "Table 3: test top-1 by epochs",
+        [
+            "Read off each run's learning curve; 'epoch run' is the epoch this profile reads "
+            "for the paper's epoch count.",
+            split_note(split),
+        ],
+        [Table("table3", ["paper epochs", "epoch run", *(f"{a}: ours / paper" for a in archs)], rows)],
+    )
 
 
 def _random_vs_cluster(groups: dict, images: Path) -> Section | None:
@@ -218,21 +295,38 @@ def _random_vs_cluster(groups: dict, images: Path) -> Section | None:
     for k in keys:
         g = groups[k]
         rnd, clu = summarize(g["test_top1"]), summarize(g["test_cluster_top1"])
-        diff = summarize([c - r for r, c in zip(g["test_top1"], g["test_cluster_top1"])
-                          if r is not None and c is not None])
+        diff = summarize(
+            [c - r for r, c in zip(g["test_top1"], g["test_cluster_top1"]) if r is not None and c is not None]
+        )
         rows.append([k[1], str(k[2]), str(rnd["n"]), fmt_cell(rnd), fmt_cell(clu), fmt_cell(diff)])
-        data.append({"n_frames": int(k[1]), "epoch": k[2], "n": rnd["n"],
-                     **{f"random_{x}": rnd[x] for x in ("mean", "std", "ci95")},
-                     **{f"cluster_{x}": clu[x] for x in ("mean", "std", "ci95")},
-                     **{f"diff_{x}": diff[x] for x in ("mean", "std", "ci95")}})
+        data.append(
+            {
+                "n_frames": int(k[1]),
+                "epoch": k[2],
+                "n": rnd["n"],
+                **{f"random_{x}": rnd[x] for x in ("mean", "std", "ci95")},
+                **{f"cluster_{x}": clu[x] for x in ("mean", "std", "ci95")},
+                **{f"diff_{x}": diff[x] for x in ("mean", "std", "ci95")},
+            }
+        )
     png = "random_vs_cluster.png"
     _plot_random_vs_cluster(data, images / png)
-    return Section("Random vs K-means cluster frame selection, by N",
-                   ["Test top-1 of the same trained models, scored with randomly drawn frames and with "
-                    "one frame per K-means cluster. The difference is paired per repeat."],
-                   [Table("random_vs_cluster", ["N", "epoch", "n", "random top-1", "cluster top-1",
-                                                "cluster − random"], rows, data=data)],
-                   [(png, "test top-1 by N, random vs cluster selection (95% CI)")])
+    return Section(
+        "Random vs K-means cluster frame selection, by N",
+        [
+            "Test top-1 of the same trained models, scored with randomly drawn frames and with "
+            "one frame per K-means cluster. The difference is paired per repeat."
+        ],
+        [
+            Table(
+                "random_vs_cluster",
+                ["N", "epoch", "n", "random top-1", "cluster top-1", "cluster − random"],
+                rows,
+                data=data,
+            )
+        ],
+        [(png, "test top-1 by N, random vs cluster selection (95% CI)")],
+    )
 
 
 def _curves(rec: SweepRecord, images: Path) -> Section | None:
@@ -254,25 +348,42 @@ def _curves(rec: SweepRecord, images: Path) -> Section | None:
         gain = summarize([a - b for a, b in zip(last, before)])
         means = [100 * summarize(by_epoch[e])["mean"] for e in epochs]
         rows.append([study, value, str(len(last)), " ".join(f"{m:.0f}" for m in means), fmt_cell(gain)])
-        data.append({"study": study, "value": value, "n": len(last), "epochs": len(epochs),
-                     **{f"val_top1_epoch{e}": summarize(by_epoch[e])["mean"] for e in epochs},
-                     **{f"last_gain_{k}": gain[k] for k in ("mean", "std", "ci95")}})
+        data.append(
+            {
+                "study": study,
+                "value": value,
+                "n": len(last),
+                "epochs": len(epochs),
+                **{f"val_top1_epoch{e}": summarize(by_epoch[e])["mean"] for e in epochs},
+                **{f"last_gain_{k}": gain[k] for k in ("mean", "std", "ci95")},
+            }
+        )
     png = "learning_curves.png"
     _plot_curves(curves, images / png)
-    return Section("Learning curves: validation top-1 by epoch", [
-        "Mean over repeats at every epoch; the last column is the change over the final epoch "
-        "(paired per repeat), which says how far from flat each curve ends. Validation is the tail "
-        "of the training recordings, so these read higher than test."],
-        [Table("learning_curves", ["study", "value", "n", "val top-1 % by epoch", "last epoch's change"],
-               rows, data=data)], [(png, "validation top-1 by epoch, mean over repeats")])
+    return Section(
+        "Learning curves: validation top-1 by epoch",
+        [
+            "Mean over repeats at every epoch; the last column is the change over the final epoch "
+            "(paired per repeat), which says how far from flat each curve ends. Validation is the tail "
+            "of the training recordings, so these read higher than test."
+        ],
+        [
+            Table(
+                "learning_curves",
+                ["study", "value", "n", "val top-1 % by epoch", "last epoch's change"],
+                rows,
+                data=data,
+            )
+        ],
+        [(png, "validation top-1 by epoch, mean over repeats")],
+    )
 
 
 def _plot_curves(curves: dict, path: Path) -> None:
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for (study, value), by_epoch in sorted(curves.items()):
         epochs = sorted(by_epoch)
-        ax.plot(epochs, [100 * summarize(by_epoch[e])["mean"] for e in epochs], "-o", ms=3,
-                label=f"{study} {value}")
+        ax.plot(epochs, [100 * summarize(by_epoch[e])["mean"] for e in epochs], "-o", ms=3, label=f"{study} {value}")
     _axes(ax, 100)
     ax.set_xlabel("epoch")
     ax.set_title("validation top-1 by epoch")
@@ -290,8 +401,11 @@ def _best(rec: SweepRecord, rows: list[dict], images: Path) -> Section | None:
         if key not in finals or r["epoch"] > finals[key]["epoch"]:
             finals[key] = r
     best = max(finals.values(), key=lambda r: _val(r, "val_top1"))
-    runs = [r for r in rec.finished
-            if r.data.params.get("study") == best["study"] and r.data.params.get("value") == best["value"]]
+    runs = [
+        r
+        for r in rec.finished
+        if r.data.params.get("study") == best["study"] and r.data.params.get("value") == best["value"]
+    ]
     per_class, matrix, classes = defaultdict(list), None, None
     for run in runs:
         try:
@@ -307,17 +421,25 @@ def _best(rec: SweepRecord, rows: list[dict], images: Path) -> Section | None:
         return None
     stats = {c: summarize(v) for c, v in per_class.items()}
     order = sorted(stats, key=lambda c: -np.nan_to_num(stats[c]["mean"], nan=-1))
-    table = Table("best_per_class", ["class", "n", "test accuracy (random selection)"],
-                  [[c, str(stats[c]["n"]), fmt_cell(stats[c])] for c in order],
-                  data=[{"class": c, **stats[c]} for c in order])
+    table = Table(
+        "best_per_class",
+        ["class", "n", "test accuracy (random selection)"],
+        [[c, str(stats[c]["n"]), fmt_cell(stats[c])] for c in order],
+        data=[{"class": c, **stats[c]} for c in order],
+    )
     png = "best_confusion.png"
     from tactile_tune.tracking.glove_artifacts import plot_confusion
 
     plot_confusion(matrix, classes, images / png, title=f"summed over {len(runs)} repeat(s)")
-    return Section(f"Best configuration: {best['study']} = {best['value']}",
-                   [f"Chosen by validation top-1, {best['_val_top1']}; its test top-1 is "
-                    f"{best['_test_top1']}. Per-class accuracy over its {len(runs)} repeat(s), hardest last."],
-                   [table], [(png, "test confusion matrix of the best configuration, row-normalised")])
+    return Section(
+        f"Best configuration: {best['study']} = {best['value']}",
+        [
+            f"Chosen by validation top-1, {best['_val_top1']}; its test top-1 is "
+            f"{best['_test_top1']}. Per-class accuracy over its {len(runs)} repeat(s), hardest last."
+        ],
+        [table],
+        [(png, "test confusion matrix of the best configuration, row-normalised")],
+    )
 
 
 def _inference(rec: SweepRecord, rows: list[dict]) -> Section:
@@ -327,25 +449,51 @@ def _inference(rec: SweepRecord, rows: list[dict]) -> Section:
     table_rows, data = [], []
     for arch, n in configs:
         t = time_per_sample(arch, n)
-        table_rows.append([arch, str(n), f"{1e3 * t['batch1']:.2f}", f"{1e3 * t['batch16']:.2f}",
-                           f"{paper.GLOVE_T_GPU_S * 1e3:.0f}"])
-        data.append({"arch": arch, "n_frames": n, "s_per_sample_batch1": t["batch1"],
-                     "s_per_sample_batch16": t["batch16"], "device": t["device"]})
+        table_rows.append(
+            [arch, str(n), f"{1e3 * t['batch1']:.2f}", f"{1e3 * t['batch16']:.2f}", f"{paper.GLOVE_T_GPU_S * 1e3:.0f}"]
+        )
+        data.append(
+            {
+                "arch": arch,
+                "n_frames": n,
+                "s_per_sample_batch1": t["batch1"],
+                "s_per_sample_batch16": t["batch16"],
+                "device": t["device"],
+            }
+        )
     dev = data[0]["device"] if data else device_name()
-    return Section("Inference time per sample",
-                   [f"Measured now on this machine ({dev}), untrained weights of each architecture and N "
-                    f"of this sweep (time depends on the shapes, not the weights); median over repeated "
-                    f"forward passes. The paper's t_GPU is 0.058 s, for an unstated unit of work, on its GPU."],
-                   [Table("inference", ["arch", "N", "ms/sample, batch 1", "ms/sample, batch 16",
-                                        "paper t_GPU (ms)"], table_rows, data=data)])
+    return Section(
+        "Inference time per sample",
+        [
+            f"Measured now on this machine ({dev}), untrained weights of each architecture and N "
+            f"of this sweep (time depends on the shapes, not the weights); median over repeated "
+            f"forward passes. The paper's t_GPU is 0.058 s, for an unstated unit of work, on its GPU."
+        ],
+        [
+            Table(
+                "inference",
+                ["arch", "N", "ms/sample, batch 1", "ms/sample, batch 16", "paper t_GPU (ms)"],
+                table_rows,
+                data=data,
+            )
+        ],
+    )
 
 
 def _appendix(rows: list[dict]) -> Section:
     header = ["study", "value", "epoch", "n", *(_LABEL.get(m, m.replace("_", " ")) for m in METRICS)]
-    return Section("All configurations, every metric", [],
-                   [Table("glove_grid", header,
-                          [[r["study"], r["value"], str(r["epoch"]), str(r["n"]), *(r[f"_{m}"] for m in METRICS)]
-                           for r in rows], data=[_numeric(r) for r in rows])])
+    return Section(
+        "All configurations, every metric",
+        [],
+        [
+            Table(
+                "glove_grid",
+                header,
+                [[r["study"], r["value"], str(r["epoch"]), str(r["n"]), *(r[f"_{m}"] for m in METRICS)] for r in rows],
+                data=[_numeric(r) for r in rows],
+            )
+        ],
+    )
 
 
 def plot_study(rows: list[dict], study: str, path: Path) -> None:
@@ -363,8 +511,7 @@ def plot_study(rows: list[dict], study: str, path: Path) -> None:
             ys = [100 * r[f"{metric}_mean"] for r in rs]
             err = [0 if math.isnan(r[f"{metric}_ci95"]) else 100 * r[f"{metric}_ci95"] for r in rs]
             top = max([top, *(y + e for y, e in zip(ys, err) if not math.isnan(y))])
-            ax.errorbar(xs, ys, yerr=err, fmt=style, capsize=3,
-                        label=f"{label} {_LABEL[metric]}".strip())
+            ax.errorbar(xs, ys, yerr=err, fmt=style, capsize=3, label=f"{label} {_LABEL[metric]}".strip())
     _axes(ax, top)
     if study == "lr" and not by_epoch:
         ax.set_xscale("log")

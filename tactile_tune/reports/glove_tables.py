@@ -14,8 +14,7 @@ from mlflow.tracking import MlflowClient
 from tactile_tune.reports.record import usable
 from tactile_tune.reports.stats import fmt_cell, summarize
 
-METRICS = [f"{p}_{k}" for p in ("val", "test")
-           for k in ("top1", "top3", "cluster_top1", "cluster_top3")]
+METRICS = [f"{p}_{k}" for p in ("val", "test") for k in ("top1", "top3", "cluster_top1", "cluster_top3")]
 
 
 def collect(client: MlflowClient, runs: list) -> dict[tuple[str, str, int], dict[str, list[float]]]:
@@ -31,12 +30,12 @@ def collect(client: MlflowClient, runs: list) -> dict[tuple[str, str, int], dict
         if len(read_at) == 1:  # the end of the run: the latest values
             values = {m: {read_at[0]: run.data.metrics.get(m)} for m in METRICS}
         else:
-            values = {m: {h.step: h.value for h in client.get_metric_history(run.info.run_id, m)}
-                      for m in METRICS}
+            values = {m: {h.step: h.value for h in client.get_metric_history(run.info.run_id, m)} for m in METRICS}
         # A trial shared by several studies (plan._shared) counts in each of them.
         # Its aliases are read at its last epoch only.
         members = [(p["study"], p["value"], read_at)] + [
-            (*a.split(":", 1), read_at[-1:]) for a in p.get("aliases", "").split(",") if a]
+            (*a.split(":", 1), read_at[-1:]) for a in p.get("aliases", "").split(",") if a
+        ]
         for study, value, epochs in members:
             for e in epochs:
                 row = groups[(study, value, e)]
@@ -48,11 +47,11 @@ def collect(client: MlflowClient, runs: list) -> dict[tuple[str, str, int], dict
 
 def table_rows(groups) -> list[dict]:
     rows = []
-    for (study, value, epoch), metrics in sorted(groups.items(),
-                                                 key=lambda kv: (kv[0][0], value_order(kv[0][1]), kv[0][2])):
+    for (study, value, epoch), metrics in sorted(
+        groups.items(), key=lambda kv: (kv[0][0], value_order(kv[0][1]), kv[0][2])
+    ):
         # One frame: cluster selection is the anchor alone, so its columns copy top-1.
-        row = {"study": study, "value": value, "epoch": epoch,
-               "_n1": set(metrics.get("n_frames", ())) == {1}}
+        row = {"study": study, "value": value, "epoch": epoch, "_n1": set(metrics.get("n_frames", ())) == {1}}
         for m in METRICS:
             vals = metrics[m]
             s = summarize(vals)

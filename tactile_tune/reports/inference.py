@@ -30,8 +30,9 @@ def device_name(device: str | None = None) -> str:
 
 
 @torch.inference_mode()
-def time_per_sample(arch: str, n_frames: int, batches=(1, 16), min_seconds: float = 0.3,
-                    min_reps: int = 3, max_reps: int = 50) -> dict:
+def time_per_sample(
+    arch: str, n_frames: int, batches=(1, 16), min_seconds: float = 0.3, min_reps: int = 3, max_reps: int = 50
+) -> dict:
     """Median seconds per sample of ``model(x)`` at each batch size (after one warm-up call)."""
     device = "cuda" if torch.cuda.is_available() else "cpu"
     model = create_model(arch, n_classes=N_CLASSES, n_frames=n_frames, dropout=0.4).to(device).eval()

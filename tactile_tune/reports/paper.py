@@ -1,4 +1,5 @@
-"""The papers' own numbers (Zhang et al., Entropy 2021; Bäuml & Tulbure, ICRA 2019), shown beside ours: their data, not ours."""
+"""The papers' own numbers (Zhang et al., Entropy 2021; Bäuml & Tulbure, ICRA 2019), shown beside ours:
+their data, not ours."""
 
 # Glove paper (000), accuracy in %.
 GLOVE_TABLE_1 = {  # config -> test top1, cluster top1, top3, cluster top3
@@ -11,18 +12,29 @@ GLOVE_TABLE_2 = {  # arch -> test top1, top3, cluster top1, cluster top3
     "resnet10_v1": (80.098, 92.723, 84.906, 94.280),
 }
 GLOVE_TABLE_3 = {  # paper epochs -> test top1 of resnet50, resnet18, resnet10_v1
-    1: (32.667, 33.554, 40.333), 30: (60.445, 63.309, 67.220), 50: (64.378, 66.872, 68.233),
-    100: (72.487, 70.129, 77.114), 200: (78.926, 77.671, 80.098),
+    1: (32.667, 33.554, 40.333),
+    30: (60.445, 63.309, 67.220),
+    50: (64.378, 66.872, 68.233),
+    100: (72.487, 70.129, 77.114),
+    200: (78.926, 77.671, 80.098),
 }
 GLOVE_TABLE_3_ARCHS = ("resnet50", "resnet18", "resnet10_v1")
 GLOVE_DROPOUT_BEST = (0.4, 42.484, 64.255)  # p, val top1, val top3
 GLOVE_T_GPU_S = 0.058  # Table 4; the paper does not say per what
 
 # Material paper (001), 6-way accuracy in %.
-NSHOT_TABLE_I = {"NK": (33.8, 57.0, 68.7), "Siamese": (66.7, 67.0, 75.6), "NN": (75.4, 84.4, 86.8),
-                 "OL-FCL": (67.0, 83.8, 88.8), "OL": (75.0, 87.5, 89.9),
-                 "OL-opt": (75.1, 87.6, 90.2), "OL-mean": (75.5, 87.9, 90.3)}
+NSHOT_TABLE_I = {
+    "NK": (33.8, 57.0, 68.7),
+    "Siamese": (66.7, 67.0, 75.6),
+    "NN": (75.4, 84.4, 86.8),
+    "OL-FCL": (67.0, 83.8, 88.8),
+    "OL": (75.0, 87.5, 89.9),
+    "OL-opt": (75.1, 87.6, 90.2),
+    "OL-mean": (75.5, 87.9, 90.3),
+}
 NSHOT_TABLE_II = {  # split -> (OL-mean, its sigma_R, NK, NK's sigma_R or None)
-    "hard": (56.0, 5.5, 26.3, None), "easy": (90.4, 4.7, 43.7, None), "mean": (75.5, 5.5, 33.8, 5.3),
+    "hard": (56.0, 5.5, 26.3, None),
+    "easy": (90.4, 4.7, 43.7, None),
+    "mean": (75.5, 5.5, 33.8, 5.3),
 }
 NSHOT_EFFICIENCY = 15  # NK needs about 15x the samples to match 1-shot OL-mean

@@ -35,7 +35,7 @@ class SweepRecord:
     client: MlflowClient
     exp_id: str
     exp_name: str
-    parent: object                      # mlflow Run of the sweep
+    parent: object  # mlflow Run of the sweep
     runs: list = field(default_factory=list)  # its child runs, one per trial
     _tmp: Path | None = None
 
@@ -67,8 +67,13 @@ class SweepRecord:
     def counts(self) -> dict[str, int]:
         fin = sum(r.info.status == FINISHED for r in self.runs)
         failed = sum(r.info.status == FAILED for r in self.runs)
-        return {"finished": fin, "failed": failed, "running": len(self.runs) - fin - failed,
-                "pending": max(0, self.total - len(self.runs)), "total": self.total}
+        return {
+            "finished": fin,
+            "failed": failed,
+            "running": len(self.runs) - fin - failed,
+            "pending": max(0, self.total - len(self.runs)),
+            "total": self.total,
+        }
 
     @property
     def state(self) -> str:
@@ -88,8 +93,9 @@ class SweepRecord:
         try:
             return Path(self.client.download_artifacts(run.info.run_id, path, str(self._tmp)))
         except Exception as e:
-            raise InputError(f"cannot read artifact {path!r} of run {run.info.run_id}: "
-                             f"{str(e).splitlines()[0][:200]}") from None
+            raise InputError(
+                f"cannot read artifact {path!r} of run {run.info.run_id}: {str(e).splitlines()[0][:200]}"
+            ) from None
 
     def relocated(self, run) -> bool:
         """True when the run's local artifact folder is found only under the copied store."""
@@ -128,8 +134,9 @@ def record_of(uri: str, client: MlflowClient, parent_id: str) -> SweepRecord:
     """The record of a sweep whose parent run is known (the end of a live sweep)."""
     parent = client.get_run(parent_id)
     exp_id = parent.info.experiment_id
-    return SweepRecord(uri, client, exp_id, client.get_experiment(exp_id).name, parent,
-                       children(client, exp_id, parent_id))
+    return SweepRecord(
+        uri, client, exp_id, client.get_experiment(exp_id).name, parent, children(client, exp_id, parent_id)
+    )
 
 
 def open_sweep(uri: str | None, sweep: str | None = None, space: str | None = None) -> SweepRecord:
@@ -143,8 +150,7 @@ def open_sweep(uri: str | None, sweep: str | None = None, space: str | None = No
     if space:
         filt += f" and tags.`{TAG}space` = '{space}'"
     exps = {e.experiment_id: e.name for e in client.search_experiments()}
-    found = client.search_runs(list(exps), filt, max_results=1,
-                               order_by=["attributes.start_time DESC"]) if exps else []
+    found = client.search_runs(list(exps), filt, max_results=1, order_by=["attributes.start_time DESC"]) if exps else []
     if not found:
         what = f"sweep named {sweep!r}" if sweep else "sweep"
         where = f" of {space}" if space else ""
@@ -153,8 +159,7 @@ def open_sweep(uri: str | None, sweep: str | None = None, space: str | None = No
         raise InputError(f"no {what}{where} in {redact(uri)}{hint}")
     parent = found[0]
     exp_id = parent.info.experiment_id
-    return SweepRecord(uri, client, exp_id, exps[exp_id], parent,
-                       children(client, exp_id, parent.info.run_id))
+    return SweepRecord(uri, client, exp_id, exps[exp_id], parent, children(client, exp_id, parent.info.run_id))
 
 
 def _sweep_names(client, exp_ids, space) -> list[str]:
@@ -168,7 +173,16 @@ def _sweep_names(client, exp_ids, space) -> list[str]:
 def sweep_status(uri: str | None, name: str) -> dict:
     """Counts of a sweep's trials by state, with the errors of failed ones."""
     rec = open_sweep(uri, name)
-    errors = {k.data.tags.get(f"{TAG}trial_key", k.info.run_id): k.data.tags.get(f"{TAG}error", "")
-              for k in rec.runs if k.info.status == FAILED}
-    return {**rec.counts(), "errors": errors, "space": rec.space, "profile": rec.tag("profile"),
-            "data": rec.tag("data"), "state": rec.state}
+    errors = {
+        k.data.tags.get(f"{TAG}trial_key", k.info.run_id): k.data.tags.get(f"{TAG}error", "")
+        for k in rec.runs
+        if k.info.status == FAILED
+    }
+    return {
+        **rec.counts(),
+        "errors": errors,
+        "space": rec.space,
+        "profile": rec.tag("profile"),
+        "data": rec.tag("data"),
+        "state": rec.state,
+    }

@@ -27,16 +27,16 @@ from tactile_tune.trials import short_value  # noqa: E402
 
 def sections(rec: SweepRecord, images: Path) -> list[Section]:
     """The glove search: every suggestion, then the best configuration's repeats."""
-    out = trials_section(rec, images, (("val_top1", "val top-1"), ("test_top1", "test top-1")),
-                         "Each trial ran once with its own seed.")
+    out = trials_section(
+        rec, images, (("val_top1", "val top-1"), ("test_top1", "test top-1")), "Each trial ran once with its own seed."
+    )
     if out is None:
         return []
     best = [r for r in rec.finished if r.data.tags.get(f"{TAG}study") == "best"]
     return [out, _best(best)] if best else [out]
 
 
-def trials_section(rec: SweepRecord, images: Path, columns: tuple[tuple[str, str], ...],
-                   note: str) -> Section | None:
+def trials_section(rec: SweepRecord, images: Path, columns: tuple[tuple[str, str], ...], note: str) -> Section | None:
     """Every suggested trial of a search (None for a grid sweep), with Optuna's plots.
 
     ``columns`` are (metric, header) pairs; the first is the search's objective.
@@ -47,29 +47,48 @@ def trials_section(rec: SweepRecord, images: Path, columns: tuple[tuple[str, str
     spec = json.loads(text)
     dists = dists_from_json(text)
     metric = spec.get("metric", "val_top1")
-    runs = sorted((r for r in rec.runs if r.data.tags.get(f"{TAG}study") == rec.tag("study")),
-                  key=lambda r: r.info.start_time)
+    runs = sorted(
+        (r for r in rec.runs if r.data.tags.get(f"{TAG}study") == rec.tag("study")), key=lambda r: r.info.start_time
+    )
     rows = []
     for i, r in enumerate(runs):
         m, cfg = r.data.metrics, json.loads(r.data.tags.get(f"{TAG}config", "{}"))
-        rows.append([str(i), *(short_value(cfg.get(k)) for k in dists), *(fmt_pct(m.get(c)) for c, _ in columns),
-                     r.data.tags.get(f"{TAG}outcome", r.info.status.lower())])
-    text = [f"Optuna {spec['sampler']} sampler, scheduler {spec['scheduler']}, {spec['trials']} trials over "
-            + ", ".join(f"{k} {d.describe()}" for k, d in dists.items()) + f", maximising {metric}. " + note
-            + (" 'stopped' trials were ended early by ASHA and are left out of the means."
-               if spec["scheduler"] == "asha" else "")]
+        rows.append(
+            [
+                str(i),
+                *(short_value(cfg.get(k)) for k in dists),
+                *(fmt_pct(m.get(c)) for c, _ in columns),
+                r.data.tags.get(f"{TAG}outcome", r.info.status.lower()),
+            ]
+        )
+    text = [
+        f"Optuna {spec['sampler']} sampler, scheduler {spec['scheduler']}, {spec['trials']} trials over "
+        + ", ".join(f"{k} {d.describe()}" for k, d in dists.items())
+        + f", maximising {metric}. "
+        + note
+        + (
+            " 'stopped' trials were ended early by ASHA and are left out of the means."
+            if spec["scheduler"] == "asha"
+            else ""
+        )
+    ]
     images_out = []
     study = _optuna_study(runs, dists, metric)
     label = dict(columns)[metric]
-    for name, what, fn in (("optuna_history.png", f"optimisation history ({label})", "plot_optimization_history"),
-                           ("optuna_importance.png", "parameter importances (fANOVA)", "plot_param_importances")):
+    for name, what, fn in (
+        ("optuna_history.png", f"optimisation history ({label})", "plot_optimization_history"),
+        ("optuna_importance.png", "parameter importances (fANOVA)", "plot_param_importances"),
+    ):
         if _plot(study, fn, images / name):
             images_out.append((name, what))
         else:
             text.append(f"No {what} plot: too few completed trials.")
-    return Section("Search: every suggested configuration", text,
-                   [Table("search_trials", ["#", *dists, *(h for _, h in columns), "outcome"], rows)],
-                   images_out)
+    return Section(
+        "Search: every suggested configuration",
+        text,
+        [Table("search_trials", ["#", *dists, *(h for _, h in columns), "outcome"], rows)],
+        images_out,
+    )
 
 
 def _best(runs) -> Section:
@@ -77,15 +96,30 @@ def _best(runs) -> Section:
     cfg = json.loads(runs[0].data.tags[f"{TAG}config"])
     stats = {m: summarize([r.data.metrics.get(m) for r in runs]) for m in cols}
     ref = paper.GLOVE_TABLE_1["after"]
-    return Section("Search: the best configuration, repeated",
-                   [f"The best trial by final validation top-1 among those that ran every epoch "
-                    f"({cfg['value']}), trained again {len(runs)} time(s) with fresh seeds, so a lucky "
-                    f"seed does not make the number. The paper's optimised configuration (its data) is beside it."],
-                   [Table("search_best", ["configuration", "n", *(c.replace("_", " ") for c in cols)],
-                          [[cfg["value"], str(len(runs)), *(fmt_cell(stats[m]) for m in cols)],
-                           ["paper: optimised (Table 1)", "—", *(f"{p:.1f}" for p in ref)]],
-                          data=[{"configuration": cfg["value"], **{f"{m}_{k}": stats[m][k]
-                                                                    for m in cols for k in ("n", "mean", "std", "ci95")}}])])
+    return Section(
+        "Search: the best configuration, repeated",
+        [
+            f"The best trial by final validation top-1 among those that ran every epoch "
+            f"({cfg['value']}), trained again {len(runs)} time(s) with fresh seeds, so a lucky "
+            f"seed does not make the number. The paper's optimised configuration (its data) is beside it."
+        ],
+        [
+            Table(
+                "search_best",
+                ["configuration", "n", *(c.replace("_", " ") for c in cols)],
+                [
+                    [cfg["value"], str(len(runs)), *(fmt_cell(stats[m]) for m in cols)],
+                    ["paper: optimised (Table 1)", "—", *(f"{p:.1f}" for p in ref)],
+                ],
+                data=[
+                    {
+                        "configuration": cfg["value"],
+                        **{f"{m}_{k}": stats[m][k] for m in cols for k in ("n", "mean", "std", "ci95")},
+                    }
+                ],
+            )
+        ],
+    )
 
 
 def _optuna_study(runs, dists: dict[str, Dist], metric: str):
@@ -106,12 +140,17 @@ def _optuna_study(runs, dists: dict[str, Dist], metric: str):
         cfg = json.loads(r.data.tags.get(f"{TAG}config", "{}"))
         if any(k not in cfg for k in dists):
             continue
-        complete = (r.info.status == FINISHED and r.data.tags.get(f"{TAG}outcome") == "completed"
-                    and metric in r.data.metrics)
-        study.add_trial(create_trial(
-            params={k: cfg[k] for k in dists}, distributions={k: to_optuna(d) for k, d in dists.items()},
-            value=r.data.metrics[metric] if complete else None,
-            state=TrialState.COMPLETE if complete else TrialState.PRUNED))
+        complete = (
+            r.info.status == FINISHED and r.data.tags.get(f"{TAG}outcome") == "completed" and metric in r.data.metrics
+        )
+        study.add_trial(
+            create_trial(
+                params={k: cfg[k] for k in dists},
+                distributions={k: to_optuna(d) for k, d in dists.items()},
+                value=r.data.metrics[metric] if complete else None,
+                state=TrialState.COMPLETE if complete else TrialState.PRUNED,
+            )
+        )
     return study
 
 

@@ -22,8 +22,7 @@ def summarize(values) -> dict[str, float]:
     if n == 1:
         return {"n": 1, "mean": float(v[0]), "std": math.nan, "ci95": math.nan}
     std = float(v.std(ddof=1))
-    return {"n": n, "mean": float(v.mean()), "std": std,
-            "ci95": float(stats.t.ppf(0.975, n - 1) * std / math.sqrt(n))}
+    return {"n": n, "mean": float(v.mean()), "std": std, "ci95": float(stats.t.ppf(0.975, n - 1) * std / math.sqrt(n))}
 
 
 def fmt_pct(x: float | None, scale: float = 100.0, signed: bool = False) -> str:
@@ -47,8 +46,7 @@ def fmt_cell(s: dict[str, float], scale: float = 100.0, spread: bool = True) -> 
     return f"{m:.1f}{f' ± {sd:.1f}' if spread else ''} [{m - ci:.1f}, {m + ci:.1f}]"
 
 
-def fmt_short(s: dict[str, float], scale: float = 100.0, signed: bool = False,
-              mark_single: bool = True) -> str:
+def fmt_short(s: dict[str, float], scale: float = 100.0, signed: bool = False, mark_single: bool = True) -> str:
     """``80.1 ±1.2`` (the CI half-width), for narrow tables and sentences.
 
     One value reads ``80.1 (n=1)``, or a bare ``80.1`` without ``mark_single`` (a finding's

@@ -70,8 +70,7 @@ def check_profile(profile, profiles: Mapping, where: str | None = None) -> None:
         raise InputError(f"unknown profile {named}; known: {', '.join(profiles)}")
 
 
-def typed(key: str, raw: str, kind: type, lo: float | None = None, hi: float | None = None,
-          lo_open: bool = False):
+def typed(key: str, raw: str, kind: type, lo: float | None = None, hi: float | None = None, lo_open: bool = False):
     """Convert one ``--set`` value and check its range, naming the key on failure."""
     try:
         value = kind(raw)

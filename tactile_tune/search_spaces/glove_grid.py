@@ -23,8 +23,17 @@ from tactile_tune.trials import BEST_SEED_BASE, TrialConfig
 # trial recorded under another version is refused (orchestrator/rerun.py).
 PROTOCOL = 2
 PRECISIONS = ("auto", "fp32", "bf16", "fp16")
-BASE = {"arch": "resnet10_v1", "lr": 1e-3, "epochs": 30, "batch_size": 32, "dropout": 0.4,
-        "n_frames": 1, "lr_period": 1000.0, "precision": "auto", "protocol": PROTOCOL}
+BASE = {
+    "arch": "resnet10_v1",
+    "lr": 1e-3,
+    "epochs": 30,
+    "batch_size": 32,
+    "dropout": 0.4,
+    "n_frames": 1,
+    "lr_period": 1000.0,
+    "precision": "auto",
+    "protocol": PROTOCOL,
+}
 
 
 @dataclass(frozen=True)
@@ -37,40 +46,78 @@ class Study:
     summary: str = ""
 
 
-STUDIES = {s.name: s for s in [
-    Study("lr", "lr", (1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6),
-          {"epochs": 1, "batch_size": 32, "n_frames": 3}, summary="base learning rate"),
-    Study("epochs", "epochs", (1, 30, 50, 100), {"lr": 1e-3, "batch_size": 32, "n_frames": 7},
-          curve=(1, 30, 50, 100), summary="training length, read off learning curves"),
-    Study("batch_size", "batch_size", (16, 32, 64, 128, 256),
-          {"epochs": 30, "n_frames": 1, "lr": 1e-3}, summary="batch size"),
-    Study("dropout", "dropout", (0.1, 0.2, 0.3, 0.4, 0.5),
-          {"lr": 1e-3, "batch_size": 64, "epochs": 30, "n_frames": 1}, summary="dropout p"),
-    Study("nframes", "n_frames", (1, 2, 3, 4, 5, 6, 7, 8),
-          {"lr": 1e-3, "batch_size": 64, "epochs": 30, "dropout": 0.4},
-          summary="frames per sample N"),
-    Study("arch", "arch", ("resnet50", "resnet18", "resnet10_v1"),
-          {"lr": 1e-3, "batch_size": 64, "dropout": 0.4, "n_frames": 7, "epochs": 200},
-          curve=(1, 30, 50, 100, 200), summary="architectures by epochs (Tables 2 and 3)"),
-    # **choice**: "before" is the STAG reference code's defaults (Sundaram et al. 2019):
-    # batch 32, 30 epochs, lr 1e-3 decaying with period 100, dropout 0.2 between the two
-    # stages, and N = 5, its network's default frame count (its script's own default, N = 1,
-    # cannot be the paper's "before": there cluster and random top-1 would be equal).
-    # "after" is the paper's optimised configuration.
-    Study("optimized", "config", ("before", "after"), {}, summary="Table 1: before vs after"),
-]}
+STUDIES = {
+    s.name: s
+    for s in [
+        Study(
+            "lr",
+            "lr",
+            (1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6),
+            {"epochs": 1, "batch_size": 32, "n_frames": 3},
+            summary="base learning rate",
+        ),
+        Study(
+            "epochs",
+            "epochs",
+            (1, 30, 50, 100),
+            {"lr": 1e-3, "batch_size": 32, "n_frames": 7},
+            curve=(1, 30, 50, 100),
+            summary="training length, read off learning curves",
+        ),
+        Study(
+            "batch_size",
+            "batch_size",
+            (16, 32, 64, 128, 256),
+            {"epochs": 30, "n_frames": 1, "lr": 1e-3},
+            summary="batch size",
+        ),
+        Study(
+            "dropout",
+            "dropout",
+            (0.1, 0.2, 0.3, 0.4, 0.5),
+            {"lr": 1e-3, "batch_size": 64, "epochs": 30, "n_frames": 1},
+            summary="dropout p",
+        ),
+        Study(
+            "nframes",
+            "n_frames",
+            (1, 2, 3, 4, 5, 6, 7, 8),
+            {"lr": 1e-3, "batch_size": 64, "epochs": 30, "dropout": 0.4},
+            summary="frames per sample N",
+        ),
+        Study(
+            "arch",
+            "arch",
+            ("resnet50", "resnet18", "resnet10_v1"),
+            {"lr": 1e-3, "batch_size": 64, "dropout": 0.4, "n_frames": 7, "epochs": 200},
+            curve=(1, 30, 50, 100, 200),
+            summary="architectures by epochs (Tables 2 and 3)",
+        ),
+        # **choice**: "before" is the STAG reference code's defaults (Sundaram et al. 2019):
+        # batch 32, 30 epochs, lr 1e-3 decaying with period 100, dropout 0.2 between the two
+        # stages, and N = 5, its network's default frame count (its script's own default, N = 1,
+        # cannot be the paper's "before": there cluster and random top-1 would be equal).
+        # "after" is the paper's optimised configuration.
+        Study("optimized", "config", ("before", "after"), {}, summary="Table 1: before vs after"),
+    ]
+}
 OPTIMIZED = {
-    "before": {"lr": 1e-3, "batch_size": 32, "epochs": 30, "dropout": 0.2, "n_frames": 5,
-               "lr_period": 100.0},
+    "before": {"lr": 1e-3, "batch_size": 32, "epochs": 30, "dropout": 0.2, "n_frames": 5, "lr_period": 100.0},
     "after": {"lr": 1e-3, "batch_size": 64, "epochs": 200, "dropout": 0.4, "n_frames": 7},
 }
 SETTABLE = {  # key -> (type, low, high, low is open)
-    "arch": (str, None, None, False), "lr": (float, 0.0, 1.0, True),
-    "epochs": (int, 1, 100_000, False), "batch_size": (int, 1, 65_536, False),
-    "dropout": (float, 0.0, 0.99, False), "n_frames": (int, 1, 8, False),
-    "lr_period": (float, 0.0, None, True), "repeats": (int, 1, 1000, False),
-    "samples_per_epoch": (int, 1, None, False), "split": (str, None, None, False),
-    "precision": (str, None, None, False), "normalization": (str, None, None, False),
+    "arch": (str, None, None, False),
+    "lr": (float, 0.0, 1.0, True),
+    "epochs": (int, 1, 100_000, False),
+    "batch_size": (int, 1, 65_536, False),
+    "dropout": (float, 0.0, 0.99, False),
+    "n_frames": (int, 1, 8, False),
+    "lr_period": (float, 0.0, None, True),
+    "repeats": (int, 1, 1000, False),
+    "samples_per_epoch": (int, 1, None, False),
+    "split": (str, None, None, False),
+    "precision": (str, None, None, False),
+    "normalization": (str, None, None, False),
     # Fault injection, for testing a sweep's resilience: every trial raises at this epoch.
     "fail_at_epoch": (int, 1, None, False),
 }
@@ -127,18 +174,21 @@ def plan(study: str, profile: str, sets: dict[str, str], threads: int = 1) -> Sw
     chosen = list(STUDIES) if study == "all" else [study]
     for name in chosen:
         vary = STUDIES[name].vary
-        clash = sorted(set(over) & set(OPTIMIZED["after"])) if name == "optimized" else \
-            ([vary] if vary in over else [])
+        clash = sorted(set(over) & set(OPTIMIZED["after"])) if name == "optimized" else ([vary] if vary in over else [])
         if clash and (study != "all" or name != "optimized"):
             raise InputError(f"--set {clash[0]} conflicts with study {name!r}, which varies it")
     trials = _shared([t for name in chosen for t in _study_trials(STUDIES[name], prof, over, threads)])
     # Longest first: the last trials to start are then the short ones, and no slot idles through a
     # long tail (on 2 slots the quick grid's last 200-epoch run used to run alone for a minute).
     trials.sort(key=lambda t: -relative_cost(t.config))
-    return SweepPlan("glove_grid", study, profile, trials,
-                     description=_describe(study, prof, len(trials), over.get("repeats", prof.repeats)),
-                     options={**data_options(over),
-                              "n_values": sorted({t.config["n_frames"] for t in trials})})
+    return SweepPlan(
+        "glove_grid",
+        study,
+        profile,
+        trials,
+        description=_describe(study, prof, len(trials), over.get("repeats", prof.repeats)),
+        options={**data_options(over), "n_values": sorted({t.config["n_frames"] for t in trials})},
+    )
 
 
 # Seconds per training sample relative to ResNet10-v1 at N = 1, measured on a CPU core in bf16
@@ -171,8 +221,9 @@ def _shared(trials: list[TrialSpec]) -> list[TrialSpec]:
             kept[sig + t.key] = t  # a learning-curve study keeps its own trial
             continue
         aliases = [*first.config.get("aliases", []), f"{t.config['study']}:{t.config['value']}"]
-        kept[sig] = TrialSpec(first.key, first.study, first.repeat, first.run_name,
-                              {**first.config, "aliases": aliases}, first.read_at)
+        kept[sig] = TrialSpec(
+            first.key, first.study, first.repeat, first.run_name, {**first.config, "aliases": aliases}, first.read_at
+        )
     return list(kept.values())
 
 
@@ -183,8 +234,7 @@ def _study_trials(study: Study, prof: GloveProfile, over: dict, threads: int) ->
         values = tuple(v for v in values if v <= prof.max_frames)
     curve: tuple[int, ...] = ()
     if study.curve:  # one long run per repeat, read at each epoch value
-        curve = tuple(sorted({prof.epochs(e) for e in
-                              (values if study.vary == "epochs" else study.curve)}))
+        curve = tuple(sorted({prof.epochs(e) for e in (values if study.vary == "epochs" else study.curve)}))
         if study.vary == "epochs":
             values = (max(curve),)
     repeats = over.get("repeats", prof.repeats)
@@ -202,34 +252,61 @@ def _study_trials(study: Study, prof: GloveProfile, over: dict, threads: int) ->
         read_at = tuple(e for e in curve if e <= cfg["epochs"]) or (cfg["epochs"],)
         for r in range(repeats):
             label = f"{study.vary}={fmt(value)}"
-            trials.append(TrialSpec(
-                key=f"glove_grid/{study.name}/{label}/repeat={r}", study=study.name, repeat=r,
-                run_name=f"{cfg['arch']} {label} rep={r}" if study.vary != "arch" else f"{value} rep={r}",
-                config={**cfg, **data, "study": study.name, "value": fmt(value), "repeat": r, "seed": r,
+            trials.append(
+                TrialSpec(
+                    key=f"glove_grid/{study.name}/{label}/repeat={r}",
+                    study=study.name,
+                    repeat=r,
+                    run_name=f"{cfg['arch']} {label} rep={r}" if study.vary != "arch" else f"{value} rep={r}",
+                    config={
+                        **cfg,
+                        **data,
+                        "study": study.name,
+                        "value": fmt(value),
+                        "repeat": r,
+                        "seed": r,
                         "samples_per_epoch": over.get("samples_per_epoch", prof.samples_per_epoch),
                         **({"fail_at_epoch": over["fail_at_epoch"]} if "fail_at_epoch" in over else {}),
-                        "threads": threads, "read_at": list(read_at)},
-                read_at=read_at))
+                        "threads": threads,
+                        "read_at": list(read_at),
+                    },
+                    read_at=read_at,
+                )
+            )
     return trials
 
 
 def _describe(study: str, prof: GloveProfile, n: int, repeats: int) -> str:
     what = "every study" if study == "all" else f"the {study} study ({STUDIES[study].summary})"
-    return (f"Glove paper grid: {what} on the {prof.name} profile ({prof.description}), "
-            f"{n} trials, {repeats} repeat(s) per value.")
+    return (
+        f"Glove paper grid: {what} on the {prof.name} profile ({prof.description}), "
+        f"{n} trials, {repeats} repeat(s) per value."
+    )
 
 
 def search_dists(prof: GloveProfile) -> dict:
     """The grid studies' parameters as distributions (issue: "Beyond grids")."""
     from tactile_tune.search_spaces.search import Dist
 
-    return {"lr": Dist("loguniform", (1e-6, 1e-1)), "batch_size": Dist("choice", (16, 32, 64, 128, 256)),
-            "dropout": Dist("uniform", (0.1, 0.5)), "n_frames": Dist("randint", (1, prof.max_frames))}
+    return {
+        "lr": Dist("loguniform", (1e-6, 1e-1)),
+        "batch_size": Dist("choice", (16, 32, 64, 128, 256)),
+        "dropout": Dist("uniform", (0.1, 0.5)),
+        "n_frames": Dist("randint", (1, prof.max_frames)),
+    }
 
 
-def search_plan(profile: str, sets: dict[str, str], threads: int, trials: int, sampler: str,
-                scheduler: str, dists: dict | None = None, fixed: dict | None = None,
-                name: str = "search") -> SweepPlan:
+def search_plan(
+    profile: str,
+    sets: dict[str, str],
+    threads: int,
+    trials: int,
+    sampler: str,
+    scheduler: str,
+    dists: dict | None = None,
+    fixed: dict | None = None,
+    name: str = "search",
+) -> SweepPlan:
     """Optuna over the grid's parameters: whatever ``--set`` (or a YAML space) fixes is not searched."""
     from tactile_tune.search_spaces.search import Search
 
@@ -238,29 +315,56 @@ def search_plan(profile: str, sets: dict[str, str], threads: int, trials: int, s
     over = {**(fixed or {}), **parse_overrides(sets)}
     dists = dists if dists is not None else search_dists(prof)
     for k, d in dists.items():
-        if k not in SETTABLE or k in ("repeats", "fail_at_epoch", "split", "samples_per_epoch", "precision",
-                                      "normalization"):
-            raise InputError(f"cannot search {shown(k)}; searchable: lr, batch_size, dropout, n_frames, epochs, "
-                             f"lr_period, arch")
+        if k not in SETTABLE or k in (
+            "repeats",
+            "fail_at_epoch",
+            "split",
+            "samples_per_epoch",
+            "precision",
+            "normalization",
+        ):
+            raise InputError(
+                f"cannot search {shown(k)}; searchable: lr, batch_size, dropout, n_frames, epochs, lr_period, arch"
+            )
         check_dist(k, d)
     dists = {k: d for k, d in dists.items() if k not in over}
-    base = {**BASE, "epochs": prof.epochs(BASE["epochs"]), "n_frames": 1,
-            **{k: v for k, v in over.items() if k in BASE}}
-    base.update({"study": name, "space": "glove_grid", "searched": sorted(dists),
-                 "samples_per_epoch": over.get("samples_per_epoch", prof.samples_per_epoch),
-                 "threads": threads, **({"fail_at_epoch": over["fail_at_epoch"]} if "fail_at_epoch" in over else {})})
+    base = {
+        **BASE,
+        "epochs": prof.epochs(BASE["epochs"]),
+        "n_frames": 1,
+        **{k: v for k, v in over.items() if k in BASE},
+    }
+    base.update(
+        {
+            "study": name,
+            "space": "glove_grid",
+            "searched": sorted(dists),
+            "samples_per_epoch": over.get("samples_per_epoch", prof.samples_per_epoch),
+            "threads": threads,
+            **({"fail_at_epoch": over["fail_at_epoch"]} if "fail_at_epoch" in over else {}),
+        }
+    )
     base["read_at"] = [base["epochs"]]
-    search = Search(dists, trials, base, sampler=sampler, scheduler=scheduler,
-                    repeats=over.get("repeats", prof.repeats))
+    search = Search(
+        dists, trials, base, sampler=sampler, scheduler=scheduler, repeats=over.get("repeats", prof.repeats)
+    )
     n_values = sorted({int(v) for v in _n_values(dists.get("n_frames"), base["n_frames"])})
     what = ", ".join(f"{k} {d.describe()}" for k, d in sorted(dists.items()))
     if "normalization" in over:
         base["normalization"] = over["normalization"]
-    return SweepPlan("glove_grid", name, profile, [], options={**data_options(over), "n_values": n_values},
-                     description=(f"Glove paper parameters searched by Optuna ({sampler}, scheduler {scheduler}) "
-                                  f"on the {prof.name} profile: {trials} trials over {what}, then the best "
-                                  f"configuration {search.repeats} time(s) with fresh seeds."),
-                     search=search)
+    return SweepPlan(
+        "glove_grid",
+        name,
+        profile,
+        [],
+        options={**data_options(over), "n_values": n_values},
+        description=(
+            f"Glove paper parameters searched by Optuna ({sampler}, scheduler {scheduler}) "
+            f"on the {prof.name} profile: {trials} trials over {what}, then the best "
+            f"configuration {search.repeats} time(s) with fresh seeds."
+        ),
+        search=search,
+    )
 
 
 def _n_values(dist, default: int) -> list[int]:
@@ -274,7 +378,13 @@ def _n_values(dist, default: int) -> list[int]:
 def best_trials(best: dict, repeats: int) -> list[TrialSpec]:
     """The best searched configuration, ``repeats`` times with fresh seeds."""
     label = best["value"]
-    return [TrialSpec(key=f"glove_grid/best/{label}/repeat={r}", study="best", repeat=r,
-                      run_name=f"best {label} rep={r}",
-                      config={**TrialConfig(best).fresh_repeat(r, BEST_SEED_BASE + r), "study": "best"})
-            for r in range(repeats)]
+    return [
+        TrialSpec(
+            key=f"glove_grid/best/{label}/repeat={r}",
+            study="best",
+            repeat=r,
+            run_name=f"best {label} rep={r}",
+            config={**TrialConfig(best).fresh_repeat(r, BEST_SEED_BASE + r), "study": "best"},
+        )
+        for r in range(repeats)
+    ]

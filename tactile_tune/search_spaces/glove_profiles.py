@@ -10,12 +10,12 @@ from dataclasses import dataclass, field
 class GloveProfile:
     name: str
     repeats: int
-    synth_size: str                       # size of the synthetic data set (glove_synth.SIZES)
-    samples_per_epoch: int | None         # training anchors drawn per epoch; None = all
+    synth_size: str  # size of the synthetic data set (glove_synth.SIZES)
+    samples_per_epoch: int | None  # training anchors drawn per epoch; None = all
     eval_per_class: dict[str, int | None]  # anchors per class scored in val / test
-    epoch_map: dict[int, int]             # the paper's epoch counts -> this profile's
-    max_frames: int                       # the largest N this profile tries
-    values_per_study: int | None = None   # keep only the first k values of each study
+    epoch_map: dict[int, int]  # the paper's epoch counts -> this profile's
+    max_frames: int  # the largest N this profile tries
+    values_per_study: int | None = None  # keep only the first k values of each study
     description: str = ""
     study_fixed: dict[str, dict] = field(default_factory=dict)  # per-study fixed values of this profile
     study_values: dict[str, tuple] = field(default_factory=dict)  # per-study values, a subset of the paper's
@@ -25,12 +25,19 @@ class GloveProfile:
 
 
 PROFILES = {
-    p.name: p for p in [
+    p.name: p
+    for p in [
         GloveProfile(
-            "smoke", repeats=1, synth_size="smoke", samples_per_epoch=54,
+            "smoke",
+            repeats=1,
+            synth_size="smoke",
+            samples_per_epoch=54,
             eval_per_class={"val": None, "test": None},
-            epoch_map={1: 1, 30: 1, 50: 2, 100: 2, 200: 2}, max_frames=2, values_per_study=2,
-            description="seconds; for tests"),
+            epoch_map={1: 1, 30: 1, 50: 2, 100: 2, 200: 2},
+            max_frames=2,
+            values_per_study=2,
+            description="seconds; for tests",
+        ),
         # The default: every study at 3 repeats, scored on the whole val and test partitions,
         # sized to finish --study all inside 15 minutes on 2 cores (docs/benchmarks.md has the
         # measured time).  Fewer values per study than the paper (its full lists are the paper
@@ -40,17 +47,31 @@ PROFILES = {
         # samples/s on a CPU core it alone would take longer than the rest of the sweep); the
         # epochs study runs on one frame too (at N = 3 it was a sixth of the sweep).
         GloveProfile(
-            "quick", repeats=3, synth_size="quick", samples_per_epoch=None,
+            "quick",
+            repeats=3,
+            synth_size="quick",
+            samples_per_epoch=None,
             eval_per_class={"val": None, "test": None},
-            epoch_map={1: 1, 30: 3, 50: 4, 100: 5, 200: 6}, max_frames=3,
+            epoch_map={1: 1, 30: 3, 50: 4, 100: 5, 200: 6},
+            max_frames=3,
             study_fixed={"arch": {"n_frames": 1}, "epochs": {"n_frames": 1}},
-            study_values={"lr": (1e-1, 1e-3, 1e-6), "batch_size": (16, 64, 256), "dropout": (0.1, 0.4),
-                          "arch": ("resnet18", "resnet10_v1")},
-            description="the default; --study all in about 12 minutes on 2 cores with bf16 units, over an hour in fp32"),
+            study_values={
+                "lr": (1e-1, 1e-3, 1e-6),
+                "batch_size": (16, 64, 256),
+                "dropout": (0.1, 0.4),
+                "arch": ("resnet18", "resnet10_v1"),
+            },
+            description="the default; --study all in about 12 minutes on 2 cores with bf16 units, over an hour in fp32",
+        ),
         GloveProfile(
-            "paper", repeats=10, synth_size="paper", samples_per_epoch=None,
+            "paper",
+            repeats=10,
+            synth_size="paper",
+            samples_per_epoch=None,
             eval_per_class={"val": None, "test": None},
-            epoch_map={}, max_frames=8,
-            description="the full protocol: 10 repeats, up to 200 epochs; a GPU or a cluster"),
+            epoch_map={},
+            max_frames=8,
+            description="the full protocol: 10 repeats, up to 200 epochs; a GPU or a cluster",
+        ),
     ]
 }

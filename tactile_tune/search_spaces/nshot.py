@@ -26,7 +26,7 @@ class NShotProfile:
     splits: int
     runs: int
     shots: tuple[int, ...]
-    samples_per_class: int        # synthetic set size (the real set has 100)
+    samples_per_class: int  # synthetic set size (the real set has 100)
     knowledge_epochs: int
     finetune_steps: int
     nk_epochs: int
@@ -35,28 +35,65 @@ class NShotProfile:
     description: str
 
 
-PROFILES = {p.name: p for p in [
-    NShotProfile("smoke", splits=2, runs=2, shots=(1, 2), samples_per_class=12,
-                 knowledge_epochs=2, finetune_steps=20, nk_epochs=2, siamese_epochs=1,
-                 siamese_pairs=256, description="seconds; for tests"),
-    # Ten knowledge epochs reach the same few-shot accuracy as twenty on the synthetic set
-    # (docs/data_materials.md); the Siamese budget is two knowledge epochs' worth of samples.
-    # Four splits, a multiple of 2 and 4 trials at once: with three, one core idled for the
-    # whole second round on 2 cores, and four cost little more than three (docs/benchmarks.md).
-    NShotProfile("quick", splits=4, runs=5, shots=(1, 5, 10), samples_per_class=100,
-                 knowledge_epochs=10, finetune_steps=100, nk_epochs=10, siamese_epochs=2,
-                 siamese_pairs=1500,
-                 description="the default; --methods all in about 2.5 minutes on 2 cores"),
-    NShotProfile("paper", splits=100, runs=10, shots=(1, 5, 10), samples_per_class=100,
-                 knowledge_epochs=30, finetune_steps=200, nk_epochs=30, siamese_epochs=10,
-                 siamese_pairs=27000, description="the paper's S=100 x R=10, n in {1,5,10}"),
-]}
+PROFILES = {
+    p.name: p
+    for p in [
+        NShotProfile(
+            "smoke",
+            splits=2,
+            runs=2,
+            shots=(1, 2),
+            samples_per_class=12,
+            knowledge_epochs=2,
+            finetune_steps=20,
+            nk_epochs=2,
+            siamese_epochs=1,
+            siamese_pairs=256,
+            description="seconds; for tests",
+        ),
+        # Ten knowledge epochs reach the same few-shot accuracy as twenty on the synthetic set
+        # (docs/data_materials.md); the Siamese budget is two knowledge epochs' worth of samples.
+        # Four splits, a multiple of 2 and 4 trials at once: with three, one core idled for the
+        # whole second round on 2 cores, and four cost little more than three (docs/benchmarks.md).
+        NShotProfile(
+            "quick",
+            splits=4,
+            runs=5,
+            shots=(1, 5, 10),
+            samples_per_class=100,
+            knowledge_epochs=10,
+            finetune_steps=100,
+            nk_epochs=10,
+            siamese_epochs=2,
+            siamese_pairs=1500,
+            description="the default; --methods all in about 2.5 minutes on 2 cores",
+        ),
+        NShotProfile(
+            "paper",
+            splits=100,
+            runs=10,
+            shots=(1, 5, 10),
+            samples_per_class=100,
+            knowledge_epochs=30,
+            finetune_steps=200,
+            nk_epochs=30,
+            siamese_epochs=10,
+            siamese_pairs=27000,
+            description="the paper's S=100 x R=10, n in {1,5,10}",
+        ),
+    ]
+}
 SETTABLE = {  # key -> (type, low, high, low is open)
-    "knowledge_epochs": (int, 1, 10_000, False), "knowledge_lr": (float, 0.0, 1.0, True),
-    "l2": (float, 0.0, 1.0, False), "finetune_steps": (int, 1, 100_000, False),
-    "nk_epochs": (int, 1, 10_000, False), "siamese_epochs": (int, 1, 10_000, False),
-    "siamese_pairs": (int, 2, 10_000_000, False), "margin": (float, 0.0, None, True),
-    "feature_dim": (int, 2, 4096, False), "precision": (str, None, None, False),
+    "knowledge_epochs": (int, 1, 10_000, False),
+    "knowledge_lr": (float, 0.0, 1.0, True),
+    "l2": (float, 0.0, 1.0, False),
+    "finetune_steps": (int, 1, 100_000, False),
+    "nk_epochs": (int, 1, 10_000, False),
+    "siamese_epochs": (int, 1, 10_000, False),
+    "siamese_pairs": (int, 2, 10_000_000, False),
+    "margin": (float, 0.0, None, True),
+    "feature_dim": (int, 2, 4096, False),
+    "precision": (str, None, None, False),
 }
 # TactNet-II's training loops (knowledge, Siamese, NK) in fp32 or under bf16 autocast;
 # auto is bf16 where the device has it natively (docs/benchmarks.md, "nshot in bf16").
@@ -99,9 +136,16 @@ def check_counts(splits: int | None, runs: int | None) -> None:
             typed(f"--{key}", str(value), int, 1, MAX_SPLITS_OR_RUNS)
 
 
-def plan(profile: str = "quick", methods: str | None = None, shots: str | None = None,
-         splits: int | None = None, runs: int | None = None, sets: dict | None = None,
-         threads: int = 1, study: str = "all") -> SweepPlan:
+def plan(
+    profile: str = "quick",
+    methods: str | None = None,
+    shots: str | None = None,
+    splits: int | None = None,
+    runs: int | None = None,
+    sets: dict | None = None,
+    threads: int = 1,
+    study: str = "all",
+) -> SweepPlan:
     check_profile(profile, PROFILES)
     if study not in ("all", "transfer"):
         raise InputError(f"unknown study {study!r} for nshot; known: transfer, all")
@@ -116,23 +160,53 @@ def plan(profile: str = "quick", methods: str | None = None, shots: str | None =
         kind, lo, hi, lo_open = SETTABLE[key]
         over[key] = typed(key, raw, kind, lo, hi, lo_open) if kind is not str else raw
     if over.get("precision", "fp32") not in NSHOT_PRECISIONS:
-        raise InputError(f"unknown precision {over['precision']!r} for nshot; known: "
-                         f"{', '.join(NSHOT_PRECISIONS)} (fp16 is glove_grid's, on CUDA)")
-    cfg = {**DEFAULTS, "knowledge_epochs": prof.knowledge_epochs,
-           "finetune_steps": prof.finetune_steps, "nk_epochs": prof.nk_epochs,
-           "siamese_epochs": prof.siamese_epochs, "siamese_pairs": prof.siamese_pairs, **over}
+        raise InputError(
+            f"unknown precision {over['precision']!r} for nshot; known: "
+            f"{', '.join(NSHOT_PRECISIONS)} (fp16 is glove_grid's, on CUDA)"
+        )
+    cfg = {
+        **DEFAULTS,
+        "knowledge_epochs": prof.knowledge_epochs,
+        "finetune_steps": prof.finetune_steps,
+        "nk_epochs": prof.nk_epochs,
+        "siamese_epochs": prof.siamese_epochs,
+        "siamese_pairs": prof.siamese_pairs,
+        **over,
+    }
     n_splits, n_runs = splits or prof.splits, runs or prof.runs
-    trials = [TrialSpec(
-        key=f"nshot/split={i}", study="transfer", repeat=i, run_name=f"split {i}",
-        config={**cfg, "study": "transfer", "split": i, "repeat": i, "seed": i,
-                "methods": names, "shots": list(n_values), "runs": n_runs,
-                "threads": threads, "s_factors": list(S_FACTORS) if "OL-mean" in names else []})
-        for i in range(n_splits)]
-    return SweepPlan("nshot", "transfer", profile, trials,
-                     description=(f"Material paper n-shot transfer: {n_splits} class splits x "
-                                  f"{n_runs} runs, methods {', '.join(names)}, n in "
-                                  f"{_shots_text(n_values)}, {prof.name} profile ({prof.description})."),
-                     options={"max_shot": max(n_values), "samples_per_class": prof.samples_per_class})
+    trials = [
+        TrialSpec(
+            key=f"nshot/split={i}",
+            study="transfer",
+            repeat=i,
+            run_name=f"split {i}",
+            config={
+                **cfg,
+                "study": "transfer",
+                "split": i,
+                "repeat": i,
+                "seed": i,
+                "methods": names,
+                "shots": list(n_values),
+                "runs": n_runs,
+                "threads": threads,
+                "s_factors": list(S_FACTORS) if "OL-mean" in names else [],
+            },
+        )
+        for i in range(n_splits)
+    ]
+    return SweepPlan(
+        "nshot",
+        "transfer",
+        profile,
+        trials,
+        description=(
+            f"Material paper n-shot transfer: {n_splits} class splits x "
+            f"{n_runs} runs, methods {', '.join(names)}, n in "
+            f"{_shots_text(n_values)}, {prof.name} profile ({prof.description})."
+        ),
+        options={"max_shot": max(n_values), "samples_per_class": prof.samples_per_class},
+    )
 
 
 def check_against_data(plan: SweepPlan, n_classes: int, per_class: int) -> None:
@@ -140,8 +214,10 @@ def check_against_data(plan: SweepPlan, n_classes: int, per_class: int) -> None:
     if n_classes < TASK_CLASSES + 1:
         raise InputError(f"the data has {n_classes} classes; n-shot needs at least {TASK_CLASSES + 1}")
     if plan.options["max_shot"] > per_class - 1:
-        raise InputError(f"--shots {plan.options['max_shot']} is too large: the smallest class has "
-                         f"{per_class} samples, so n can be at most {per_class - 1}")
+        raise InputError(
+            f"--shots {plan.options['max_shot']} is too large: the smallest class has "
+            f"{per_class} samples, so n can be at most {per_class - 1}"
+        )
 
 
 def _shots_text(n: tuple[int, ...]) -> str:
@@ -152,4 +228,3 @@ def _shots_text(n: tuple[int, ...]) -> str:
 
 def study_names() -> list[str]:
     return ["transfer"]
-

@@ -27,7 +27,7 @@ from tactile_tune.search_spaces.nshot import DEFAULTS, PROFILES, SETTABLE, NShot
 from tactile_tune.search_spaces.search import Dist, Search
 from tactile_tune.trials import INNER_METRIC, INNER_SPLIT, INNER_VAL_CLASSES, TASK_CLASSES, TrialConfig, short_value
 
-TUNED = "-tuned"           # the confirmation's label of the best knobs: "OL-mean-tuned"
+TUNED = "-tuned"  # the confirmation's label of the best knobs: "OL-mean-tuned"
 
 
 @dataclass(frozen=True)
@@ -38,7 +38,7 @@ class Knob:
     low: float | None
     high: float | None
     low_open: bool
-    dist: Callable[[dict], Dist]   # from the plan's settings (the profile's budgets)
+    dist: Callable[[dict], Dist]  # from the plan's settings (the profile's budgets)
 
 
 # The knobs of the registered methods, by hparam name.  Rates and strengths are log-uniform;
@@ -46,12 +46,12 @@ class Knob:
 # decades around the computed 1/(2 sigma^2), about 1e2 after the smoke profile's knowledge
 # training on the synthetic set (Fig. 5 sweeps 0.01x to 100x of it).
 KNOBS = {
-    "steps": Knob(int, 1, 100_000, False,
-                  lambda c: Dist("randint", (max(1, c["finetune_steps"] // 4), 4 * c["finetune_steps"]))),
+    "steps": Knob(
+        int, 1, 100_000, False, lambda c: Dist("randint", (max(1, c["finetune_steps"] // 4), 4 * c["finetune_steps"]))
+    ),
     "s": Knob(float, 0.0, None, True, lambda c: Dist("loguniform", (1e-2, 1e4))),
     "lr": Knob(float, 0.0, 1.0, True, lambda c: Dist("loguniform", (1e-4, 1e-1))),
-    "epochs": Knob(int, 1, 10_000, False,
-                   lambda c: Dist("randint", (max(1, c["nk_epochs"] // 2), 2 * c["nk_epochs"]))),
+    "epochs": Knob(int, 1, 10_000, False, lambda c: Dist("randint", (max(1, c["nk_epochs"] // 2), 2 * c["nk_epochs"]))),
     "batch_size": Knob(int, 1, 65_536, False, lambda c: Dist("choice", (8, 16, 32, 64))),
 }
 # Knowledge-side settings a search may fix with --set (the method's own knobs come on top).
@@ -75,8 +75,9 @@ def min_classes() -> int:
 def _method(sets: dict) -> str:
     names = searchable_methods()
     if "method" not in sets:
-        raise InputError(f"nshot --search optuna needs --set method=NAME, one of the methods with knobs: "
-                         f"{', '.join(names)}")
+        raise InputError(
+            f"nshot --search optuna needs --set method=NAME, one of the methods with knobs: {', '.join(names)}"
+        )
     raw = sets["method"]
     by_lower = {n.lower(): n for n in method_names()}
     if raw.lower() not in by_lower:
@@ -87,14 +88,24 @@ def _method(sets: dict) -> str:
     return name
 
 
-def search_plan(profile: str, sets: dict[str, str], threads: int, trials: int, sampler: str,
-                scheduler: str, shots: str | None = None, splits: int | None = None,
-                runs: int | None = None) -> SweepPlan:
+def search_plan(
+    profile: str,
+    sets: dict[str, str],
+    threads: int,
+    trials: int,
+    sampler: str,
+    scheduler: str,
+    shots: str | None = None,
+    splits: int | None = None,
+    runs: int | None = None,
+) -> SweepPlan:
     """Optuna over ``--set method=``'s knobs; a knob given with ``--set`` is fixed, not searched."""
     check_profile(profile, PROFILES)
     if scheduler == "asha":
-        raise InputError("--scheduler asha does not apply to nshot: a searched trial scores its episodes "
-                         "once, with no epochs to stop early")
+        raise InputError(
+            "--scheduler asha does not apply to nshot: a searched trial scores its episodes "
+            "once, with no epochs to stop early"
+        )
     prof = PROFILES[profile]
     method = _method(sets)
     knobs = knobs_of(method)
@@ -105,15 +116,31 @@ def search_plan(profile: str, sets: dict[str, str], threads: int, trials: int, s
     dists = {k: KNOBS[k].dist(base) for k in knobs if k not in fixed}
     n_runs, n_splits = runs or prof.runs, splits or prof.splits
     study = f"search-{method}"
-    base.update({"study": study, "space": "nshot", "method": method, "searched": sorted(dists),
-                 "knobs": knobs, **fixed, "split": INNER_SPLIT, "shots": list(n_values), "runs": n_runs,
-                 "threads": threads, "last_step": 1})
-    search = Search(dists, trials, base, sampler=sampler, scheduler=scheduler, repeats=n_splits,
-                    metric=INNER_METRIC)
+    base.update(
+        {
+            "study": study,
+            "space": "nshot",
+            "method": method,
+            "searched": sorted(dists),
+            "knobs": knobs,
+            **fixed,
+            "split": INNER_SPLIT,
+            "shots": list(n_values),
+            "runs": n_runs,
+            "threads": threads,
+            "last_step": 1,
+        }
+    )
+    search = Search(dists, trials, base, sampler=sampler, scheduler=scheduler, repeats=n_splits, metric=INNER_METRIC)
     return SweepPlan(
-        "nshot", study, profile, [], search=search,
+        "nshot",
+        study,
+        profile,
+        [],
+        search=search,
         options={"max_shot": max(n_values), "samples_per_class": prof.samples_per_class},
-        description=_describe(method, search, prof, n_values, n_runs))
+        description=_describe(method, search, prof, n_values, n_runs),
+    )
 
 
 def _parse_sets(sets: dict[str, str], method: str, knobs: list[str]) -> tuple[dict, dict]:
@@ -129,26 +156,36 @@ def _parse_sets(sets: dict[str, str], method: str, knobs: list[str]) -> tuple[di
             kind, lo, hi, lo_open = SETTABLE[key]
             over[key] = typed(key, raw, kind, lo, hi, lo_open)
         else:
-            raise InputError(f"unknown --set key {key!r} for nshot --search optuna; known: method, "
-                             f"{', '.join(FIXABLE)}, and {method}'s knobs {', '.join(knobs)}")
+            raise InputError(
+                f"unknown --set key {key!r} for nshot --search optuna; known: method, "
+                f"{', '.join(FIXABLE)}, and {method}'s knobs {', '.join(knobs)}"
+            )
     return fixed, over
 
 
 def _knowledge_settings(prof: NShotProfile, over: dict) -> dict:
     """The knowledge network's settings every trial shares: the profile's budgets, then ``--set``."""
     base = {k: v for k, v in DEFAULTS.items() if k != "margin"}
-    base.update({"knowledge_epochs": prof.knowledge_epochs, "finetune_steps": prof.finetune_steps,
-                 "nk_epochs": prof.nk_epochs, **over})
+    base.update(
+        {
+            "knowledge_epochs": prof.knowledge_epochs,
+            "finetune_steps": prof.finetune_steps,
+            "nk_epochs": prof.nk_epochs,
+            **over,
+        }
+    )
     return base
 
 
 def _describe(method: str, search: Search, prof: NShotProfile, n_values: tuple[int, ...], n_runs: int) -> str:
     what = ", ".join(f"{k} {d.describe()}" for k, d in sorted(search.params.items()))
-    return (f"Material paper n-shot: {method}'s knobs searched by Optuna ({search.sampler}) on knowledge-set "
-            f"episodes, {search.trials} trials over {what}; each trial scores {n_runs} episodes of "
-            f"{INNER_VAL_CLASSES} inner-validation classes (split {INNER_SPLIT}'s knowledge classes, "
-            f"no task class), n in {{{','.join(map(str, n_values))}}}. Then the best and the default "
-            f"knobs on {search.repeats} class splits' task classes, {prof.name} profile.")
+    return (
+        f"Material paper n-shot: {method}'s knobs searched by Optuna ({search.sampler}) on knowledge-set "
+        f"episodes, {search.trials} trials over {what}; each trial scores {n_runs} episodes of "
+        f"{INNER_VAL_CLASSES} inner-validation classes (split {INNER_SPLIT}'s knowledge classes, "
+        f"no task class), n in {{{','.join(map(str, n_values))}}}. Then the best and the default "
+        f"knobs on {search.repeats} class splits' task classes, {prof.name} profile."
+    )
 
 
 def best_trials(best: dict, repeats: int) -> list[TrialSpec]:
@@ -158,9 +195,17 @@ def best_trials(best: dict, repeats: int) -> list[TrialSpec]:
     # Siamese settings: a method with knobs needs no Siamese twin (train_nshot reads them only then).
     own = {"method", *best["knobs"]}
     cfg = {k: v for k, v in TrialConfig(best).settings().items() if k not in own}
-    cfg.update({"study": "best", "methods": [method], "tuned": {method: {k: best[k] for k in best["knobs"]}},
-                "s_factors": []})
+    cfg.update(
+        {"study": "best", "methods": [method], "tuned": {method: {k: best[k] for k in best["knobs"]}}, "s_factors": []}
+    )
     label = " ".join(f"{k}={short_value(best[k])}" for k in best["knobs"])
-    return [TrialSpec(key=f"nshot/best/split={i}", study="best", repeat=i, run_name=f"split {i} {method} {label}",
-                      config={**cfg, "split": i, "repeat": i, "seed": i, "value": label})
-            for i in range(repeats)]
+    return [
+        TrialSpec(
+            key=f"nshot/best/split={i}",
+            study="best",
+            repeat=i,
+            run_name=f"split {i} {method} {label}",
+            config={**cfg, "split": i, "repeat": i, "seed": i, "value": label},
+        )
+        for i in range(repeats)
+    ]

@@ -52,9 +52,11 @@ class Dist:
             if not all(math.isfinite(v) for v in self.args):
                 raise InputError(f"bad {self.kind} bounds {list(self.args)}: need finite numbers")
             if not lo < hi or (self.kind == "loguniform" and lo <= 0):
-                raise InputError(f"bad {self.kind} bounds {list(self.args)}: need 0 < low < high"
-                                 if self.kind == "loguniform" else
-                                 f"bad {self.kind} bounds {list(self.args)}: need low < high")
+                raise InputError(
+                    f"bad {self.kind} bounds {list(self.args)}: need 0 < low < high"
+                    if self.kind == "loguniform"
+                    else f"bad {self.kind} bounds {list(self.args)}: need low < high"
+                )
 
     def to_tune(self):
         from ray import tune
@@ -76,12 +78,12 @@ class Dist:
 class Search:
     params: dict[str, Dist]
     trials: int
-    base: dict                      # every suggestion's fixed config
+    base: dict  # every suggestion's fixed config
     sampler: str = "tpe"
     scheduler: str = "fifo"
-    repeats: int = 1                # confirmation repeats of the best configuration
-    seed: int = 0                   # the sampler's seed
-    metric: str = "val_top1"        # what Optuna maximises; the winner is picked by it
+    repeats: int = 1  # confirmation repeats of the best configuration
+    seed: int = 0  # the sampler's seed
+    metric: str = "val_top1"  # what Optuna maximises; the winner is picked by it
 
     def __post_init__(self):
         if self.sampler not in SAMPLERS:
@@ -97,13 +99,21 @@ class Search:
 
     def to_json(self) -> str:
         """What the parent run records (tag ``tactile_tune.search``) and a resume must match."""
-        return json.dumps({"params": {k: d.to_json() for k, d in self.params.items()},
-                           "trials": self.trials, "sampler": self.sampler,
-                           "scheduler": self.scheduler, "repeats": self.repeats, "seed": self.seed,
-                           "base": self.base,
-                           # only where it is not the glove default: older sweeps' records stay valid
-                           **({"metric": self.metric} if self.metric != "val_top1" else {})},
-                          sort_keys=True, default=str)
+        return json.dumps(
+            {
+                "params": {k: d.to_json() for k, d in self.params.items()},
+                "trials": self.trials,
+                "sampler": self.sampler,
+                "scheduler": self.scheduler,
+                "repeats": self.repeats,
+                "seed": self.seed,
+                "base": self.base,
+                # only where it is not the glove default: older sweeps' records stay valid
+                **({"metric": self.metric} if self.metric != "val_top1" else {}),
+            },
+            sort_keys=True,
+            default=str,
+        )
 
 
 def dists_from_json(text: str) -> dict[str, Dist]:

@@ -90,9 +90,17 @@ def glove_plan(spec: dict, path: Path, threads: int, sets: dict[str, str]) -> Sw
         return _grid_plan(name, profile, _get(spec, "grid", dict, where), fixed, threads, where)
     dists = _dists(_get(spec, "search", dict, where), where)
     trials = _get(spec, "trials", int, where, required=True)
-    return glove_grid.search_plan(profile, {}, threads, trials, _get(spec, "sampler", str, where) or "tpe",
-                                  _get(spec, "scheduler", str, where) or "fifo", dists=dists,
-                                  fixed=fixed, name=name)
+    return glove_grid.search_plan(
+        profile,
+        {},
+        threads,
+        trials,
+        _get(spec, "sampler", str, where) or "tpe",
+        _get(spec, "scheduler", str, where) or "fifo",
+        dists=dists,
+        fixed=fixed,
+        name=name,
+    )
 
 
 def _read(path: Path) -> str:
@@ -164,8 +172,7 @@ def _grid_plan(name: str, profile: str, grid: dict, fixed: dict, threads: int, w
     axes = {}
     for key, values in grid.items():
         if not isinstance(values, list) or not values:
-            raise InputError(f"grid values of {shown(key)} in {where} must be a non-empty list, "
-                             f"got {shown(values)}")
+            raise InputError(f"grid values of {shown(key)} in {where} must be a non-empty list, got {shown(values)}")
         if key in fixed:
             raise InputError(f"{key!r} in {where} is both fixed and in the grid")
         axes[key] = [_settings({key: v}, f"grid in {where}")[key] for v in values]
@@ -173,29 +180,52 @@ def _grid_plan(name: str, profile: str, grid: dict, fixed: dict, threads: int, w
     repeats = fixed.pop("repeats", prof.repeats)
     planned = math.prod(len(v) for v in axes.values()) * repeats  # counted before they are built
     if planned > MAX_TRIALS:
-        raise InputError(f"the grid in {where} is {planned} trials ({' x '.join(str(len(v)) for v in axes.values())}"
-                         f" values x {repeats} repeats); at most {MAX_TRIALS}")
-    base = {**glove_grid.BASE, "epochs": prof.epochs(glove_grid.BASE["epochs"]),
-            **{k: v for k, v in fixed.items() if k in glove_grid.BASE}}
+        raise InputError(
+            f"the grid in {where} is {planned} trials ({' x '.join(str(len(v)) for v in axes.values())}"
+            f" values x {repeats} repeats); at most {MAX_TRIALS}"
+        )
+    base = {
+        **glove_grid.BASE,
+        "epochs": prof.epochs(glove_grid.BASE["epochs"]),
+        **{k: v for k, v in fixed.items() if k in glove_grid.BASE},
+    }
     trials = []
     for combo in itertools.product(*axes.values()):
         point = dict(zip(axes, combo))
         cfg = {**base, **point}
         label = ",".join(f"{k}={fmt(v)}" for k, v in point.items())
         for r in range(repeats):
-            trials.append(TrialSpec(
-                key=f"glove_grid/{name}/{label}/repeat={r}", study=name, repeat=r,
-                run_name=f"{cfg['arch']} {label.replace(',', ' ')} rep={r}",
-                config={**cfg, "study": name, "value": label, "repeat": r, "seed": r,
+            trials.append(
+                TrialSpec(
+                    key=f"glove_grid/{name}/{label}/repeat={r}",
+                    study=name,
+                    repeat=r,
+                    run_name=f"{cfg['arch']} {label.replace(',', ' ')} rep={r}",
+                    config={
+                        **cfg,
+                        "study": name,
+                        "value": label,
+                        "repeat": r,
+                        "seed": r,
                         "samples_per_epoch": fixed.get("samples_per_epoch", prof.samples_per_epoch),
                         **{k: fixed[k] for k in ("fail_at_epoch", "normalization") if k in fixed},
-                        "threads": threads, "read_at": [cfg["epochs"]]}))
-    return SweepPlan("glove_grid", name, profile, trials,
-                     description=(f"User-defined space {name} ({where}): a grid over "
-                                  f"{', '.join(axes)} on the {prof.name} profile, {len(trials)} trials, "
-                                  f"{repeats} repeat(s) per point."),
-                     options={**glove_grid.data_options(fixed),
-                              "n_values": sorted({t.config["n_frames"] for t in trials})})
+                        "threads": threads,
+                        "read_at": [cfg["epochs"]],
+                    },
+                )
+            )
+    return SweepPlan(
+        "glove_grid",
+        name,
+        profile,
+        trials,
+        description=(
+            f"User-defined space {name} ({where}): a grid over "
+            f"{', '.join(axes)} on the {prof.name} profile, {len(trials)} trials, "
+            f"{repeats} repeat(s) per point."
+        ),
+        options={**glove_grid.data_options(fixed), "n_values": sorted({t.config["n_frames"] for t in trials})},
+    )
 
 
 def _dists(search: dict, where: str) -> dict[str, Dist]:
@@ -204,11 +234,14 @@ def _dists(search: dict, where: str) -> dict[str, Dist]:
     out = {}
     for key, d in search.items():
         if key not in glove_grid.SETTABLE:
-            raise InputError(f"unknown parameter {shown(key)} in the search in {where}; "
-                             f"known: {', '.join(glove_grid.SETTABLE)}")
+            raise InputError(
+                f"unknown parameter {shown(key)} in the search in {where}; known: {', '.join(glove_grid.SETTABLE)}"
+            )
         if not isinstance(d, dict) or len(d) != 1 or not isinstance(next(iter(d.values())), list):
-            raise InputError(f"search {shown(key)} in {where} must look like {{loguniform: [low, high]}}, "
-                             f"{{uniform: [low, high]}}, {{randint: [low, high]}} or {{choice: [a, b]}}")
+            raise InputError(
+                f"search {shown(key)} in {where} must look like {{loguniform: [low, high]}}, "
+                f"{{uniform: [low, high]}}, {{randint: [low, high]}} or {{choice: [a, b]}}"
+            )
         kind, args = next(iter(d.items()))
         out[key] = Dist(kind, tuple(args))  # its values are checked as --set checks them, in search_plan
     return out

@@ -51,8 +51,7 @@ class GloveArtifacts:
                 plot_confusion(cm, self.classes, png, title=cfg.get("run_name", ""))
                 client.log_artifact(run_id, str(png))
             client.log_artifact(run_id, str(ckpt_dir / PER_CLASS_FILE))
-            client.log_dict(run_id, {"classes": list(self.classes), "matrix": cm.tolist()},
-                            "confusion_matrix.json")
+            client.log_dict(run_id, {"classes": list(self.classes), "matrix": cm.tolist()}, "confusion_matrix.json")
         log_model(run_id, cfg, ckpt_dir, len(self.classes))
 
 

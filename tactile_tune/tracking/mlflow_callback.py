@@ -33,22 +33,42 @@ from tactile_tune.tracking.store import FAILED, FINISHED, TAG, children
 from tactile_tune.trials import TrialConfig, complete_spec, trial_spec
 
 # What Ray Tune adds to every result; the rest is the trainable's own metrics.
-_RAY_KEYS = {"timestamp", "checkpoint_dir_name", "done", "training_iteration", "trial_id",
-             "date", "time_this_iter_s", "time_total_s", "pid", "hostname", "node_ip",
-             "time_since_restore", "iterations_since_restore", "should_checkpoint", "epoch"}
+_RAY_KEYS = {
+    "timestamp",
+    "checkpoint_dir_name",
+    "done",
+    "training_iteration",
+    "trial_id",
+    "date",
+    "time_this_iter_s",
+    "time_total_s",
+    "pid",
+    "hostname",
+    "node_ip",
+    "time_since_restore",
+    "iterations_since_restore",
+    "should_checkpoint",
+    "epoch",
+}
 ArtifactHook = Callable[[MlflowClient, str, dict, Path], None]
 
 
 class MlflowSweepLogger(Callback):
-    def __init__(self, tracking_uri: str, experiment_id: str, parent_id: str,
-                 run_tags: dict[str, str], artifact_hook: ArtifactHook | None = None):
+    def __init__(
+        self,
+        tracking_uri: str,
+        experiment_id: str,
+        parent_id: str,
+        run_tags: dict[str, str],
+        artifact_hook: ArtifactHook | None = None,
+    ):
         self.uri, self.exp_id, self.parent_id = tracking_uri, experiment_id, parent_id
         self.run_tags = run_tags
         self.hook = artifact_hook
         self.client = MlflowClient(tracking_uri)
-        self.by_key: dict[str, str] = {}       # trial key -> child run id
-        self.last_step: dict[str, int] = {}    # run id -> last epoch recorded
-        self.run_of: dict[str, str] = {}       # Ray trial id -> run id
+        self.by_key: dict[str, str] = {}  # trial key -> child run id
+        self.last_step: dict[str, int] = {}  # run id -> last epoch recorded
+        self.run_of: dict[str, str] = {}  # Ray trial id -> run id
         self.checkpoints: dict[str, object] = {}
         self.finished: set[str] = set()
         self.failed: dict[str, str] = {}
@@ -65,15 +85,14 @@ class MlflowSweepLogger(Callback):
         self._completed: set[str] = set()
         self._writer: threading.Thread | None = None
         self._created: set[str] = set()  # child runs this session created
-        self._logged: set[str] = set()   # child runs whose artifacts this session logged
+        self._logged: set[str] = set()  # child runs whose artifacts this session logged
 
     def __getstate__(self):
         # Ray Tune pickles its callbacks into the experiment state: keep only the settings.
         return {k: getattr(self, k) for k in ("uri", "exp_id", "parent_id", "run_tags", "hook")}
 
     def __setstate__(self, state):
-        self.__init__(state["uri"], state["exp_id"], state["parent_id"], state["run_tags"],
-                      state["hook"])
+        self.__init__(state["uri"], state["exp_id"], state["parent_id"], state["run_tags"], state["hook"])
 
     # -- the writer thread ------------------------------------------------------
     def _submit(self, fn, *args) -> None:
@@ -124,14 +143,15 @@ class MlflowSweepLogger(Callback):
             if fn == self.client.log_batch and not args[2]:  # metrics and tags, no params
                 _, metrics, _, tags = args
                 held = pending.get(run_id)
-                if held is not None and (len(held[0]) + len(metrics) > _MLFLOW_MAX_METRICS
-                                         or len(held[1]) + len(tags) > _MLFLOW_MAX_TAGS):
+                if held is not None and (
+                    len(held[0]) + len(metrics) > _MLFLOW_MAX_METRICS or len(held[1]) + len(tags) > _MLFLOW_MAX_TAGS
+                ):
                     send(run_id)
                 held = pending.setdefault(run_id, [[], {}])
                 held[0].extend(metrics)
                 held[1].update({t.key: t for t in tags})  # the latest value of a tag wins
                 continue
-            for queued in ([run_id] if run_id is not None else list(pending)):
+            for queued in [run_id] if run_id is not None else list(pending):
                 if queued in pending:
                     send(queued)
             out.append((fn, args))
@@ -144,8 +164,11 @@ class MlflowSweepLogger(Callback):
             self.down = True
             return
         if not self.down:
-            print(f"warning: MLflow write failed, results stay in Ray Tune's state: "
-                  f"{str(e).splitlines()[0][:200]}", file=sys.stderr, flush=True)
+            print(
+                f"warning: MLflow write failed, results stay in Ray Tune's state: {str(e).splitlines()[0][:200]}",
+                file=sys.stderr,
+                flush=True,
+            )
         self.down = True
         self.write_errors.append(f"{getattr(what, '__name__', what)}: {str(e).splitlines()[0][:300]}")
 
@@ -158,8 +181,7 @@ class MlflowSweepLogger(Callback):
 
     def on_experiment_end(self, trials, **info) -> None:
         cut = self._started - self._completed
-        self.terminated = {trial_spec(t)["key"] for t in trials
-                           if t.status == "TERMINATED" and t.trial_id not in cut}
+        self.terminated = {trial_spec(t)["key"] for t in trials if t.status == "TERMINATED" and t.trial_id not in cut}
         self.flush()
 
     def _last_step(self, run_id: str) -> int:
@@ -204,11 +226,16 @@ class MlflowSweepLogger(Callback):
         """The child run of this trial key: created once, reused (marked running) after."""
         run_id = self.by_key.get(spec["key"])
         if run_id is None:
-            tags = {"mlflow.parentRunId": self.parent_id, f"{TAG}role": "trial",
-                    f"{TAG}trial_key": spec["key"], f"{TAG}trial_id": trial_id,
-                    f"{TAG}study": spec["study"], f"{TAG}repeat": str(spec["repeat"]),
-                    f"{TAG}config": json.dumps(spec, sort_keys=True, default=str),
-                    **self.run_tags}
+            tags = {
+                "mlflow.parentRunId": self.parent_id,
+                f"{TAG}role": "trial",
+                f"{TAG}trial_key": spec["key"],
+                f"{TAG}trial_id": trial_id,
+                f"{TAG}study": spec["study"],
+                f"{TAG}repeat": str(spec["repeat"]),
+                f"{TAG}config": json.dumps(spec, sort_keys=True, default=str),
+                **self.run_tags,
+            }
             run = self.client.create_run(self.exp_id, run_name=spec.get("run_name"), tags=tags)
             run_id = run.info.run_id
             self._created.add(run_id)
@@ -235,14 +262,20 @@ class MlflowSweepLogger(Callback):
         if step <= self.last_step.get(run_id, 0):
             return None  # already recorded before an interruption
         now = int(time.time() * 1000)
-        metrics = [Metric(k, float(v), now, step) for k, v in result.items()
-                   if k not in _RAY_KEYS and not k.startswith("config/")
-                   and isinstance(v, (int, float)) and not isinstance(v, bool)
-                   and math.isfinite(float(v))]
+        metrics = [
+            Metric(k, float(v), now, step)
+            for k, v in result.items()
+            if k not in _RAY_KEYS
+            and not k.startswith("config/")
+            and isinstance(v, (int, float))
+            and not isinstance(v, bool)
+            and math.isfinite(float(v))
+        ]
         metrics.append(Metric("epoch_seconds", float(result.get("time_this_iter_s", 0.0)), now, step))
         # Where the trial ran (its latest attempt): the trainable reports both once per start.
-        tags = [RunTag(f"{TAG}{k}", result[k]) for k in ("node", "device", "precision")
-                if isinstance(result.get(k), str)]
+        tags = [
+            RunTag(f"{TAG}{k}", result[k]) for k in ("node", "device", "precision") if isinstance(result.get(k), str)
+        ]
         if result.get("diverged") == 1.0:  # (a NaN from a progress.csv gap is not 1)
             tags.append(RunTag(f"{TAG}outcome", "diverged"))
             self.diverged.add(spec["key"])
@@ -258,8 +291,10 @@ class MlflowSweepLogger(Callback):
         results (Ray's ``progress.csv``) and last checkpoint are still there, and
         are written now, each epoch step at most once.
         """
-        status = {r.data.tags.get(f"{TAG}trial_key"): r.info.status
-                  for r in children(self.client, self.exp_id, self.parent_id)}
+        status = {
+            r.data.tags.get(f"{TAG}trial_key"): r.info.status
+            for r in children(self.client, self.exp_id, self.parent_id)
+        }
         fixed = []
         for res in results:
             if not res.config:  # a trial that never started (Ctrl-C before it): Ray has no config
@@ -300,8 +335,8 @@ class MlflowSweepLogger(Callback):
         # created by this session has none until we log them; an older one says so in a tag.
         done_tag = f"{TAG}artifacts"
         logged = run_id in self._logged or (
-            run_id not in self._created
-            and self.client.get_run(run_id).data.tags.get(done_tag) == "logged")
+            run_id not in self._created and self.client.get_run(run_id).data.tags.get(done_tag) == "logged"
+        )
         if self.hook is not None and ckpt is not None and not logged:
             with ckpt.as_directory() as d:
                 self.hook(self.client, run_id, spec, Path(d))

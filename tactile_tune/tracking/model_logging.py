@@ -28,5 +28,4 @@ def log_torch_model(run_id: str, model: torch.nn.Module, name: str, sample_shape
     """
     example = np.zeros((2, *sample_shape), np.float32)
     with mlflow.start_run(run_id=run_id):
-        mlflow.pytorch.log_model(model.eval(), name=name, input_example=example,
-                                 pip_requirements=PIP_REQUIREMENTS)
+        mlflow.pytorch.log_model(model.eval(), name=name, input_example=example, pip_requirements=PIP_REQUIREMENTS)

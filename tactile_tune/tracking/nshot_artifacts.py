@@ -27,5 +27,4 @@ class NShotArtifacts:
         split = json.loads((ckpt_dir / SPLIT_FILE).read_text())
         client.set_tag(run_id, "tactile_tune.task_classes", ",".join(split["task_classes"]))
         model = knowledge_net(load_knowledge(ckpt_dir)["model"], cfg["feature_dim"])
-        log_torch_model(run_id, model, model_name("tactnet2-knowledge", cfg.get("key", run_id)),
-                        (self.length, 4, 4))
+        log_torch_model(run_id, model, model_name("tactnet2-knowledge", cfg.get("key", run_id)), (self.length, 4, 4))

@@ -47,7 +47,7 @@ def check_reachable(uri: str, timeout: float = 3.0, read_only: bool = False) -> 
     existing MLflow store, and must not write to the file it is given.
     """
     if uri.startswith("sqlite:///"):
-        _check_sqlite(uri, Path(uri[len("sqlite:///"):]), read_only)
+        _check_sqlite(uri, Path(uri[len("sqlite:///") :]), read_only)
         return
     if uri.startswith(("http://", "https://")):
         _check_server(uri, timeout)
@@ -69,8 +69,10 @@ def _check_sqlite(uri: str, db: Path, read_only: bool) -> None:
         tables = _sqlite_tables(db)
         if (tables or read_only) and not MLFLOW_TABLES <= tables:
             what = f"its tables are {', '.join(sorted(tables)[:5])}" if tables else "it has no tables"
-            raise InputError(f"{db} is not an MLflow sqlite store: {what} (MLflow's are "
-                             f"{', '.join(sorted(MLFLOW_TABLES))}); pass --tracking-uri for another store")
+            raise InputError(
+                f"{db} is not an MLflow sqlite store: {what} (MLflow's are "
+                f"{', '.join(sorted(MLFLOW_TABLES))}); pass --tracking-uri for another store"
+            )
     if read_only:
         return
     # Really try (os.access says yes to root everywhere, /proc included), and leave nothing:
@@ -78,14 +80,16 @@ def _check_sqlite(uri: str, db: Path, read_only: bool) -> None:
     try:
         tempfile.TemporaryFile(dir=db.parent).close()
     except OSError as e:
-        raise InputError(f"tracking store {uri} is not writable: cannot create files in {db.parent} "
-                         f"({reason(e)})") from None
+        raise InputError(
+            f"tracking store {uri} is not writable: cannot create files in {db.parent} ({reason(e)})"
+        ) from None
     if db.exists():
         try:
             open(db, "r+b").close()  # opened for writing, nothing written
         except OSError as e:
-            raise InputError(f"tracking store {uri} is not writable: cannot open {db} for writing "
-                             f"({reason(e)})") from None
+            raise InputError(
+                f"tracking store {uri} is not writable: cannot open {db} for writing ({reason(e)})"
+            ) from None
 
 
 def _sqlite_tables(db: Path) -> set[str]:
@@ -116,8 +120,14 @@ def _check_server(uri: str, timeout: float) -> None:
 # MLflow hands these URIs to SQLAlchemy as they are; the default port of each server.
 DB_PORTS = {"postgresql": 5432, "mysql": 3306, "mssql": 1433}
 # The pip package of a driver module SQLAlchemy picks by default (or from ``+driver``).
-DRIVER_PACKAGES = {"psycopg": "psycopg[binary]", "psycopg2": "psycopg2-binary", "MySQLdb": "mysqlclient",
-                   "pymysql": "PyMySQL", "pyodbc": "pyodbc", "pymssql": "pymssql"}
+DRIVER_PACKAGES = {
+    "psycopg": "psycopg[binary]",
+    "psycopg2": "psycopg2-binary",
+    "MySQLdb": "mysqlclient",
+    "pymysql": "PyMySQL",
+    "pyodbc": "pyodbc",
+    "pymssql": "pymssql",
+}
 
 
 def _check_database(uri: str, timeout: float) -> None:
@@ -135,12 +145,13 @@ def _check_database(uri: str, timeout: float) -> None:
         dialect.import_dbapi()
     except ImportError as e:
         module = e.name or str(e)
-        raise InputError(f"tracking store {shown} needs the database driver {module!r}, which is not "
-                         f"installed: pip install '{DRIVER_PACKAGES.get(module, module)}'") from None
+        raise InputError(
+            f"tracking store {shown} needs the database driver {module!r}, which is not "
+            f"installed: pip install '{DRIVER_PACKAGES.get(module, module)}'"
+        ) from None
     if url.host:  # fail in seconds where the driver would wait minutes for an unreachable host
         try:
-            socket.create_connection((url.host, url.port or DB_PORTS[url.get_backend_name()]),
-                                     timeout=timeout).close()
+            socket.create_connection((url.host, url.port or DB_PORTS[url.get_backend_name()]), timeout=timeout).close()
         except OSError as e:
             raise InputError(f"tracking store {shown} is unreachable: {reason(e)}") from None
     engine = sqlalchemy.create_engine(url)
@@ -174,7 +185,7 @@ def experiment_id(client: MlflowClient, name: str) -> str:
 
 def has_sweep(uri: str, space: str, sweep: str) -> bool:
     """Whether the store holds a sweep of this name, read without creating or changing it."""
-    if uri.startswith("sqlite:///") and not Path(uri[len("sqlite:///"):]).exists():
+    if uri.startswith("sqlite:///") and not Path(uri[len("sqlite:///") :]).exists():
         return False
     client = MlflowClient(uri)
     exp = client.get_experiment_by_name(space)
@@ -183,16 +194,20 @@ def has_sweep(uri: str, space: str, sweep: str) -> bool:
 
 def find_parent(client: MlflowClient, exp_id: str, sweep: str):
     runs = client.search_runs(
-        [exp_id], f"tags.`{TAG}role` = 'sweep' and tags.`{TAG}sweep` = '{sweep}'",
-        max_results=1, order_by=["attributes.start_time DESC"])
+        [exp_id],
+        f"tags.`{TAG}role` = 'sweep' and tags.`{TAG}sweep` = '{sweep}'",
+        max_results=1,
+        order_by=["attributes.start_time DESC"],
+    )
     return runs[0] if runs else None
 
 
 def children(client: MlflowClient, exp_id: str, parent_id: str) -> list:
     out, token = [], None
     while True:
-        page = client.search_runs([exp_id], f"tags.`mlflow.parentRunId` = '{parent_id}'",
-                                  max_results=1000, page_token=token)
+        page = client.search_runs(
+            [exp_id], f"tags.`mlflow.parentRunId` = '{parent_id}'", max_results=1000, page_token=token
+        )
         out.extend(page)
         token = page.token
         if not token:
@@ -206,7 +221,7 @@ KILLED = RunStatus.to_string(RunStatus.KILLED)
 
 def sqlite_path(uri: str) -> Path | None:
     """The database file of a ``sqlite:///`` URI; None for another store."""
-    return Path(uri[len("sqlite:///"):]) if uri.startswith("sqlite:///") else None
+    return Path(uri[len("sqlite:///") :]) if uri.startswith("sqlite:///") else None
 
 
 def open_store(uri: str | None) -> tuple[str, MlflowClient]:

@@ -93,8 +93,9 @@ def train_glove(config: dict, bundle: GloveBundle, done: frozenset = frozenset()
         full = last or epoch + 1 in cfg.get("read_at", ())
         with autocast(device, precision):
             precise_bn(model, bundle, x, cfg, epoch, device)
-            evals = _evaluate(model, bundle, x, cfg, device, keep_confusion=last,
-                              parts=EVAL_PARTS if full else ("val",), cluster=full)
+            evals = _evaluate(
+                model, bundle, x, cfg, device, keep_confusion=last, parts=EVAL_PARTS if full else ("val",), cluster=full
+            )
         metrics.update({k: v for k, v in evals.items() if not k.startswith("_")})
         with tempfile.TemporaryDirectory() as d:
             save_glove_state(Path(d), model, opt, sched, epoch + 1, scaler if amp else None)
@@ -123,8 +124,9 @@ def _restore(model, opt, sched, scaler, device) -> int:
     return int(state["epoch"])
 
 
-def _train_epoch(model, opt, scaler, bundle: GloveBundle, x: torch.Tensor, cfg: dict, epoch: int,
-                 device, precision: str) -> float:
+def _train_epoch(
+    model, opt, scaler, bundle: GloveBundle, x: torch.Tensor, cfg: dict, epoch: int, device, precision: str
+) -> float:
     model.train()
     rng = np.random.default_rng([cfg["seed"], epoch])
     torch.manual_seed(cfg["seed"] * 100_003 + epoch)  # dropout and noise, per epoch
@@ -136,9 +138,9 @@ def _train_epoch(model, opt, scaler, bundle: GloveBundle, x: torch.Tensor, cfg: 
     labels = torch.from_numpy(bundle.y[idx[:, 0]])
     total, seen = 0.0, 0
     for b in range(0, len(idx), cfg["batch_size"]):
-        xb = x[torch.from_numpy(idx[b: b + cfg["batch_size"]])]
+        xb = x[torch.from_numpy(idx[b : b + cfg["batch_size"]])]
         xb = (xb + AUGMENT_STD * torch.randn_like(xb)).to(device)
-        yb = labels[b: b + cfg["batch_size"]].to(device)
+        yb = labels[b : b + cfg["batch_size"]].to(device)
         with autocast(device, precision):
             loss = F.cross_entropy(model(xb).float(), yb)
         opt.zero_grad(set_to_none=True)
@@ -153,8 +155,9 @@ def _train_epoch(model, opt, scaler, bundle: GloveBundle, x: torch.Tensor, cfg: 
 
 
 @torch.no_grad()
-def precise_bn(model, bundle: GloveBundle, x: torch.Tensor, cfg: dict, epoch: int, device,
-               samples: int = PRECISE_BN_SAMPLES) -> None:
+def precise_bn(
+    model, bundle: GloveBundle, x: torch.Tensor, cfg: dict, epoch: int, device, samples: int = PRECISE_BN_SAMPLES
+) -> None:
     """BatchNorm statistics recomputed on ``samples`` training samples before evaluating.
 
     A fixed draw per (seed, epoch), with the trial's frame count and batch size
@@ -165,21 +168,20 @@ def precise_bn(model, bundle: GloveBundle, x: torch.Tensor, cfg: dict, epoch: in
     pos = rng.permutation(len(pools.anchors))[:samples]
     idx = random_selection(pools, cfg["n_frames"], rng, anchors=pos)
     size = cfg["batch_size"]
-    recalibrate_batchnorm(model, (x[torch.from_numpy(idx[b: b + size])].to(device)
-                                  for b in range(0, len(idx), size)))
+    recalibrate_batchnorm(model, (x[torch.from_numpy(idx[b : b + size])].to(device) for b in range(0, len(idx), size)))
 
 
 @torch.no_grad()
 def predict(model, x: torch.Tensor, idx: np.ndarray, device, batch: int = 256) -> torch.Tensor:
     """Logits of shape (M, n_classes) for the (M, N) frame-index array ``idx``."""
     model.eval()
-    out = [model(x[torch.from_numpy(idx[b: b + batch])].to(device)).float().cpu()
-           for b in range(0, len(idx), batch)]
+    out = [model(x[torch.from_numpy(idx[b : b + batch])].to(device)).float().cpu() for b in range(0, len(idx), batch)]
     return torch.cat(out)
 
 
-def _evaluate(model, bundle: GloveBundle, x, cfg: dict, device, keep_confusion: bool,
-              parts=EVAL_PARTS, cluster: bool = True) -> dict:
+def _evaluate(
+    model, bundle: GloveBundle, x, cfg: dict, device, keep_confusion: bool, parts=EVAL_PARTS, cluster: bool = True
+) -> dict:
     """Top-1 and top-3 of every anchor of ``parts``, with random and (``cluster``) K-means frames."""
     n = cfg["n_frames"]
     metrics: dict = {}

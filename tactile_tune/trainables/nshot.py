@@ -77,49 +77,86 @@ def train_nshot(config: dict, data: MaterialDataset, done: frozenset = frozenset
     ky = torch.from_numpy(ky)
     tx, ty = class_rows(X, data.y, task)
     precision = resolve_precision(cfg.get("precision", "fp32"), device)  # older records: fp32
-    where = {"node": ray.get_runtime_context().get_node_id(), "device": device_label(device),
-             "precision": precision}
+    where = {"node": ray.get_runtime_context().get_node_id(), "device": device_label(device), "precision": precision}
     E = cfg["knowledge_epochs"]
 
     need_siamese = any(method_class(m).needs_siamese for m in cfg["methods"])
     model, siamese = _restore(cfg, device, need_siamese)
     if model is None:
         losses: list[float] = []
-        model = train_knowledge(kx, ky, len(know), E, cfg["knowledge_lr"], cfg["l2"], cfg["seed"],
-                                device, feature_dim=cfg["feature_dim"],
-                                on_epoch=lambda e, loss: losses.append(loss), precision=precision)
+        model = train_knowledge(
+            kx,
+            ky,
+            len(know),
+            E,
+            cfg["knowledge_lr"],
+            cfg["l2"],
+            cfg["seed"],
+            device,
+            feature_dim=cfg["feature_dim"],
+            on_epoch=lambda e, loss: losses.append(loss),
+            precision=precision,
+        )
         if need_siamese:
-            siamese = train_siamese(kx, ky, cfg["siamese_epochs"], cfg["siamese_pairs"],
-                                    cfg["margin"], cfg["seed"], device,
-                                    feature_dim=cfg["feature_dim"], precision=precision)
+            siamese = train_siamese(
+                kx,
+                ky,
+                cfg["siamese_epochs"],
+                cfg["siamese_pairs"],
+                cfg["margin"],
+                cfg["seed"],
+                device,
+                feature_dim=cfg["feature_dim"],
+                precision=precision,
+            )
         for e, loss in enumerate(losses[:-1]):
             tune.report({"epoch": e + 1, "train_loss": loss, **where})
         with tempfile.TemporaryDirectory() as d:
             save_knowledge(Path(d), model, siamese)
-            tune.report({"epoch": E, "train_loss": losses[-1], **where},
-                        checkpoint=tune.Checkpoint.from_directory(d))
+            tune.report({"epoch": E, "train_loss": losses[-1], **where}, checkpoint=tune.Checkpoint.from_directory(d))
 
-    knowledge = KnowledgeContext(model=model, knowledge_x=kx, knowledge_y=ky, siamese=siamese,
-                                 device=device, seed=cfg["seed"], precision=precision, l2_default=cfg["l2"],
-                                 epochs_finetune=cfg["finetune_steps"], nk_epochs=cfg["nk_epochs"])
+    knowledge = KnowledgeContext(
+        model=model,
+        knowledge_x=kx,
+        knowledge_y=ky,
+        siamese=siamese,
+        device=device,
+        seed=cfg["seed"],
+        precision=precision,
+        l2_default=cfg["l2"],
+        epochs_finetune=cfg["finetune_steps"],
+        nk_epochs=cfg["nk_epochs"],
+    )
     rows, metrics = evaluate(knowledge, tx, ty, cfg)
     with tempfile.TemporaryDirectory() as d:
         # The knowledge model again: Ray keeps one checkpoint, and the tracking callback logs it from this one.
         save_knowledge(Path(d), model, siamese)
-        _write_results(Path(d), rows, embed_frozen(model, tx, "u", device).cpu().numpy(), ty,
-                       [data.classes[c] for c in task], [data.classes[c] for c in know])
+        _write_results(
+            Path(d),
+            rows,
+            embed_frozen(model, tx, "u", device).cpu().numpy(),
+            ty,
+            [data.classes[c] for c in task],
+            [data.classes[c] for c in know],
+        )
         tune.report({"epoch": E + 1, **metrics}, checkpoint=tune.Checkpoint.from_directory(d))
 
 
 def variants(cfg: dict) -> list[tuple[str, str, dict]]:
     """(label, method, hyperparameters) of everything a trial scores: each method with its
     defaults, and a searched method's best knobs (``cfg["tuned"]``) as ``<method>-tuned``."""
-    return ([(m, m, {}) for m in cfg["methods"]]
-            + [(f"{m}-tuned", m, dict(hp)) for m, hp in cfg.get("tuned", {}).items()])
+    return [(m, m, {}) for m in cfg["methods"]] + [
+        (f"{m}-tuned", m, dict(hp)) for m, hp in cfg.get("tuned", {}).items()
+    ]
 
 
-def evaluate(knowledge: KnowledgeContext, tx: torch.Tensor, ty: np.ndarray, cfg: dict,
-             scored: list[tuple[str, str, dict]] | None = None):
+def evaluate(
+    knowledge: KnowledgeContext,
+    tx: torch.Tensor,
+    ty: np.ndarray,
+    cfg: dict,
+    scored: list[tuple[str, str, dict]] | None = None,
+):
     """Every method x shot x run on the same draws; returns (rows, summary metrics).
 
     ``scored`` (default :func:`variants`) lists (label, method, hyperparameters).
@@ -183,8 +220,7 @@ def _restore(cfg: dict, device, need_siamese: bool):
     return model.eval(), siamese
 
 
-def _write_results(d: Path, rows, features: np.ndarray, labels: np.ndarray, task: list[str],
-                   know: list[str]) -> None:
+def _write_results(d: Path, rows, features: np.ndarray, labels: np.ndarray, task: list[str], know: list[str]) -> None:
     """The split's results beside its knowledge model: accuracies, task features, classes."""
     _write_rows(d / ACCURACIES_FILE, rows)
     np.savez_compressed(d / TASK_FEATURES_FILE, features=features, labels=labels, classes=np.array(task))

@@ -52,10 +52,14 @@ def _mat_double(name: str, shape: tuple[int, ...], fill: int | None) -> bytes:
     """One compressed MATLAB v5 variable: a double array of ``shape`` holding ``fill`` zero bytes."""
     declared = math.prod(shape) * 8
     fill = declared if fill is None else fill
-    head = (struct.pack("<IIII", 6, 8, 6, 0)  # array flags: miUINT32, class mxDOUBLE
-            + struct.pack("<II", 5, 4 * len(shape)) + _pad8(struct.pack(f"<{len(shape)}i", *shape))
-            + struct.pack("<II", 1, len(name)) + _pad8(name.encode())
-            + struct.pack("<II", 9, min(declared, 2**32 - 1)))  # miDOUBLE, then the data
+    head = (
+        struct.pack("<IIII", 6, 8, 6, 0)  # array flags: miUINT32, class mxDOUBLE
+        + struct.pack("<II", 5, 4 * len(shape))
+        + _pad8(struct.pack(f"<{len(shape)}i", *shape))
+        + struct.pack("<II", 1, len(name))
+        + _pad8(name.encode())
+        + struct.pack("<II", 9, min(declared, 2**32 - 1))
+    )  # miDOUBLE, then the data
     body_len = len(head) + fill + (-fill % 8)
     comp = zlib.compressobj(1)
     out = [comp.compress(struct.pack("<II", 14, min(body_len, 2**32 - 1)) + head)]  # miMATRIX
@@ -94,5 +98,6 @@ def refusal(load, path) -> tuple[str, int, float]:
     result, peak, seconds = measure(load, path)
     if not isinstance(result, InputError):
         raise AssertionError(f"{path.name}: expected an InputError, got {result!r}") from (
-            result if isinstance(result, Exception) else None)
+            result if isinstance(result, Exception) else None
+        )
     return str(result), peak, seconds

@@ -53,18 +53,27 @@ def _mat_bytes(fields: dict, **kw) -> bytes:
 
 def _materials(n_classes=7, per=2, t=32) -> dict:
     rng = np.random.default_rng(0)
-    return {"X": rng.uniform(0, 50, (n_classes * per, t, 4, 4)).astype(np.float32),
-            "y": np.repeat(np.arange(n_classes), per), "classes": np.array([f"m{i}" for i in range(n_classes)])}
+    return {
+        "X": rng.uniform(0, 50, (n_classes * per, t, 4, 4)).astype(np.float32),
+        "y": np.repeat(np.arange(n_classes), per),
+        "classes": np.array([f"m{i}" for i in range(n_classes)]),
+    }
 
 
 def _stag(n=8) -> dict:
     rec = np.repeat(np.arange(4), n // 4)
-    return {"pressure": np.full((n, 32, 32), 510, np.int16) + np.arange(n)[:, None, None].astype(np.int16),
-            "objectId": (rec // 2).astype(float), "recordingId": rec.astype(float), "splitId": (rec % 2).astype(float),
-            "hasValidLabel": np.ones(n, bool), "isBalanced": np.ones(n, bool), "frame": np.arange(n).astype(float),
-            "objects": np.array(["empty_hand", "ball"], dtype=object),
-            "recordings": np.array([f"r{i}" for i in range(4)], dtype=object),
-            "splits": np.array(["train", "test"], dtype=object)}
+    return {
+        "pressure": np.full((n, 32, 32), 510, np.int16) + np.arange(n)[:, None, None].astype(np.int16),
+        "objectId": (rec // 2).astype(float),
+        "recordingId": rec.astype(float),
+        "splitId": (rec % 2).astype(float),
+        "hasValidLabel": np.ones(n, bool),
+        "isBalanced": np.ones(n, bool),
+        "frame": np.arange(n).astype(float),
+        "objects": np.array(["empty_hand", "ball"], dtype=object),
+        "recordings": np.array([f"r{i}" for i in range(4)], dtype=object),
+        "splits": np.array(["train", "test"], dtype=object),
+    }
 
 
 SPACE_YAML = """trainable: glove
@@ -105,7 +114,7 @@ def _flip(data: bytes, rng: random.Random) -> bytes:
 
 def _splice(data: bytes, rng: random.Random) -> bytes:
     at = rng.randrange(len(data))
-    return data[:at] + rng.randbytes(rng.randint(1, 64)) + data[at + rng.randint(0, 64):]
+    return data[:at] + rng.randbytes(rng.randint(1, 64)) + data[at + rng.randint(0, 64) :]
 
 
 MUTATIONS = (_truncate, _flip, _splice)
@@ -118,14 +127,18 @@ def _shape(rng: random.Random) -> tuple[int, ...]:
 
 def _npy_header(rng: random.Random) -> bytes:
     """A ``.npy`` member whose header is broken: a bad version, a huge length, bad text."""
-    text = rng.choice([
-        "{'descr': '<f4', 'fortran_order': False, 'shape': (-1, 32, 4, 4), }",
-        "{'descr': '|O', 'fortran_order': False, 'shape': (2, 32, 4, 4), }",
-        "{'descr': '<f4', 'fortran_order': True, 'shape': (2, 32, 4, 4), }",
-        "{'descr': '<f4', 'shape': 'many', }", "not a dict", "__import__('os').system('true')",
-        "{'descr': [('a', '<f4'), ('b', '|O')], 'fortran_order': False, 'shape': (2, 32, 4, 4), }",
-        "{'descr': '<f4', 'fortran_order': False, 'shape': (2**70, 32, 4, 4), }",
-    ]).encode()
+    text = rng.choice(
+        [
+            "{'descr': '<f4', 'fortran_order': False, 'shape': (-1, 32, 4, 4), }",
+            "{'descr': '|O', 'fortran_order': False, 'shape': (2, 32, 4, 4), }",
+            "{'descr': '<f4', 'fortran_order': True, 'shape': (2, 32, 4, 4), }",
+            "{'descr': '<f4', 'shape': 'many', }",
+            "not a dict",
+            "__import__('os').system('true')",
+            "{'descr': [('a', '<f4'), ('b', '|O')], 'fortran_order': False, 'shape': (2, 32, 4, 4), }",
+            "{'descr': '<f4', 'fortran_order': False, 'shape': (2**70, 32, 4, 4), }",
+        ]
+    ).encode()
     version = rng.choice([(1, 0), (2, 0), (3, 0), (9, 9)])
     length = rng.choice([len(text), 0xFFFF, 2**31, len(text) + 5])
     size = struct.pack("<H" if version == (1, 0) else "<I", min(length, 0xFFFF) if version == (1, 0) else length)
@@ -147,11 +160,18 @@ def _npz_cases(rng: random.Random, tmp: Path):
     good = _npz_bytes(**_materials())
     for i in range(90):
         yield "npz-mutated", "set.npz", MUTATIONS[i % 3](good, rng)
-    for i in range(30):  # declared shapes and dtypes of every kind, a few kB of data
-        members = {k: (_shape(rng), rng.choice(["<f4", "<f8", "<i2", "|u1", "<U8", "|O", "|S4", "<c16", "|b1"]),
-                       rng.randint(0, 4096)) for k in ("X", "y", "classes") if rng.random() < 0.9}
+    for _ in range(30):  # declared shapes and dtypes of every kind, a few kB of data
+        members = {
+            k: (
+                _shape(rng),
+                rng.choice(["<f4", "<f8", "<i2", "|u1", "<U8", "|O", "|S4", "<c16", "|b1"]),
+                rng.randint(0, 4096),
+            )
+            for k in ("X", "y", "classes")
+            if rng.random() < 0.9
+        }
         yield "npz-declared", "set.npz", bombs.npz(tmp / "d.npz", members).read_bytes()
-    for i in range(15):
+    for _ in range(15):
         good_members = {"y.npy": _npy_bytes(np.zeros(14)), "classes.npy": _npy_bytes(np.array(["a", "b"]))}
         yield "npz-header", "set.npz", _zip({**good_members, "X.npy": _npy_header(rng)})
     pickled = [np.array([{"a": 1}, None], dtype=object), np.array([[1, 2], "x"], dtype=object)]
@@ -175,8 +195,12 @@ def _npy_bytes(a: np.ndarray) -> bytes:
 
 
 def _mat_cases(rng: random.Random, tmp: Path):
-    goods = [_mat_bytes(_materials()), _mat_bytes(_materials(), do_compression=True),
-             _mat_bytes(_stag()), _mat_bytes(_stag(), do_compression=True)]
+    goods = [
+        _mat_bytes(_materials()),
+        _mat_bytes(_materials(), do_compression=True),
+        _mat_bytes(_stag()),
+        _mat_bytes(_stag(), do_compression=True),
+    ]
     for i in range(80):
         yield "mat-mutated", "set.mat", MUTATIONS[i % 3](goods[i % 4], rng)
     small = {"y": np.zeros(3), "classes": np.array(["a", "b", "c"])}
@@ -186,9 +210,20 @@ def _mat_cases(rng: random.Random, tmp: Path):
         name, rest = ("X", small) if i % 2 else ("pressure", stag)
         path = bombs.mat(tmp / "d.mat", rest, {name: (shape, rng.randint(0, 4096))})
         yield "mat-declared", "set.mat", path.read_bytes()
-    odd = [np.array([]), np.zeros((0, 32, 32)), np.array(["text"]), np.array([{"a": 1}], dtype=object),
-           {"s": np.zeros(3)}, np.array([1 + 2j, 3j]), np.ones((2, 2), bool), np.array([[np.zeros(2)]], dtype=object),
-           np.zeros((3, 1000, 4, 3)), np.zeros((2, 33, 32)), np.full((3,), np.nan), np.array([-1.0, 2.5, 1e300])]
+    odd = [
+        np.array([]),
+        np.zeros((0, 32, 32)),
+        np.array(["text"]),
+        np.array([{"a": 1}], dtype=object),
+        {"s": np.zeros(3)},
+        np.array([1 + 2j, 3j]),
+        np.ones((2, 2), bool),
+        np.array([[np.zeros(2)]], dtype=object),
+        np.zeros((3, 1000, 4, 3)),
+        np.zeros((2, 33, 32)),
+        np.full((3,), np.nan),
+        np.array([-1.0, 2.5, 1e300]),
+    ]
     for i in range(30):  # a field replaced by something of the wrong kind or shape
         fields = dict(_stag() if i % 2 else _materials())
         fields[rng.choice(sorted(fields))] = rng.choice(odd)
@@ -203,12 +238,51 @@ def _mat_cases(rng: random.Random, tmp: Path):
     yield "mat-other", "set.mat", b"MATLAB 5.0 MAT-file" + rng.randbytes(300)
 
 
-_VALUES = [0, -1, 1, 2, 2**31, 10**30, 0.5, -0.0, float("inf"), float("nan"), 1e-320, "", "x", "resnet18",
-           "a" * 300, True, None, [], [1, 2], {}, {"a": 1}, datetime.date(2020, 1, 1), [[1]],
-           {"loguniform": [1e-5, 1e-2]}, {"randint": [1, 10**12]}, {"choice": []}, {"uniform": [0, float("inf")]},
-           {"choice": ["resnet18", 3]}]
-_PARAMS = ["lr", "epochs", "batch_size", "dropout", "n_frames", "lr_period", "arch", "repeats", "split",
-           "samples_per_epoch", "precision", "normalization", "colour"]
+_VALUES = [
+    0,
+    -1,
+    1,
+    2,
+    2**31,
+    10**30,
+    0.5,
+    -0.0,
+    float("inf"),
+    float("nan"),
+    1e-320,
+    "",
+    "x",
+    "resnet18",
+    "a" * 300,
+    True,
+    None,
+    [],
+    [1, 2],
+    {},
+    {"a": 1},
+    datetime.date(2020, 1, 1),
+    [[1]],
+    {"loguniform": [1e-5, 1e-2]},
+    {"randint": [1, 10**12]},
+    {"choice": []},
+    {"uniform": [0, float("inf")]},
+    {"choice": ["resnet18", 3]},
+]
+_PARAMS = [
+    "lr",
+    "epochs",
+    "batch_size",
+    "dropout",
+    "n_frames",
+    "lr_period",
+    "arch",
+    "repeats",
+    "split",
+    "samples_per_epoch",
+    "precision",
+    "normalization",
+    "colour",
+]
 
 
 def _space(rng: random.Random) -> dict:
@@ -221,8 +295,10 @@ def _space(rng: random.Random) -> dict:
         spec["fixed"] = {rng.choice(_PARAMS): rng.choice(_VALUES) for _ in range(rng.randint(0, 3))}
     which = rng.choice(["grid", "search", "both", "neither"])
     if which in ("grid", "both"):
-        spec["grid"] = {rng.choice(_PARAMS): [rng.choice(_VALUES) for _ in range(rng.randint(0, 4))]
-                        for _ in range(rng.randint(0, 3))}
+        spec["grid"] = {
+            rng.choice(_PARAMS): [rng.choice(_VALUES) for _ in range(rng.randint(0, 4))]
+            for _ in range(rng.randint(0, 3))
+        }
     if which in ("search", "both"):
         spec["search"] = {rng.choice(_PARAMS): rng.choice(_VALUES) for _ in range(rng.randint(0, 3))}
     return spec
@@ -234,10 +310,11 @@ def _text_cases(rng: random.Random):
         yield "yaml-mutated", "s.yaml", MUTATIONS[i % 3](base, rng)
     for i in range(20):
         yield "toml-mutated", "s.toml", MUTATIONS[i % 3](SPACE_TOML.encode(), rng)
-    for i in range(80):
+    for _ in range(80):
         yield "yaml-structure", "s.yaml", yaml.safe_dump(_space(rng)).encode()
     laughs = "a: &a [x,x,x,x,x,x,x,x,x,x]\n" + "".join(
-        f"{c}: &{c} [{', '.join([f'*{p}'] * 10)}]\n" for p, c in zip("abcdefg", "bcdefgh"))
+        f"{c}: &{c} [{', '.join([f'*{p}'] * 10)}]\n" for p, c in zip("abcdefg", "bcdefgh")
+    )
     specials = [
         ("s.yaml", "trainable: glove\nfixed: {lr: *h}\n" + laughs),
         ("s.yaml", "trainable: glove\ngrid: &g {lr: [*g]}\n"),  # a recursive mapping
@@ -249,7 +326,8 @@ def _text_cases(rng: random.Random):
         ("s.yaml", "# " + "x" * (70 << 10) + "\n"),
         ("s.toml", 'trainable = "glove"\ngrid = {lr = ' + "[" * 3000 + "]" * 3000 + "}\n"),
         ("s.toml", "trainable = 1979-05-27T07:32:00Z\n"),
-        ("s.yaml", None), ("s.toml", None),  # bytes that are not UTF-8
+        ("s.yaml", None),
+        ("s.toml", None),  # bytes that are not UTF-8
     ]
     for name, text in specials:
         yield "text-special", name, b"\xff\xfe\x00garbage\x80" if text is None else text.encode()

@@ -178,8 +178,10 @@ def test_npz_declaring_terabytes_is_refused_unread(tmp_path):
     message, peak, _ = bombs.refusal(load_materials, path)
     assert message == ("materials file huge.npz: y must have shape (2147483648,), got (3,)")
     assert peak < 20 * _MB
-    consistent = bombs.npz(tmp_path / "big.npz", {"X": ((2**31, T, 4, 4), "f4", 1000),
-                                                  "y": ((2**31,), "i8", 0), "classes": ((3,), "U4", None)})
+    consistent = bombs.npz(
+        tmp_path / "big.npz",
+        {"X": ((2**31, T, 4, 4), "f4", 1000), "y": ((2**31,), "i8", 0), "classes": ((3,), "U4", None)},
+    )
     message, peak, _ = bombs.refusal(load_materials, consistent)
     assert message.startswith("materials file big.npz: 'X' declares shape (2147483648, 1000, 4, 4) (")
     assert message.endswith("a material set may hold at most 4.0 GiB") and peak < 20 * _MB
@@ -190,11 +192,16 @@ def test_a_compressed_bomb_is_refused_before_it_is_inflated(tmp_path, suffix):
     # 128 MB of zeros in a 0.5 MB file, with 2 labels for 1000 samples: it was inflated
     # (and cast to float32) before the labels were found not to match.
     if suffix == "npz":
-        path = bombs.npz(tmp_path / "bomb.npz", {"X": ((1000, T, 4, 4), "f8", None), "y": ((2,), "i8", None),
-                                                 "classes": ((3,), "U4", None)})
+        path = bombs.npz(
+            tmp_path / "bomb.npz",
+            {"X": ((1000, T, 4, 4), "f8", None), "y": ((2,), "i8", None), "classes": ((3,), "U4", None)},
+        )
     else:
-        path = bombs.mat(tmp_path / "bomb.mat", {"y": np.zeros(2), "classes": np.array(["a", "b", "c"])},
-                         {"X": ((1000, T, 4, 4), None)})
+        path = bombs.mat(
+            tmp_path / "bomb.mat",
+            {"y": np.zeros(2), "classes": np.array(["a", "b", "c"])},
+            {"X": ((1000, T, 4, 4), None)},
+        )
     assert path.stat().st_size < _MB
     message, peak, seconds = bombs.refusal(load_materials, path)
     assert message.startswith(f"materials file bomb.{suffix}: y must have shape (1000,), got (")
@@ -202,8 +209,11 @@ def test_a_compressed_bomb_is_refused_before_it_is_inflated(tmp_path, suffix):
 
 
 def test_mat_declaring_terabytes_is_refused_unread(tmp_path):
-    path = bombs.mat(tmp_path / "huge.mat", {"y": np.zeros(2**20), "classes": np.array(["a", "b"])},
-                     {"X": ((2**20, 2**20, 4, 4), 1000)})
+    path = bombs.mat(
+        tmp_path / "huge.mat",
+        {"y": np.zeros(2**20), "classes": np.array(["a", "b"])},
+        {"X": ((2**20, 2**20, 4, 4), 1000)},
+    )
     message, peak, _ = bombs.refusal(load_materials, path)
     assert message.startswith("materials file huge.mat: 'X' declares shape (1048576, 1048576, 4, 4) (")
     assert peak < 100 * _MB
@@ -278,7 +288,8 @@ def test_the_material_cache_on_a_full_disk_is_one_line_and_leaves_nothing(tmp_pa
         _disk_full(fh)
 
     monkeypatch.setattr(np, "savez", savez_on_a_full_disk)
-    with pytest.raises(InputError, match=f"^cannot write {tmp_path}/cache/materials_.*\\.npz: "
-                                         "no space left on device$"):
+    with pytest.raises(
+        InputError, match=f"^cannot write {tmp_path}/cache/materials_.*\\.npz: no space left on device$"
+    ):
         materials.synthetic_materials(tmp_path / "cache", samples_per_class=2)
     assert os.listdir(tmp_path / "cache") == []

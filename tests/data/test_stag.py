@@ -130,13 +130,16 @@ def test_a_compressed_bomb_is_refused_before_it_is_inflated(tmp_path):
 def test_a_file_declaring_more_than_4_gib_is_refused_unread(tmp_path):
     # Every field agrees on 600000 frames, so the declared total is what refuses it; scipy
     # allocated 4 GiB (what the data's tag declares) before it found the data missing.
-    fields = {k: np.zeros(600_000) for k in ("objectId", "recordingId", "splitId", "hasValidLabel",
-                                              "isBalanced", "frame")}
+    fields = {
+        k: np.zeros(600_000) for k in ("objectId", "recordingId", "splitId", "hasValidLabel", "isBalanced", "frame")
+    }
     fields.update({k: _hand_made_fields()[k] for k in ("objects", "recordings", "splits")})
     path = bombs.mat(tmp_path / "huge.mat", fields, {"pressure": ((600_000, 32, 32), 1000)})
     message, peak, _ = bombs.refusal(load_stag, path)
-    assert message == (f"data file {path} has 'pressure' of declared shape (600000, 32, 32) (4.6 GiB); "
-                       f"a glove data file may hold at most 4.0 GiB")
+    assert message == (
+        f"data file {path} has 'pressure' of declared shape (600000, 32, 32) (4.6 GiB); "
+        f"a glove data file may hold at most 4.0 GiB"
+    )
     assert peak < 100 * 2**20
 
 

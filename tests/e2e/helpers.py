@@ -20,9 +20,11 @@ def sweep_progress(db):
         return 0, 0
     con = sqlite3.connect(db)
     try:
-        fin = con.execute("select count(*) from runs r join tags t on r.run_uuid = t.run_uuid "
-                          "where t.key = 'tactile_tune.role' and t.value = 'trial' "
-                          "and r.status = 'FINISHED'").fetchone()[0]
+        fin = con.execute(
+            "select count(*) from runs r join tags t on r.run_uuid = t.run_uuid "
+            "where t.key = 'tactile_tune.role' and t.value = 'trial' "
+            "and r.status = 'FINISHED'"
+        ).fetchone()[0]
         started = con.execute("select count(distinct run_uuid) from metrics where key = 'train_loss'").fetchone()[0]
         return fin, started
     except sqlite3.OperationalError:
@@ -31,8 +33,7 @@ def sweep_progress(db):
         con.close()
 
 
-def interrupt_when(proc, db, sig, point=lambda fin, started, parent: fin >= 1 and started > fin,
-                    timeout=240):
+def interrupt_when(proc, db, sig, point=lambda fin, started, parent: fin >= 1 and started > fin, timeout=240):
     """Send ``sig`` once the store shows ``point(finished, started, parent exists)``, and
     return the command's output. The default point: some trials finished, another mid-way."""
     t0 = time.monotonic()
@@ -53,8 +54,10 @@ def has_parent(db) -> bool:
         return False
     con = sqlite3.connect(db)
     try:
-        return con.execute("select count(*) from tags where key = 'tactile_tune.role' "
-                           "and value = 'sweep'").fetchone()[0] > 0
+        return (
+            con.execute("select count(*) from tags where key = 'tactile_tune.role' and value = 'sweep'").fetchone()[0]
+            > 0
+        )
     except sqlite3.OperationalError:
         return False
     finally:
@@ -63,18 +66,40 @@ def has_parent(db) -> bool:
 
 def server_env():
     # Read at call time: the shared Ray instance puts its auth token in the environment.
-    return {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true", "RAY_USAGE_STATS_ENABLED": "0",
-            # MLflow's own HTTP retries would hold each failed write for minutes.
-            "MLFLOW_HTTP_REQUEST_MAX_RETRIES": "0", "MLFLOW_HTTP_REQUEST_TIMEOUT": "5"}
+    return {
+        **os.environ,
+        "MLFLOW_DISABLE_TELEMETRY": "true",
+        "RAY_USAGE_STATS_ENABLED": "0",
+        # MLflow's own HTTP retries would hold each failed write for minutes.
+        "MLFLOW_HTTP_REQUEST_MAX_RETRIES": "0",
+        "MLFLOW_HTTP_REQUEST_TIMEOUT": "5",
+    }
 
 
 def mlflow_server(tmp_path, port):
     proc = subprocess.Popen(
-        [sys.executable, "-m", "mlflow", "server", "--backend-store-uri",
-         f"sqlite:///{tmp_path / 'server.db'}", "--artifacts-destination", str(tmp_path / "art"),
-         "--host", "127.0.0.1", "--port", str(port), "--workers", "1"],
-        cwd=tmp_path, env=server_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-        start_new_session=True)
+        [
+            sys.executable,
+            "-m",
+            "mlflow",
+            "server",
+            "--backend-store-uri",
+            f"sqlite:///{tmp_path / 'server.db'}",
+            "--artifacts-destination",
+            str(tmp_path / "art"),
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            "--workers",
+            "1",
+        ],
+        cwd=tmp_path,
+        env=server_env(),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
     t0 = time.monotonic()
     while time.monotonic() - t0 < 90:
         try:

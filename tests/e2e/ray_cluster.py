@@ -29,16 +29,31 @@ def main() -> None:
         sys.exit("set RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 and RAY_TMPDIR")
     from ray.cluster_utils import Cluster
 
-    cluster = Cluster(initialize_head=True, shutdown_at_exit=True, head_node_args={
-        "num_cpus": 1, "node_ip_address": "127.0.0.1", "include_dashboard": False,
-        "ray_client_server_port": int(sys.argv[1]),
-        # A killed node is declared dead after 5 missed health checks: 5 s, not Ray's 15.
-        "_system_config": {"health_check_period_ms": 1000}})
+    cluster = Cluster(
+        initialize_head=True,
+        shutdown_at_exit=True,
+        head_node_args={
+            "num_cpus": 1,
+            "node_ip_address": "127.0.0.1",
+            "include_dashboard": False,
+            "ray_client_server_port": int(sys.argv[1]),
+            # A killed node is declared dead after 5 missed health checks: 5 s, not Ray's 15.
+            "_system_config": {"health_check_period_ms": 1000},
+        },
+    )
     worker = cluster.add_node(num_cpus=1, node_ip_address="127.0.0.1")
     cluster.wait_for_nodes()
-    print(json.dumps({"gcs": cluster.address, "head": cluster.head_node.node_id,
-                      "worker": worker.node_id,
-                      "nodes": [n.node_ip_address for n in cluster.list_all_nodes()]}), flush=True)
+    print(
+        json.dumps(
+            {
+                "gcs": cluster.address,
+                "head": cluster.head_node.node_id,
+                "worker": worker.node_id,
+                "nodes": [n.node_ip_address for n in cluster.list_all_nodes()],
+            }
+        ),
+        flush=True,
+    )
     for line in sys.stdin:
         if line.strip() == "kill-worker":
             cluster.remove_node(worker, allow_graceful=False)

@@ -39,13 +39,20 @@ def cluster_env():
     marker = uuid.uuid4().hex
     tmp = tempfile.mkdtemp(prefix="tt-cluster-", dir="/tmp")  # short: Ray's socket paths
     env = {k: v for k, v in os.environ.items() if k not in ("RAY_ADDRESS", "MLFLOW_TRACKING_URI")}
-    env.update({"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "RAY_USAGE_STATS_ENABLED": "0",
-                "MLFLOW_DISABLE_TELEMETRY": "true", "RAY_TMPDIR": tmp,
-                "RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": secrets.token_hex(32),
-                "TACTILE_TUNE_TEST_CLUSTER": marker,
-                # The head's Ray Client server waits this long for a client's server process
-                # (Ray's default 30 s); a CI run once saw it fail on a loaded 2-core machine.
-                "RAY_CLIENT_SERVER_CHECK_CHANNEL_TIMEOUT_S": "120"})
+    env.update(
+        {
+            "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
+            "RAY_USAGE_STATS_ENABLED": "0",
+            "MLFLOW_DISABLE_TELEMETRY": "true",
+            "RAY_TMPDIR": tmp,
+            "RAY_AUTH_MODE": "token",
+            "RAY_AUTH_TOKEN": secrets.token_hex(32),
+            "TACTILE_TUNE_TEST_CLUSTER": marker,
+            # The head's Ray Client server waits this long for a client's server process
+            # (Ray's default 30 s); a CI run once saw it fail on a loaded 2-core machine.
+            "RAY_CLIENT_SERVER_CHECK_CHANNEL_TIMEOUT_S": "120",
+        }
+    )
     yield env
     _kill_marked(marker)
     shutil.rmtree(tmp, ignore_errors=True)
@@ -54,9 +61,14 @@ def cluster_env():
 @pytest.fixture(scope="module")
 def cluster(cluster_env):
     client_port = _quiet_port()
-    proc = subprocess.Popen([sys.executable, str(HELPER), str(client_port)], env=cluster_env,
-                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
-                            start_new_session=True)
+    proc = subprocess.Popen(
+        [sys.executable, str(HELPER), str(client_port)],
+        env=cluster_env,
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     info = json.loads(_read_line(proc, timeout=180))
     info.update(proc=proc, client=f"ray://127.0.0.1:{client_port}")
     yield info
@@ -99,12 +111,25 @@ def test_a_local_store_is_refused_on_two_nodes(cluster, cluster_env, tmp_path):
 
 
 def test_a_ray_client_sweep_records_through_the_server_from_both_nodes(
-        cluster, cluster_env, server, tmp_path, data_cache):
+    cluster, cluster_env, server, tmp_path, data_cache
+):
     (tmp_path / ".tactile_tune").symlink_to(data_cache, target_is_directory=True)
     uri, _ = server
-    proc = _tactile(cluster_env, tmp_path, *SMOKE, "--set", "epochs=1", "--name", "client",
-                    "--address", cluster["client"], "--tracking-uri", uri,
-                    "--storage", f"file://{tmp_path / 'state'}")
+    proc = _tactile(
+        cluster_env,
+        tmp_path,
+        *SMOKE,
+        "--set",
+        "epochs=1",
+        "--name",
+        "client",
+        "--address",
+        cluster["client"],
+        "--tracking-uri",
+        uri,
+        "--storage",
+        f"file://{tmp_path / 'state'}",
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "2 of 2 trials finished, 0 failed." in proc.stdout
     assert not (tmp_path / "mlflow.db").exists()
@@ -121,12 +146,23 @@ def test_a_ray_client_sweep_records_through_the_server_from_both_nodes(
         assert {f"kmeans/test_N{n}.npz", f"kmeans/val_N{n}.json"} <= kmeans
 
 
-def test_losing_a_worker_node_mid_sweep_costs_only_its_epochs(
-        cluster, cluster_env, server, tmp_path, data_cache):
+def test_losing_a_worker_node_mid_sweep_costs_only_its_epochs(cluster, cluster_env, server, tmp_path, data_cache):
     (tmp_path / ".tactile_tune").symlink_to(data_cache, target_is_directory=True)
     uri, db = server
-    sweep = _tactile(cluster_env, tmp_path, *SMOKE, "--set", "epochs=4", "--name", "lose-node",
-                     "--address", cluster["gcs"], "--tracking-uri", uri, wait=False)
+    sweep = _tactile(
+        cluster_env,
+        tmp_path,
+        *SMOKE,
+        "--set",
+        "epochs=4",
+        "--name",
+        "lose-node",
+        "--address",
+        cluster["gcs"],
+        "--tracking-uri",
+        uri,
+        wait=False,
+    )
     try:
         victim = _wait_for_trial_on(db, "lose-node", cluster["worker"], sweep)
         cluster["proc"].stdin.write("kill-worker\n")
@@ -145,8 +181,12 @@ def test_losing_a_worker_node_mid_sweep_costs_only_its_epochs(
     assert sorted(Counter(k.data.tags["tactile_tune.trial_key"] for k in kids).values()) == [1, 1]
     for k in kids:
         assert k.info.status == "FINISHED"
-        for metric, want in (("train_loss", [1, 2, 3, 4]), ("val_top1", [1, 2, 3, 4]),
-                             ("epoch_seconds", [1, 2, 3, 4]), ("test_top1", [4])):  # test: at the read epoch
+        for metric, want in (
+            ("train_loss", [1, 2, 3, 4]),
+            ("val_top1", [1, 2, 3, 4]),
+            ("epoch_seconds", [1, 2, 3, 4]),
+            ("test_top1", [4]),
+        ):  # test: at the read epoch
             steps = [m.step for m in client.get_metric_history(k.info.run_id, metric)]
             assert sorted(steps) == want, (k.info.run_name, metric, steps)
     moved = next(k for k in kids if k.info.run_id == victim)
@@ -177,14 +217,14 @@ def _tactile(env, cwd, *args, wait=True):
     cmd = [sys.executable, "-m", "tactile_tune.cli", *args]
     if wait:
         return subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=400)
-    return subprocess.Popen(cmd, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+    return subprocess.Popen(cmd, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
 def _children(client, sweep):
     exp = client.get_experiment_by_name("glove_grid")
-    parent = client.search_runs([exp.experiment_id], f"tags.`tactile_tune.sweep` = '{sweep}' "
-                                f"and tags.`tactile_tune.role` = 'sweep'")[0]
+    parent = client.search_runs(
+        [exp.experiment_id], f"tags.`tactile_tune.sweep` = '{sweep}' and tags.`tactile_tune.role` = 'sweep'"
+    )[0]
     assert parent.info.status == "FINISHED"
     return client.search_runs([exp.experiment_id], f"tags.`mlflow.parentRunId` = '{parent.info.run_id}'")
 
@@ -275,4 +315,5 @@ def _is_loopback(hex_addr: str) -> bool:
     if len(hex_addr) == 8:
         return hex_addr.endswith("7F")
     return hex_addr == "00000000000000000000000001000000" or (
-        hex_addr.startswith("0000000000000000FFFF0000") and hex_addr.endswith("7F"))
+        hex_addr.startswith("0000000000000000FFFF0000") and hex_addr.endswith("7F")
+    )

@@ -11,8 +11,14 @@ import subprocess
 import sys
 
 ARGS = ["-m", "tactile_tune.cli", "run", "glove_grid", "--profile", "smoke", "--study", "lr"]
-ENV = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true", "RAY_USAGE_STATS_ENABLED": "0",
-       "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "COLUMNS": "100", "TERM": "xterm-256color"}
+ENV = {
+    **os.environ,
+    "MLFLOW_DISABLE_TELEMETRY": "true",
+    "RAY_USAGE_STATS_ENABLED": "0",
+    "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
+    "COLUMNS": "100",
+    "TERM": "xterm-256color",
+}
 PLAIN = re.compile(r"^\[\s*\d+s\] \d+/\d+ done, \d+ running, \d+ pending, \d+ failed \| done: \S+.* \| ETA \S+$")
 
 
@@ -48,8 +54,9 @@ def test_a_terminal_gets_one_live_bar_that_ends_before_the_summary(tmp_path, dat
 
 def test_a_pipe_gets_one_plain_line_per_trial_with_an_eta(tmp_path, data_cache):
     cwd = _workdir(tmp_path, data_cache)
-    proc = subprocess.run([sys.executable, *ARGS, "--name", "pipe"], cwd=cwd, env=ENV,
-                          capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [sys.executable, *ARGS, "--name", "pipe"], cwd=cwd, env=ENV, capture_output=True, text=True, timeout=600
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "\x1b[" not in proc.stdout  # no terminal control codes in a log
     lines = [ln for ln in proc.stdout.splitlines() if PLAIN.match(ln)]
@@ -60,8 +67,14 @@ def test_a_pipe_gets_one_plain_line_per_trial_with_an_eta(tmp_path, data_cache):
 
 def test_quiet_prints_only_the_summary(tmp_path, data_cache):
     cwd = _workdir(tmp_path, data_cache)
-    proc = subprocess.run([sys.executable, *ARGS, "--name", "quiet", "--quiet"], cwd=cwd, env=ENV,
-                          capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [sys.executable, *ARGS, "--name", "quiet", "--quiet"],
+        cwd=cwd,
+        env=ENV,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert not any(PLAIN.match(ln) for ln in proc.stdout.splitlines())
     assert "Glove paper grid" not in proc.stdout  # no header

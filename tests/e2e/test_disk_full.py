@@ -13,8 +13,22 @@ from collections import Counter
 import pytest
 from mlflow.tracking import MlflowClient
 
-ARGS = ["-m", "tactile_tune.cli", "run", "glove_grid", "--profile", "smoke", "--study", "lr",
-        "--set", "repeats=1", "--set", "epochs=2", "--name", "full"]
+ARGS = [
+    "-m",
+    "tactile_tune.cli",
+    "run",
+    "glove_grid",
+    "--profile",
+    "smoke",
+    "--study",
+    "lr",
+    "--set",
+    "repeats=1",
+    "--set",
+    "epochs=2",
+    "--name",
+    "full",
+]
 
 
 @pytest.fixture
@@ -23,8 +37,9 @@ def small_disk(tmp_path):
     disk.mkdir()
     if os.geteuid() != 0:
         pytest.skip("mounting a small tmpfs needs root")
-    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=14m", "tmpfs", str(disk)],
-                             capture_output=True, text=True)
+    mounted = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=14m", "tmpfs", str(disk)], capture_output=True, text=True
+    )
     if mounted.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here: {mounted.stderr.strip()}")
     try:
@@ -48,15 +63,15 @@ def test_a_full_disk_stops_the_sweep_in_one_line_and_it_resumes(small_disk, ray_
 
     # More room, then the resume finishes the sweep: one child run per trial, each epoch once.
     subprocess.run(["mount", "-o", "remount,size=400m", str(small_disk)], check=True)
-    again = subprocess.run([*cmd, "--resume"], cwd=small_disk, env=env, capture_output=True,
-                           text=True, timeout=400)
+    again = subprocess.run([*cmd, "--resume"], cwd=small_disk, env=env, capture_output=True, text=True, timeout=400)
     assert again.returncode == 0, again.stdout + again.stderr
     client = MlflowClient(f"sqlite:///{small_disk / 'mlflow.db'}")
     exp = client.get_experiment_by_name("glove_grid")
     runs = client.search_runs([exp.experiment_id])
     kids = [r for r in runs if r.data.tags["tactile_tune.role"] == "trial"]
     assert Counter(k.data.tags["tactile_tune.trial_key"] for k in kids) == Counter(
-        {f"glove_grid/lr/lr={lr}/repeat=0": 1 for lr in ("0.01", "0.1")})
+        {f"glove_grid/lr/lr={lr}/repeat=0": 1 for lr in ("0.01", "0.1")}
+    )
     for k in kids:
         assert k.info.status == "FINISHED"
         assert sorted(m.step for m in client.get_metric_history(k.info.run_id, "val_top1")) == [1, 2]

@@ -27,14 +27,23 @@ def test_glove_smoke_sweep_records_everything(cli, ray_address, tmp_path):
     kids = [r for r in runs if r.data.tags.get("tactile_tune.role") == "trial"]
     assert len(parents) == 1 and len(kids) == 2
     cache = tmp_path / ".tactile_tune"  # the sweep's own data and partitions, rebuilt
-    bundle = prepare_bundle(synthetic_dataset(cache / "data", profile="smoke"), "by_recording", {1, 2}, 0,
-                            {"val": None, "test": None}, cache)
+    bundle = prepare_bundle(
+        synthetic_dataset(cache / "data", profile="smoke"),
+        "by_recording",
+        {1, 2},
+        0,
+        {"val": None, "test": None},
+        cache,
+    )
     parent = parents[0]
     assert parent.info.run_name == "glove_grid-nframes-smoke"
     assert parent.info.status == "FINISHED"
     tags = parent.data.tags
-    assert (tags["tactile_tune.sweep"], tags["tactile_tune.data"], tags["tactile_tune.profile"]) == \
-        ("glove_grid-nframes-smoke", "synthetic", "smoke")
+    assert (tags["tactile_tune.sweep"], tags["tactile_tune.data"], tags["tactile_tune.profile"]) == (
+        "glove_grid-nframes-smoke",
+        "synthetic",
+        "smoke",
+    )
     assert tags["tactile_tune.coverage"] == "2 of 2 trials"
 
     keys = set()
@@ -63,10 +72,11 @@ def test_glove_smoke_sweep_records_everything(cli, ray_address, tmp_path):
             assert z["chosen"].shape[1] == int(n)
         cm = json.loads(open(client.download_artifacts(kid.info.run_id, "confusion_matrix.json", str(tmp_path))).read())
         assert len(cm["classes"]) == 27 and np.asarray(cm["matrix"]).sum() > 0
-        models = client.search_logged_models([exp.experiment_id],
-                                             filter_string=f"source_run_id = '{kid.info.run_id}'")
+        models = client.search_logged_models([exp.experiment_id], filter_string=f"source_run_id = '{kid.info.run_id}'")
         assert len(models) == 1
-        assert models[0].name == f"{p['arch']}-N{n}-" + kid.data.tags["tactile_tune.trial_key"].replace("/", "-").replace("=", "-")
+        assert models[0].name == f"{p['arch']}-N{n}-" + kid.data.tags["tactile_tune.trial_key"].replace(
+            "/", "-"
+        ).replace("=", "-")
         net = mlflow.pytorch.load_model(models[0].model_uri)  # any batch, not only the example's
         assert net(torch.rand(1, int(n), 32, 32)).shape == (1, 27)
         assert net(torch.rand(7, int(n), 32, 32)).shape == (7, 27)
@@ -82,19 +92,20 @@ def test_glove_smoke_sweep_records_everything(cli, ray_address, tmp_path):
 
     parent_art = {a.path for a in client.list_artifacts(parent.info.run_id, "report")}
     assert parent_art == {"report/report.md", "report/report.html", "report/tables", "report/images"}
-    csv_text = open(client.download_artifacts(parent.info.run_id, "report/tables/glove_grid.csv",
-                                              str(tmp_path))).read()
+    csv_text = open(client.download_artifacts(parent.info.run_id, "report/tables/glove_grid.csv", str(tmp_path))).read()
     header = csv_text.splitlines()[0].split(",")
     assert {"study", "value", "epoch", "n", "test_top1_mean", "test_top1_ci95"} <= set(header)
     assert len(csv_text.splitlines()) == 1 + 2
     plots = {a.path for a in client.list_artifacts(parent.info.run_id, "report/images")}
-    assert plots == {"report/images/study_nframes.png", "report/images/random_vs_cluster.png",
-                     "report/images/best_confusion.png"}
+    assert plots == {
+        "report/images/study_nframes.png",
+        "report/images/random_vs_cluster.png",
+        "report/images/best_confusion.png",
+    }
 
 
 def test_reusing_a_sweep_name_is_refused_then_overwrite_works(cli, ray_address, tmp_path):
-    args = ["run", "glove_grid", "--profile", "smoke", "--study", "lr", "--set", "repeats=1",
-            "--name", "again"]
+    args = ["run", "glove_grid", "--profile", "smoke", "--study", "lr", "--set", "repeats=1", "--name", "again"]
     assert cli(*args).exit_code == 0
     second = cli(*args)
     assert second.exit_code == 2
@@ -104,7 +115,8 @@ def test_reusing_a_sweep_name_is_refused_then_overwrite_works(cli, ray_address, 
     assert unconfirmed.exit_code == 2
     assert unconfirmed.stderr.strip().splitlines() == [
         "error: --overwrite discards sweep 'again': 2 trial run(s) and the sweep's run, to MLflow's "
-        f"trash; {tmp_path / 'ray_results' / 'again'}. In a script, add --yes to confirm"]
+        f"trash; {tmp_path / 'ray_results' / 'again'}. In a script, add --yes to confirm"
+    ]
     assert (tmp_path / "ray_results" / "again" / "tuner.pkl").is_file()
     assert cli(*args, "--overwrite", "--yes").exit_code == 0
     client = MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}")
@@ -142,8 +154,20 @@ def test_a_real_format_file_is_tagged_with_its_name(cli, ray_address, tmp_path):
 
 
 def test_a_crashing_trial_is_failed_and_the_sweep_goes_on(cli, ray_address, tmp_path):
-    result = cli("run", "glove_grid", "--profile", "smoke", "--study", "lr", "--set", "epochs=2",
-                 "--set", "fail_at_epoch=2", "--max-failures", "1")
+    result = cli(
+        "run",
+        "glove_grid",
+        "--profile",
+        "smoke",
+        "--study",
+        "lr",
+        "--set",
+        "epochs=2",
+        "--set",
+        "fail_at_epoch=2",
+        "--max-failures",
+        "1",
+    )
     assert result.exit_code == 1, result.output
     assert "0 of 2 trials finished, 2 failed." in result.output  # both ran: no fail-fast
     # Ray Tune retried each once from its epoch-1 checkpoint (a crash is not told apart

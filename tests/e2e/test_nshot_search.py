@@ -13,20 +13,34 @@ import optuna
 import pytest
 from mlflow.tracking import MlflowClient
 
-SEARCH = ["run", "nshot", "--profile", "smoke", "--search", "optuna", "--trials", "3",
-          "--set", "method=OL-mean", "--max-concurrent", "2"]
+SEARCH = [
+    "run",
+    "nshot",
+    "--profile",
+    "smoke",
+    "--search",
+    "optuna",
+    "--trials",
+    "3",
+    "--set",
+    "method=OL-mean",
+    "--max-concurrent",
+    "2",
+]
 
 
 def _kids(tmp_path):
     client = MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}")
     exp = client.get_experiment_by_name("nshot")
     runs = client.search_runs([exp.experiment_id])
-    return (client, [r for r in runs if r.data.tags["tactile_tune.role"] == "sweep"],
-            [r for r in runs if r.data.tags["tactile_tune.role"] == "trial"])
+    return (
+        client,
+        [r for r in runs if r.data.tags["tactile_tune.role"] == "sweep"],
+        [r for r in runs if r.data.tags["tactile_tune.role"] == "trial"],
+    )
 
 
-def test_an_nshot_search_records_its_trials_confirms_the_best_and_resumes(cli, ray_address, tmp_path,
-                                                                         data_cache):
+def test_an_nshot_search_records_its_trials_confirms_the_best_and_resumes(cli, ray_address, tmp_path, data_cache):
     result = cli(*SEARCH, "--address", ray_address)
     assert result.exit_code == 0, result.output
     assert "5 of 5 trials finished" in result.output  # 3 searched + 2 confirmation splits
@@ -74,7 +88,8 @@ def test_an_nshot_search_records_its_trials_confirms_the_best_and_resumes(cli, r
     _, parents2, kids2 = _kids(tmp_path)
     assert len(parents2) == 1
     assert Counter(k.data.tags["tactile_tune.trial_key"] for k in kids2) == Counter(
-        k.data.tags["tactile_tune.trial_key"] for k in kids)
+        k.data.tags["tactile_tune.trial_key"] for k in kids
+    )
     assert {k.info.run_id: k.info.end_time for k in kids2} == {k.info.run_id: k.info.end_time for k in kids}
     assert len(optuna.load_study(study_name="nshot-search-OL-mean-smoke", storage=storage).trials) == 3
 
@@ -90,8 +105,10 @@ def _trial_runs(db):
         return 0, 0
     con = sqlite3.connect(db)
     try:
-        rows = con.execute("select r.status from runs r join tags t on r.run_uuid = t.run_uuid "
-                           "where t.key = 'tactile_tune.role' and t.value = 'trial'").fetchall()
+        rows = con.execute(
+            "select r.status from runs r join tags t on r.run_uuid = t.run_uuid "
+            "where t.key = 'tactile_tune.role' and t.value = 'trial'"
+        ).fetchall()
         return sum(s == "FINISHED" for (s,) in rows), len(rows)
     except sqlite3.OperationalError:
         return 0, 0
@@ -102,14 +119,37 @@ def _trial_runs(db):
 def test_an_interrupted_nshot_search_resumes_the_same_study_without_duplicates(tmp_path, ray_address, data_cache):
     """OL-FCL with long fine-tuning (seconds a trial), one at a time, interrupted mid-search."""
     (tmp_path / ".tactile_tune").symlink_to(data_cache, target_is_directory=True)
-    args = [sys.executable, "-m", "tactile_tune.cli", "run", "nshot", "--profile", "smoke", "--search", "optuna",
-            "--trials", "3", "--set", "method=OL-FCL", "--set", "finetune_steps=1000", "--max-concurrent", "1",
-            "--splits", "1", "--name", "fcl", "--address", ray_address]
+    args = [
+        sys.executable,
+        "-m",
+        "tactile_tune.cli",
+        "run",
+        "nshot",
+        "--profile",
+        "smoke",
+        "--search",
+        "optuna",
+        "--trials",
+        "3",
+        "--set",
+        "method=OL-FCL",
+        "--set",
+        "finetune_steps=1000",
+        "--max-concurrent",
+        "1",
+        "--splits",
+        "1",
+        "--name",
+        "fcl",
+        "--address",
+        ray_address,
+    ]
     env = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true", "RAY_USAGE_STATS_ENABLED": "0"}
 
     def start(*extra):
-        return subprocess.Popen([*args, *extra], cwd=tmp_path, env=env, stdout=subprocess.PIPE,
-                                stderr=subprocess.STDOUT, text=True)
+        return subprocess.Popen(
+            [*args, *extra], cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+        )
 
     proc, t0 = start(), time.monotonic()
     while True:
@@ -142,8 +182,10 @@ def test_an_interrupted_nshot_search_resumes_the_same_study_without_duplicates(t
 
 
 CASES = [
-    ([], "nshot --search optuna needs --set method=NAME, one of the methods with knobs: NK, OL-FCL, OL, OL-opt, "
-         "OL-mean"),
+    (
+        [],
+        "nshot --search optuna needs --set method=NAME, one of the methods with knobs: NK, OL-FCL, OL, OL-opt, OL-mean",
+    ),
     (["--set", "method=OL-max"], "unknown method 'OL-max'; methods with knobs to search: NK"),
     (["--set", "method=Siamese"], "method Siamese has no knobs to search; methods with knobs: NK"),
     (["--set", "method=OL-mean", "--scheduler", "asha"], "--scheduler asha does not apply to nshot"),
@@ -171,12 +213,17 @@ def test_an_nshot_search_needs_classes_for_its_inner_split(cli, tmp_path):
 
     rng = np.random.default_rng(0)
     path = tmp_path / "thirteen.npz"
-    np.savez(path, X=rng.random((13 * 5, 64, 4, 4), dtype=np.float32), y=np.repeat(np.arange(13), 5),
-             classes=np.array([f"m{i}" for i in range(13)]))
+    np.savez(
+        path,
+        X=rng.random((13 * 5, 64, 4, 4), dtype=np.float32),
+        y=np.repeat(np.arange(13), 5),
+        classes=np.array([f"m{i}" for i in range(13)]),
+    )
     before = set(os.listdir(tmp_path))
-    result = cli("run", "nshot", "--profile", "smoke", "--search", "optuna", "--set", "method=OL",
-                 "--data", str(path))
+    result = cli("run", "nshot", "--profile", "smoke", "--search", "optuna", "--set", "method=OL", "--data", str(path))
     assert result.exit_code == 2, result.output
-    assert result.stderr.strip() == ("error: the data has 13 classes; an nshot search needs at least 14 "
-                                     "(6 task, 6 inner-validation, 2 inner-knowledge)")
+    assert result.stderr.strip() == (
+        "error: the data has 13 classes; an nshot search needs at least 14 "
+        "(6 task, 6 inner-validation, 2 inner-knowledge)"
+    )
     assert set(os.listdir(tmp_path)) == before

@@ -51,9 +51,10 @@ def test_nshot_smoke_all_methods(cli, ray_address, tmp_path):
             all_accs.setdefault((r["method"], int(r["shots"])), []).append(float(r["accuracy"]))
         assert abs(sum(accs) / len(accs) - m["acc_OL-mean_1shot"]) < 1e-9
         assert any(r["kind"] == "s_factor" for r in rows)
-        models = client.search_logged_models([exp.experiment_id],
-                                             filter_string=f"source_run_id = '{kid.info.run_id}'")
-        assert [x.name for x in models] == ["tactnet2-knowledge-" + kid.data.tags["tactile_tune.trial_key"].replace("/", "-").replace("=", "-")]
+        models = client.search_logged_models([exp.experiment_id], filter_string=f"source_run_id = '{kid.info.run_id}'")
+        assert [x.name for x in models] == [
+            "tactnet2-knowledge-" + kid.data.tags["tactile_tune.trial_key"].replace("/", "-").replace("=", "-")
+        ]
         shape = mlflow.models.get_model_info(models[0].model_uri).signature.inputs.inputs[0].shape
         assert shape[0] == -1  # exported with a dynamic batch
         net = mlflow.pytorch.load_model(models[0].model_uri)
@@ -63,8 +64,9 @@ def test_nshot_smoke_all_methods(cli, ray_address, tmp_path):
 
     tables = {a.path for a in client.list_artifacts(parent.info.run_id, "report/tables")}
     assert tables == {"report/tables/table1.csv", "report/tables/table2.csv"}
-    table1 = list(csv.DictReader(open(client.download_artifacts(
-        parent.info.run_id, "report/tables/table1.csv", str(tmp_path)))))
+    table1 = list(
+        csv.DictReader(open(client.download_artifacts(parent.info.run_id, "report/tables/table1.csv", str(tmp_path))))
+    )
     assert {(r["method"], int(r["shots"])) for r in table1} == set(all_accs)
     for r in table1:  # every cell recomputed from the per-split records: splits x runs tasks
         accs = np.asarray(all_accs[(r["method"], int(r["shots"]))])
@@ -74,8 +76,11 @@ def test_nshot_smoke_all_methods(cli, ray_address, tmp_path):
     md = open(client.download_artifacts(parent.info.run_id, "report/report.md", str(tmp_path))).read()
     assert "Table I" in md and "Table II" in md and "| OL-mean |" in md
     plots = {a.path for a in client.list_artifacts(parent.info.run_id, "report/images")}
-    assert plots == {"report/images/accuracy_vs_n.png", "report/images/regularisation_strength.png",
-                     "report/images/tsne.png"}
+    assert plots == {
+        "report/images/accuracy_vs_n.png",
+        "report/images/regularisation_strength.png",
+        "report/images/tsne.png",
+    }
     for p in plots:
         local = client.download_artifacts(parent.info.run_id, p, str(tmp_path))
         assert open(local, "rb").read(8) == b"\x89PNG\r\n\x1a\n"

@@ -30,8 +30,7 @@ def store(tmp_path_factory, ray_address, data_cache):
     with pytest.MonkeyPatch.context() as mp:
         mp.chdir(d)
         for study in ("nframes", "optimized"):
-            r = _cli("run", "glove_grid", "--profile", "smoke", "--study", study, "--set", "repeats=2",
-                     "--name", study)
+            r = _cli("run", "glove_grid", "--profile", "smoke", "--study", study, "--set", "repeats=2", "--name", study)
             assert r.exit_code == 0, r.output
     return d
 
@@ -49,8 +48,9 @@ def _in(d, *args):
 def _parent(client, sweep):
     """The glove experiment and the parent run of ``sweep`` in a store."""
     exp = client.get_experiment_by_name("glove_grid")
-    return exp, client.search_runs([exp.experiment_id], f"tags.`tactile_tune.sweep` = '{sweep}' "
-                                   f"and tags.`tactile_tune.role` = 'sweep'")[0]
+    return exp, client.search_runs(
+        [exp.experiment_id], f"tags.`tactile_tune.sweep` = '{sweep}' and tags.`tactile_tune.role` = 'sweep'"
+    )[0]
 
 
 def _copy(store, tmp_path, sweep):
@@ -83,8 +83,7 @@ def test_glove_report_tables_equal_a_recomputation_from_mlflow(store, tmp_path):
     assert r.exit_code == 0, r.output
     assert "logged on parent run" in r.output
     tables = {p.stem for p in (tmp_path / "csv" / "tables").glob("*.csv")}
-    assert tables == {"findings", "study_nframes", "random_vs_cluster", "best_per_class", "inference",
-                      "glove_grid"}
+    assert tables == {"findings", "study_nframes", "random_vs_cluster", "best_per_class", "inference", "glove_grid"}
 
     truth = _final_metrics(store, "nframes")
     rows = _rows(tmp_path / "csv" / "tables" / "study_nframes.csv")
@@ -108,8 +107,7 @@ def test_glove_report_tables_equal_a_recomputation_from_mlflow(store, tmp_path):
     apart = abs(np.mean(t2) - np.mean(t1)) > summarize(t1)["ci95"] + summarize(t2)["ci95"]
     assert n2["resolved"] == str(apart)
     paired = found["N=2: cluster − random, paired"]
-    assert float(paired["difference"]) == pytest.approx(
-        np.mean(truth["2"]["test_cluster_top1"]) - np.mean(t2))
+    assert float(paired["difference"]) == pytest.approx(np.mean(truth["2"]["test_cluster_top1"]) - np.mean(t2))
     per_class = _rows(tmp_path / "csv" / "tables" / "best_per_class.csv")
     assert len(per_class) == 27 and all(x["n"] == "2" for x in per_class)
     timing = _rows(tmp_path / "csv" / "tables" / "inference.csv")
@@ -119,8 +117,18 @@ def test_glove_report_tables_equal_a_recomputation_from_mlflow(store, tmp_path):
 
 def test_glove_report_markdown_and_html_with_images(store, tmp_path):
     for fmt in ("md", "html"):
-        r = _in(store, "report", "glove_grid", "--sweep", "optimized", "--format", fmt,
-                "--out", str(tmp_path / "out"), "--no-log")
+        r = _in(
+            store,
+            "report",
+            "glove_grid",
+            "--sweep",
+            "optimized",
+            "--format",
+            fmt,
+            "--out",
+            str(tmp_path / "out"),
+            "--no-log",
+        )
         assert r.exit_code == 0, r.output
     md = (tmp_path / "out" / "report.md").read_text()
     assert md.startswith("# Glove grid: sweep optimized (smoke profile)")
@@ -143,8 +151,18 @@ def test_a_partial_sweep_says_so(store, tmp_path):
     kid = client.search_runs([exp.experiment_id], f"tags.`mlflow.parentRunId` = '{parent.info.run_id}'")[0]
     client.update_run(kid.info.run_id, "RUNNING")  # as an interrupted sweep leaves it
     client.set_tag(parent.info.run_id, "tactile_tune.state", "interrupted")
-    r = _in(work, "report", "glove_grid", "--sweep", "nframes", "--format", "csv", "--no-log",
-            "--tracking-uri", f"sqlite:///{work / 'mlflow.db'}")
+    r = _in(
+        work,
+        "report",
+        "glove_grid",
+        "--sweep",
+        "nframes",
+        "--format",
+        "csv",
+        "--no-log",
+        "--tracking-uri",
+        f"sqlite:///{work / 'mlflow.db'}",
+    )
     assert r.exit_code == 0, r.output
     assert "INCOMPLETE: sweep nframes was interrupted; 1 of 4 trials are missing" in r.output
     rows = _rows(work / "reports" / "nframes" / "tables" / "study_nframes.csv")
@@ -160,8 +178,9 @@ def test_a_copied_store_reports_without_anything_else(store, tmp_path):
     shutil.copytree(store / "mlruns", moved / "mlruns")
     store.rename(original)
     try:
-        r = _in(moved, "report", "glove_grid", "--sweep", "nframes", "--tracking-uri",
-                f"sqlite:///{moved / 'mlflow.db'}")
+        r = _in(
+            moved, "report", "glove_grid", "--sweep", "nframes", "--tracking-uri", f"sqlite:///{moved / 'mlflow.db'}"
+        )
     finally:
         original.rename(store)
     assert r.exit_code == 0, r.output
@@ -186,15 +205,17 @@ def test_report_errors_are_one_line(store, tmp_path):
     cases = [
         (("report", "glove_grid", "--tracking-uri", f"sqlite:///{tmp_path / 'none.db'}"), "no MLflow store at"),
         (("report", "nshot", "--tracking-uri", f"sqlite:///{store / 'mlflow.db'}"), "no sweep of nshot in"),
-        (("report", "glove_grid", "--sweep", "nope", "--tracking-uri", f"sqlite:///{store / 'mlflow.db'}"),
-         "no sweep named 'nope' of glove_grid"),
+        (
+            ("report", "glove_grid", "--sweep", "nope", "--tracking-uri", f"sqlite:///{store / 'mlflow.db'}"),
+            "no sweep named 'nope' of glove_grid",
+        ),
         (("report", "bogus"), "unknown search space 'bogus'"),
-        (("compare", "nframes", "nope", "--tracking-uri", f"sqlite:///{store / 'mlflow.db'}"),
-         "no sweep named 'nope'"),
+        (("compare", "nframes", "nope", "--tracking-uri", f"sqlite:///{store / 'mlflow.db'}"), "no sweep named 'nope'"),
     ]
     MlflowClient(f"sqlite:///{tmp_path / 'empty.db'}").search_experiments()  # an empty store
-    cases.append((("report", "glove_grid", "--tracking-uri", f"sqlite:///{tmp_path / 'empty.db'}"),
-                  "no sweep of glove_grid"))
+    cases.append(
+        (("report", "glove_grid", "--tracking-uri", f"sqlite:///{tmp_path / 'empty.db'}"), "no sweep of glove_grid")
+    )
     for args, message in cases:
         r = _in(tmp_path, *args)
         assert r.exit_code == 2, (args, r.output)
@@ -209,8 +230,14 @@ def test_ui_serves_the_store_on_loopback_and_stops_on_sigint(store):
     busy.listen()
     taken = busy.getsockname()[1]
     env = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true"}
-    proc = subprocess.Popen([sys.executable, "-m", "tactile_tune.cli", "ui", "--port", str(taken)],
-                            cwd=store, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "tactile_tune.cli", "ui", "--port", str(taken)],
+        cwd=store,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     try:
         lines = []
         while not any(ln.startswith("Ctrl-C") for ln in lines):
@@ -224,9 +251,12 @@ def test_ui_serves_the_store_on_loopback_and_stops_on_sigint(store):
             assert resp.status == 200
         client = MlflowClient(f"sqlite:///{store / 'mlflow.db'}")
         exp = client.get_experiment_by_name("glove_grid").experiment_id
-        req = urllib.request.Request(url + "api/2.0/mlflow/runs/search", method="POST",
-                                     data=json.dumps({"experiment_ids": [exp], "max_results": 100}).encode(),
-                                     headers={"Content-Type": "application/json"})
+        req = urllib.request.Request(
+            url + "api/2.0/mlflow/runs/search",
+            method="POST",
+            data=json.dumps({"experiment_ids": [exp], "max_results": 100}).encode(),
+            headers={"Content-Type": "application/json"},
+        )
         with urllib.request.urlopen(req, timeout=10) as resp:
             runs = json.loads(resp.read())["runs"]
         assert len(runs) == len(client.search_runs([exp])) == 2 + 8  # two sweeps, 4 trials each
@@ -274,8 +304,16 @@ def test_report_out_touches_and_uploads_only_its_own_files(store, tmp_path):
 def test_a_sweep_name_from_the_store_is_made_safe_before_it_names_a_folder(store, tmp_path):
     work, client, exp, parent = _copy(store, tmp_path, "nframes")
     client.set_tag(parent.info.run_id, "tactile_tune.sweep", "../../escaped")  # an edited store
-    r = _in(work, "report", "glove_grid", "--sweep", "../../escaped", "--no-log",
-            "--tracking-uri", f"sqlite:///{work / 'mlflow.db'}")
+    r = _in(
+        work,
+        "report",
+        "glove_grid",
+        "--sweep",
+        "../../escaped",
+        "--no-log",
+        "--tracking-uri",
+        f"sqlite:///{work / 'mlflow.db'}",
+    )
     assert r.exit_code == 0, r.output
     assert (work / "reports" / "_.._escaped" / "report.md").is_file()
     assert not (tmp_path / "escaped").exists() and not (work.parent.parent / "escaped").exists()

@@ -10,15 +10,19 @@ from mlflow.tracking import MlflowClient
 
 from tests.e2e.helpers import interrupt_when
 
-ARGS = ["run", "glove_grid", "--profile", "smoke", "--study", "lr", "--set", "repeats=2",
-        "--set", "epochs=3"]
+ARGS = ["run", "glove_grid", "--profile", "smoke", "--study", "lr", "--set", "repeats=2", "--set", "epochs=3"]
 
 
 def _start(tmp_path, ray_address, name, *extra):
     env = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true", "RAY_USAGE_STATS_ENABLED": "0"}
     return subprocess.Popen(
-        [sys.executable, "-m", "tactile_tune.cli", *ARGS, "--name", name, "--address", ray_address,
-         *extra], cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        [sys.executable, "-m", "tactile_tune.cli", *ARGS, "--name", name, "--address", ray_address, *extra],
+        cwd=tmp_path,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
 
 
 def _check_exactly_once(tmp_path, name, total, before):
@@ -34,22 +38,29 @@ def _check_exactly_once(tmp_path, name, total, before):
     for k in kids:
         assert k.info.status == "FINISHED"
         # Every epoch reports train_loss and val; the eight metrics come at the epoch a study reads.
-        for metric, want in (("train_loss", [1, 2, 3]), ("val_top1", [1, 2, 3]), ("test_top1", [3]),
-                             ("val_cluster_top1", [3])):
+        for metric, want in (
+            ("train_loss", [1, 2, 3]),
+            ("val_top1", [1, 2, 3]),
+            ("test_top1", [3]),
+            ("val_cluster_top1", [3]),
+        ):
             steps = [m.step for m in client.get_metric_history(k.info.run_id, metric)]
             assert sorted(steps) == want, (k.info.run_name, metric, steps)
         if k.info.run_id in before:  # finished before the interruption: not rerun
             assert k.info.end_time == before[k.info.run_id]
-        models = client.search_logged_models([exp.experiment_id],
-                                             filter_string=f"source_run_id = '{k.info.run_id}'")
+        models = client.search_logged_models([exp.experiment_id], filter_string=f"source_run_id = '{k.info.run_id}'")
         assert len(models) == 1
 
 
 def _finished_end_times(tmp_path):
     client = MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}")
     exp = client.get_experiment_by_name("glove_grid")
-    return {r.info.run_id: r.info.end_time for r in client.search_runs(
-        [exp.experiment_id], "tags.`tactile_tune.role` = 'trial' and attributes.status = 'FINISHED'")}
+    return {
+        r.info.run_id: r.info.end_time
+        for r in client.search_runs(
+            [exp.experiment_id], "tags.`tactile_tune.role` = 'trial' and attributes.status = 'FINISHED'"
+        )
+    }
 
 
 def test_interrupted_at_every_point_the_sweep_resumes_exactly_once(tmp_path, ray_address, data_cache):
@@ -89,15 +100,13 @@ def test_interrupted_at_every_point_the_sweep_resumes_exactly_once(tmp_path, ray
     _check_exactly_once(tmp_path, name, 4, before)
     # Nothing outside the sweep's own files was touched.
     assert (tmp_path / "notes.txt").read_text() == "the user's own"
-    assert {p.name for p in tmp_path.iterdir()} <= {".tactile_tune", "notes.txt", "mlflow.db", "mlruns",
-                                                    "ray_results"}
+    assert {p.name for p in tmp_path.iterdir()} <= {".tactile_tune", "notes.txt", "mlflow.db", "mlruns", "ray_results"}
 
 
 def test_resume_records_what_ray_finished_but_mlflow_missed(cli, ray_address, tmp_path):
     """A driver killed with writes still queued, or a long tracking outage, leaves a trial
     finished in Ray's state but missing from MLflow; --resume writes it from Ray's record."""
-    args = ["run", "glove_grid", "--profile", "smoke", "--study", "lr", "--set", "epochs=2",
-            "--name", "lost"]
+    args = ["run", "glove_grid", "--profile", "smoke", "--study", "lr", "--set", "epochs=2", "--name", "lost"]
     assert cli(*args).exit_code == 0
     client = MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}")
     exp = client.get_experiment_by_name("glove_grid")
@@ -110,14 +119,15 @@ def test_resume_records_what_ray_finished_but_mlflow_missed(cli, ray_address, tm
     assert "recorded 1 trial(s) Ray Tune had finished but MLflow had missed" in result.output
     kids = client.search_runs([exp.experiment_id], "tags.`tactile_tune.role` = 'trial'")
     assert sorted(k.data.tags["tactile_tune.trial_key"] for k in kids) == [
-        "glove_grid/lr/lr=0.01/repeat=0", "glove_grid/lr/lr=0.1/repeat=0"]
+        "glove_grid/lr/lr=0.01/repeat=0",
+        "glove_grid/lr/lr=0.1/repeat=0",
+    ]
     back = next(k for k in kids if k.data.tags["tactile_tune.trial_key"].endswith("lr=0.01/repeat=0"))
     assert back.info.run_id != lost.info.run_id and back.info.status == "FINISHED"
     for metric, want in (("train_loss", [1, 2]), ("val_top1", [1, 2]), ("test_top1", [2]), ("val_cluster_top3", [2])):
         assert [m.step for m in client.get_metric_history(back.info.run_id, metric)] == want
     assert back.data.metrics["test_top1"] == lost.data.metrics["test_top1"]  # the same result
-    models = client.search_logged_models([exp.experiment_id],
-                                         filter_string=f"source_run_id = '{back.info.run_id}'")
+    models = client.search_logged_models([exp.experiment_id], filter_string=f"source_run_id = '{back.info.run_id}'")
     assert len(models) == 1
     assert "kmeans" in {a.path for a in client.list_artifacts(back.info.run_id)}
     parent = client.search_runs([exp.experiment_id], "tags.`tactile_tune.role` = 'sweep'")[0]

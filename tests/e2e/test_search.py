@@ -13,15 +13,36 @@ from mlflow.tracking import MlflowClient
 
 from tests.e2e.helpers import interrupt_when
 
-SEARCH = ["run", "glove_grid", "--profile", "smoke", "--search", "optuna", "--trials", "4",
-          "--scheduler", "asha", "--set", "epochs=2", "--set", "repeats=2", "--max-concurrent", "2"]
+SEARCH = [
+    "run",
+    "glove_grid",
+    "--profile",
+    "smoke",
+    "--search",
+    "optuna",
+    "--trials",
+    "4",
+    "--scheduler",
+    "asha",
+    "--set",
+    "epochs=2",
+    "--set",
+    "repeats=2",
+    "--max-concurrent",
+    "2",
+]
 
 
 def _start(tmp_path, ray_address, *extra):
     env = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true", "RAY_USAGE_STATS_ENABLED": "0"}
-    return subprocess.Popen([sys.executable, "-m", "tactile_tune.cli", *SEARCH, "--name", "opt",
-                             "--address", ray_address, *extra], cwd=tmp_path, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "tactile_tune.cli", *SEARCH, "--name", "opt", "--address", ray_address, *extra],
+        cwd=tmp_path,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
 
 
 def _runs(tmp_path, role):
@@ -47,13 +68,17 @@ def test_an_interrupted_optuna_asha_search_resumes_without_duplicates(tmp_path, 
     assert len(search) == 4 and len(best) == 2
     assert len({k.data.params["seed"] for k in search + best}) == 6  # no two share a seed
     for k in search:
-        outcome, steps = k.data.tags["tactile_tune.outcome"], \
-            sorted(m.step for m in client.get_metric_history(k.info.run_id, "val_top1"))
+        outcome, steps = (
+            k.data.tags["tactile_tune.outcome"],
+            sorted(m.step for m in client.get_metric_history(k.info.run_id, "val_top1")),
+        )
         assert k.info.status == "FINISHED"  # stopped early is a result, not a failure
         assert (outcome, steps) in [("completed", [1, 2]), ("stopped", [1])], (outcome, steps)
     # The best of the completed searched trials, repeated with fresh seeds.
-    winner = max((k for k in search if k.data.tags["tactile_tune.outcome"] == "completed"),
-                 key=lambda k: k.data.metrics["val_top1"])
+    winner = max(
+        (k for k in search if k.data.tags["tactile_tune.outcome"] == "completed"),
+        key=lambda k: k.data.metrics["val_top1"],
+    )
     won = json.loads(winner.data.tags["tactile_tune.config"])
     for k in best:
         cfg = json.loads(k.data.tags["tactile_tune.config"])
@@ -66,8 +91,10 @@ def test_an_interrupted_optuna_asha_search_resumes_without_duplicates(tmp_path, 
     parent = _runs(tmp_path, "sweep")[2][0]
     assert json.loads(parent.data.tags["tactile_tune.search"])["scheduler"] == "asha"
     images = {a.path for a in client.list_artifacts(parent.info.run_id, "report/images")}
-    assert "report/images/optuna_history.png" in images or \
-        sum(k.data.tags["tactile_tune.outcome"] == "completed" for k in search) < 2
+    assert (
+        "report/images/optuna_history.png" in images
+        or sum(k.data.tags["tactile_tune.outcome"] == "completed" for k in search) < 2
+    )
     md = open(client.download_artifacts(parent.info.run_id, "report/report.md", str(tmp_path))).read()
     assert "## Search: the best configuration, repeated" in md and "paper: optimised (Table 1)" in md
 
@@ -90,7 +117,9 @@ def test_a_user_yaml_space_runs_is_recorded_and_a_trial_reruns_exactly(cli, ray_
     assert "2 of 2 trials finished" in result.output
     client, exp, kids = _runs(tmp_path, "trial")
     assert sorted(k.data.tags["tactile_tune.trial_key"] for k in kids) == [
-        "glove_grid/small/lr=0.001/repeat=0", "glove_grid/small/lr=0.01/repeat=0"]
+        "glove_grid/small/lr=0.001/repeat=0",
+        "glove_grid/small/lr=0.01/repeat=0",
+    ]
     assert {k.data.params["epochs"] for k in kids} == {"1"}
     parent = _runs(tmp_path, "sweep")[2][0]
     assert parent.info.run_name == "glove_grid-small-smoke"
@@ -114,17 +143,20 @@ def test_a_user_yaml_space_runs_is_recorded_and_a_trial_reruns_exactly(cli, ray_
     assert len(lines) == 1 and "recorded under glove protocol 1" in lines[0] and "7x7/2 stem" in lines[0]
 
 
-@pytest.mark.parametrize("text, message", [
-    (SPACE + "colour: blue\n", "unknown key 'colour' in bad.yaml"),
-    (SPACE.replace("repeats: 1", "repeats: two"), "'repeats' in bad.yaml must be an integer"),
-    (SPACE.replace("  lr: [0.001, 0.01]", "  lr: []"), "grid values of 'lr' in bad.yaml must be a non-empty list"),
-    ("trainable: glove\ngrid: {}\n", "the grid in bad.yaml is empty"),
-    (SPACE.replace("0.001", "fast"), "bad value for lr: 'fast' is not float"),
-    (SPACE.replace("trainable: glove", "trainable: svm"), "unknown trainable 'svm'"),
-    ("trainable: glove\ngrid: [1, 2\n", "bad YAML in bad.yaml"),
-    ("trainable: glove\nsearch: {lr: {loguniform: [0, 1]}}\ntrials: 3\n", "bad loguniform bounds"),
-    ("trainable: glove\nsearch: {lr: {gaussian: [0, 1]}}\ntrials: 3\n", "unknown distribution 'gaussian'"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        (SPACE + "colour: blue\n", "unknown key 'colour' in bad.yaml"),
+        (SPACE.replace("repeats: 1", "repeats: two"), "'repeats' in bad.yaml must be an integer"),
+        (SPACE.replace("  lr: [0.001, 0.01]", "  lr: []"), "grid values of 'lr' in bad.yaml must be a non-empty list"),
+        ("trainable: glove\ngrid: {}\n", "the grid in bad.yaml is empty"),
+        (SPACE.replace("0.001", "fast"), "bad value for lr: 'fast' is not float"),
+        (SPACE.replace("trainable: glove", "trainable: svm"), "unknown trainable 'svm'"),
+        ("trainable: glove\ngrid: [1, 2\n", "bad YAML in bad.yaml"),
+        ("trainable: glove\nsearch: {lr: {loguniform: [0, 1]}}\ntrials: 3\n", "bad loguniform bounds"),
+        ("trainable: glove\nsearch: {lr: {gaussian: [0, 1]}}\ntrials: 3\n", "unknown distribution 'gaussian'"),
+    ],
+)
 def test_bad_space_files_are_one_line_errors(cli, tmp_path, text, message):
     (tmp_path / "bad.yaml").write_text(text)
     result = cli("run", "bad.yaml")

@@ -21,13 +21,32 @@ def test_tracking_server_outage_mid_sweep(tmp_path, ray_address, data_cache):
     (tmp_path / ".tactile_tune").symlink_to(data_cache, target_is_directory=True)
     port = _free_port()
     uri = f"http://127.0.0.1:{port}"
-    args = [sys.executable, "-m", "tactile_tune.cli", "run", "glove_grid", "--profile", "smoke",
-            "--study", "lr", "--set", "repeats=2", "--set", "epochs=3", "--name", "outage",
-            "--address", ray_address, "--tracking-uri", uri]
+    args = [
+        sys.executable,
+        "-m",
+        "tactile_tune.cli",
+        "run",
+        "glove_grid",
+        "--profile",
+        "smoke",
+        "--study",
+        "lr",
+        "--set",
+        "repeats=2",
+        "--set",
+        "epochs=3",
+        "--name",
+        "outage",
+        "--address",
+        ray_address,
+        "--tracking-uri",
+        uri,
+    ]
     server = mlflow_server(tmp_path, port)
     try:
-        sweep = subprocess.Popen(args, cwd=tmp_path, env=server_env(), stdout=subprocess.PIPE,
-                                 stderr=subprocess.STDOUT, text=True)
+        sweep = subprocess.Popen(
+            args, cwd=tmp_path, env=server_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+        )
         t0 = time.monotonic()
         while sweep_progress(tmp_path / "server.db")[1] < 1:  # a trial has logged an epoch
             assert sweep.poll() is None, sweep.stdout.read()
@@ -39,8 +58,9 @@ def test_tracking_server_outage_mid_sweep(tmp_path, ray_address, data_cache):
         assert "Resume with:" in out and "--resume" in out, out
 
         server = mlflow_server(tmp_path, port)  # back again, same store
-        again = subprocess.run(args + ["--resume"], cwd=tmp_path, env=server_env(), capture_output=True,
-                               text=True, timeout=400)
+        again = subprocess.run(
+            args + ["--resume"], cwd=tmp_path, env=server_env(), capture_output=True, text=True, timeout=400
+        )
         assert again.returncode == 0, again.stdout + again.stderr
         client = MlflowClient(uri)
         exp = client.get_experiment_by_name("glove_grid")
@@ -52,7 +72,8 @@ def test_tracking_server_outage_mid_sweep(tmp_path, ray_address, data_cache):
             assert k.info.status == "FINISHED"
             assert [m.step for m in client.get_metric_history(k.info.run_id, "train_loss")] == [1, 2, 3]
             models = client.search_logged_models(
-                [exp.experiment_id], filter_string=f"source_run_id = '{k.info.run_id}'")
+                [exp.experiment_id], filter_string=f"source_run_id = '{k.info.run_id}'"
+            )
             assert len(models) == 1
         parent = next(r for r in runs if r.data.tags["tactile_tune.role"] == "sweep")
         assert parent.data.tags["tactile_tune.coverage"] == "4 of 4 trials"

@@ -37,7 +37,7 @@ def _procs():
                 stat = f.read()
         except OSError:  # it just ended
             continue
-        fields = stat[stat.rindex(")") + 2:].split()  # after "pid (comm) "
+        fields = stat[stat.rindex(")") + 2 :].split()  # after "pid (comm) "
         if fields[0] not in "ZX":
             out[int(name), fields[19]] = int(fields[1]), int(fields[3])
     return out
@@ -65,11 +65,15 @@ def _start(store, prefix=()):
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         free = s.getsockname()[1]
-    cmd = [*prefix, sys.executable, "-m", "tactile_tune.cli", "ui", "--tracking-uri", store,
-           "--port", str(free)]
-    proc = subprocess.Popen(cmd, env={**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true"},
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True)  # its own group, to signal as a terminal would
+    cmd = [*prefix, sys.executable, "-m", "tactile_tune.cli", "ui", "--tracking-uri", store, "--port", str(free)]
+    proc = subprocess.Popen(
+        cmd,
+        env={**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true"},
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )  # its own group, to signal as a terminal would
     try:
         lines = []
         while not lines or not lines[-1].startswith("Ctrl-C"):
@@ -169,8 +173,13 @@ def test_the_guard_kills_a_group_that_ignores_sigterm_after_its_grace():
     from tactile_tune._ui_guard import GRACE_S
 
     read_end, write_end = os.pipe()
-    guard = subprocess.Popen([sys.executable, "-m", "tactile_tune._ui_guard", sys.executable, "-c", STUBBORN],
-                             stdin=read_end, stdout=subprocess.PIPE, text=True, start_new_session=True)
+    guard = subprocess.Popen(
+        [sys.executable, "-m", "tactile_tune._ui_guard", sys.executable, "-c", STUBBORN],
+        stdin=read_end,
+        stdout=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     os.close(read_end)
     kids, sessions = set(), set()
     try:

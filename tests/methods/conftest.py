@@ -35,8 +35,14 @@ def tiny_knowledge(tiny_materials) -> KnowledgeContext:
         model = train_knowledge(kx, ky, N_KNOWLEDGE, epochs=2, lr=1e-3, l2=1e-4, seed=0, batch_size=16, feature_dim=16)
         siamese = train_siamese(kx, ky, epochs=1, pairs_per_epoch=32, margin=1.0, seed=0, batch_size=16, feature_dim=16)
     return KnowledgeContext(
-        model=model, knowledge_x=kx, knowledge_y=ky, siamese=siamese,
-        seed=0, l2_default=1e-4, epochs_finetune=10, nk_epochs=2,
+        model=model,
+        knowledge_x=kx,
+        knowledge_y=ky,
+        siamese=siamese,
+        seed=0,
+        l2_default=1e-4,
+        epochs_finetune=10,
+        nk_epochs=2,
     )
 
 
@@ -53,9 +59,13 @@ def tiny_episode(tiny_materials):
     sx, sy, qx, qy = [], [], [], []
     for new, c in enumerate(range(N_KNOWLEDGE, N_KNOWLEDGE + N_WAY)):
         idx = np.flatnonzero(ds.y == c)
-        sx.append(ds.X[idx[:N_SHOT]]); sy += [new] * N_SHOT
-        qx.append(ds.X[idx[N_SHOT : N_SHOT + N_QUERY]]); qy += [new] * N_QUERY
+        sx.append(ds.X[idx[:N_SHOT]])
+        sy += [new] * N_SHOT
+        qx.append(ds.X[idx[N_SHOT : N_SHOT + N_QUERY]])
+        qy += [new] * N_QUERY
     return (
-        torch.from_numpy(np.concatenate(sx)), torch.tensor(sy),
-        torch.from_numpy(np.concatenate(qx)), torch.tensor(qy),
+        torch.from_numpy(np.concatenate(sx)),
+        torch.tensor(sy),
+        torch.from_numpy(np.concatenate(qx)),
+        torch.tensor(qy),
     )

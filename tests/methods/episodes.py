@@ -38,7 +38,10 @@ def easy_episode(n_query: int = 5, seed: int = 0) -> tuple[Tensor, Tensor, Tenso
     for c in range(N_WAY):
         wave = torch.sin(2 * torch.pi * t / (4 + 12 * c))
         x = 100.0 * 1.5**c * (1 + 0.5 * wave)[None, :, None, None] + torch.randn(
-            N_SHOT + n_query, LENGTH, 4, 4, generator=gen)
-        sx.append(x[:N_SHOT]); sy += [c] * N_SHOT
-        qx.append(x[N_SHOT:]); qy += [c] * n_query
+            N_SHOT + n_query, LENGTH, 4, 4, generator=gen
+        )
+        sx.append(x[:N_SHOT])
+        sy += [c] * N_SHOT
+        qx.append(x[N_SHOT:])
+        qy += [c] * n_query
     return torch.cat(sx), torch.tensor(sy), torch.cat(qx), torch.tensor(qy)

@@ -33,7 +33,7 @@ def _old_precise_bn(model, bundle, x, cfg, epoch, device, samples=256):
     pos = rng.permutation(len(pools.anchors))[:samples]
     idx = random_selection(pools, cfg["n_frames"], rng, anchors=pos)
     for b in range(0, len(idx), cfg["batch_size"]):
-        model(x[torch.from_numpy(idx[b: b + cfg["batch_size"]])].to(device))
+        model(x[torch.from_numpy(idx[b : b + cfg["batch_size"]])].to(device))
     for m, mom in zip(bns, saved):
         m.momentum = mom
 
@@ -87,4 +87,3 @@ def test_knowledge_recalibration_is_the_old_pass():
     _recalibrate(new, x, torch.device("cpu"))
     _same_statistics(old, new)
     assert not new.training
-

@@ -11,17 +11,24 @@ from tests.data import bombs
 
 def test_shots_beyond_a_files_declared_samples_are_refused_from_its_headers(tmp_path):
     # 70 samples of at least 7 classes: the smallest class has at most 10, so n <= 9.
-    path = bombs.npz(tmp_path / "set.npz", {"X": ((70, 1000, 4, 4), "f4", None), "y": ((70,), "i8", None),
-                                           "classes": ((7,), "U4", None)})
+    path = bombs.npz(
+        tmp_path / "set.npz",
+        {"X": ((70, 1000, 4, 4), "f4", None), "y": ((70,), "i8", None), "classes": ((7,), "U4", None)},
+    )
     nshot_space.check_data(nshot.plan("quick", shots="1,9"), path)
-    with pytest.raises(InputError, match=r"^--shots 10 is too large: set.npz holds 70 samples of at least 7 "
-                                         r"classes, so n can be at most 9$"):
+    with pytest.raises(
+        InputError,
+        match=r"^--shots 10 is too large: set.npz holds 70 samples of at least 7 "
+        r"classes, so n can be at most 9$",
+    ):
         nshot_space.check_data(nshot.plan("quick", shots="10"), path)
 
 
 def test_a_bad_file_is_refused_before_ray_starts(tmp_path):
-    path = bombs.npz(tmp_path / "bomb.npz", {"X": ((2**31, 1000, 4, 4), "f4", 1000), "y": ((2,), "i8", None),
-                                            "classes": ((3,), "U4", None)})
+    path = bombs.npz(
+        tmp_path / "bomb.npz",
+        {"X": ((2**31, 1000, 4, 4), "f4", 1000), "y": ((2,), "i8", None), "classes": ((3,), "U4", None)},
+    )
     with pytest.raises(InputError, match=r"^materials file bomb.npz: y must have shape \(2147483648,\)"):
         nshot_space.check_data(nshot.plan("quick"), path)
     mat = tmp_path / "set.mat"  # a missing file is the sweep's own error; a .mat is read too

@@ -10,18 +10,18 @@ def test_eta_weighs_what_is_left_by_its_cost():
     assert eta.seconds_left(0.0, 2) is None  # nothing finished: no rate yet
     eta.start("a", 0.0)
     eta.start("b", 0.0)
-    eta.end("a", 10.0, finished=True)        # 10 s for 1 unit
+    eta.end("a", 10.0, finished=True)  # 10 s for 1 unit
     eta.start("c", 10.0)
     # b: 1 unit = 10 s, 12 s in: nothing left of it; c: 40 s, 2 s in: 38; d pending: 20.
     assert eta.seconds_left(12.0, 2) == (38.0 + 20.0) / 2
-    eta.end("b", 12.0, finished=False)       # a failure is no measure of the rate
+    eta.end("b", 12.0, finished=False)  # a failure is no measure of the rate
     assert eta.spent == 10.0 and eta.units == 1.0
 
 
 def test_eta_ignores_trials_skipped_as_finished_before():
     eta = Eta({"a": 1.0, "b": 1.0}, skip=frozenset({"a"}))
     eta.start("a", 0.0)
-    eta.end("a", 0.1, finished=True)         # a resumed sweep skips it in no time
+    eta.end("a", 0.1, finished=True)  # a resumed sweep skips it in no time
     assert eta.units == 0.0 and eta.seconds_left(1.0, 1) is None
 
 

@@ -11,8 +11,10 @@ def test_an_authentication_refusal_says_how_to_give_the_token():
     # Ray 2.60 puts the GCS's refusal in the text of the cause of a ConnectionError.
     try:
         try:
-            raise RuntimeError("Failed to connect to GCS. Last connection error: Traceback ...\n"
-                               "ray.exceptions.AuthenticationError: RPC error: InvalidAuthToken: ...")
+            raise RuntimeError(
+                "Failed to connect to GCS. Last connection error: Traceback ...\n"
+                "ray.exceptions.AuthenticationError: RPC error: InvalidAuthToken: ..."
+            )
         except RuntimeError as inner:
             raise ConnectionError("Failed to connect to Ray cluster at 10.0.0.1:6379") from inner
     except ConnectionError as e:
@@ -60,12 +62,15 @@ class _FakeRay:
 START_FAILED = ConnectionAbortedError("Initialization failure from server:\nTraceback ...\nRuntimeError")
 
 
-@pytest.mark.parametrize("address, errors, calls, ok", [
-    ("ray://127.0.0.1:10001", [START_FAILED], 2, True),  # a failed server start: one more try
-    ("ray://127.0.0.1:10001", [START_FAILED] * 5, 2, False),  # then the one-line error
-    ("ray://127.0.0.1:10001", [ConnectionError("ray client connection timeout")], 1, False),
-    ("127.0.0.1:6379", [START_FAILED], 1, False),  # not a Ray Client: nothing to retry
-])
+@pytest.mark.parametrize(
+    "address, errors, calls, ok",
+    [
+        ("ray://127.0.0.1:10001", [START_FAILED], 2, True),  # a failed server start: one more try
+        ("ray://127.0.0.1:10001", [START_FAILED] * 5, 2, False),  # then the one-line error
+        ("ray://127.0.0.1:10001", [ConnectionError("ray client connection timeout")], 1, False),
+        ("127.0.0.1:6379", [START_FAILED], 1, False),  # not a Ray Client: nothing to retry
+    ],
+)
 def test_a_ray_client_whose_server_failed_to_start_connects_once_more(monkeypatch, address, errors, calls, ok):
     import sys
 

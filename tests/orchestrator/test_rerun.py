@@ -19,13 +19,21 @@ def _spec(trial):
 
 def _rerun(monkeypatch, tmp_path, space, spec):
     """``rerun`` on a stand-in store holding one trial with this config tag (no MLflow here)."""
+
     def get_run(run_id):
         if run_id == "trial":
-            tags = {"tactile_tune.role": "trial", "mlflow.parentRunId": "sweep",
-                    "tactile_tune.config": spec if isinstance(spec, str) else json.dumps(spec)}
+            tags = {
+                "tactile_tune.role": "trial",
+                "mlflow.parentRunId": "sweep",
+                "tactile_tune.config": spec if isinstance(spec, str) else json.dumps(spec),
+            }
         else:
-            tags = {"tactile_tune.space": space, "tactile_tune.profile": "smoke",
-                    "tactile_tune.data": "synthetic", "tactile_tune.options": "{}"}
+            tags = {
+                "tactile_tune.space": space,
+                "tactile_tune.profile": "smoke",
+                "tactile_tune.data": "synthetic",
+                "tactile_tune.options": "{}",
+            }
         return SimpleNamespace(data=SimpleNamespace(tags=tags, metrics={}), info=SimpleNamespace(run_name=run_id))
 
     monkeypatch.setattr(rerun_module, "open_store", lambda uri: ("sqlite:///x.db", SimpleNamespace(get_run=get_run)))

@@ -37,8 +37,17 @@ def test_a_space_has_what_the_interface_requires(name):
     space = get_space(name)
     assert isinstance(space, Space) and space.name == name
     assert space.summary and space.trainable and space.required
-    for hook in (space.plan, space.studies, space.profiles, space.prepare, space.report, space.compare_cells,
-                 space.space_file, space.check_settings, space.rerun_options):
+    for hook in (
+        space.plan,
+        space.studies,
+        space.profiles,
+        space.prepare,
+        space.report,
+        space.compare_cells,
+        space.space_file,
+        space.check_settings,
+        space.rerun_options,
+    ):
         assert callable(hook)
     assert all(isinstance(p, str) for p in space.precisions) and "auto" in space.precisions
     assert all(len(rule) == 4 and isinstance(rule[0], type) for rule in space.settable.values())
@@ -113,10 +122,16 @@ def test_a_registered_space_is_what_every_entry_point_asks(tmp_path):
     def space_file(spec, path, threads, sets):
         return SweepPlan("toy", spec["name"], "smoke", [], description=f"from {path.name}")
 
-    toy = register_space(dataclasses.replace(
-        get_space("glove_grid"), name="toy", trainable="toy", space_file=space_file,
-        report=lambda rec, out: ("the toy's report", []),
-        compare_cells=lambda rec: (("toy key",), {("a",): {}})))
+    toy = register_space(
+        dataclasses.replace(
+            get_space("glove_grid"),
+            name="toy",
+            trainable="toy",
+            space_file=space_file,
+            report=lambda rec, out: ("the toy's report", []),
+            compare_cells=lambda rec: (("toy key",), {("a",): {}}),
+        )
+    )
     assert get_space("toy") is toy and list(all_spaces()) == [*NAMES, "toy"]
     path = tmp_path / "s.yaml"
     path.write_text("trainable: toy\nname: mine\n")

@@ -26,8 +26,10 @@ def test_csv_prefers_numeric_rows():
 
 
 def _run(status: str, tags: dict, run_id: str = "r", run_name: str = "r"):
-    return SimpleNamespace(info=SimpleNamespace(status=status, run_id=run_id, run_name=run_name),
-                           data=SimpleNamespace(tags={f"tactile_tune.{k}": v for k, v in tags.items()}))
+    return SimpleNamespace(
+        info=SimpleNamespace(status=status, run_id=run_id, run_name=run_name),
+        data=SimpleNamespace(tags={f"tactile_tune.{k}": v for k, v in tags.items()}),
+    )
 
 
 def _record(state: str, trials: int, runs: list) -> SweepRecord:
@@ -36,14 +38,18 @@ def _record(state: str, trials: int, runs: list) -> SweepRecord:
 
 
 def test_a_report_opens_with_what_is_missing_and_why():
-    runs = [_run("FINISHED", {"outcome": "completed"}), _run("FINISHED", {"outcome": "diverged"}),
-            _run("FAILED", {})]
+    runs = [_run("FINISHED", {"outcome": "completed"}), _run("FINISHED", {"outcome": "diverged"}), _run("FAILED", {})]
     rec = _record("interrupted", 4, runs)
     assert rec.finished == runs[:1]  # a diverged run has no result to count
     lines = banner(rec, "Each cell: x.")
     assert lines[0].startswith("Data: SYNTHETIC") and lines[2] == "Each cell: x. Sweep s1, MLflow parent run p1."
-    assert lines[1] == status_line(rec) == (
-        "INCOMPLETE: sweep s1 was interrupted; 2 of 4 trials are missing from these tables "
-        "(0 running or interrupted, 1 failed, 1 not started).")
+    assert (
+        lines[1]
+        == status_line(rec)
+        == (
+            "INCOMPLETE: sweep s1 was interrupted; 2 of 4 trials are missing from these tables "
+            "(0 running or interrupted, 1 failed, 1 not started)."
+        )
+    )
     done = _record("finished", 1, runs[:1])
     assert status_line(done) is None and len(banner(done, "x")) == 2

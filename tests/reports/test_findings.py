@@ -73,7 +73,9 @@ def test_glove_findings_read_the_papers_comparisons():
 
 
 def test_an_lr_best_at_an_end_of_the_range_says_so():
-    rows = {("lr", v, 1): {"test_top1": [t] * 3, "val_top1": [t] * 3}
-            for v, t in (("0.1", 0.3), ("0.001", 0.2), ("1e-06", 0.1))}
+    rows = {
+        ("lr", v, 1): {"test_top1": [t] * 3, "val_top1": [t] * 3}
+        for v, t in (("0.1", 0.3), ("0.001", 0.2), ("1e-06", 0.1))
+    }
     found = glove_findings(_groups(rows))
     assert [f.comparison for f in found] == ["best by val is an end of the range, 0.1, vs 1e-06"]

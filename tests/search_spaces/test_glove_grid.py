@@ -50,15 +50,18 @@ def test_set_overrides_fixed_values():
     assert {t.config["arch"] for t in p.trials} == {"resnet18"}
 
 
-@pytest.mark.parametrize("sets, message", [
-    ({"colour": "red"}, "unknown --set key 'colour'"),
-    ({"lr": "-1"}, "lr=-1 is out of range"),
-    ({"lr": "fast"}, "bad value for lr"),
-    ({"epochs": "0"}, "epochs=0 is out of range"),
-    ({"dropout": "1.5"}, "dropout=1.5 is out of range"),
-    ({"arch": "vgg"}, "unknown model 'vgg'"),
-    ({"n_frames": "9"}, "n_frames=9 is out of range"),
-])
+@pytest.mark.parametrize(
+    "sets, message",
+    [
+        ({"colour": "red"}, "unknown --set key 'colour'"),
+        ({"lr": "-1"}, "lr=-1 is out of range"),
+        ({"lr": "fast"}, "bad value for lr"),
+        ({"epochs": "0"}, "epochs=0 is out of range"),
+        ({"dropout": "1.5"}, "dropout=1.5 is out of range"),
+        ({"arch": "vgg"}, "unknown model 'vgg'"),
+        ({"n_frames": "9"}, "n_frames=9 is out of range"),
+    ],
+)
 def test_bad_sets(sets, message):
     with pytest.raises(InputError, match=message):
         plan("batch_size", "smoke", sets)
@@ -69,10 +72,13 @@ def test_setting_the_varied_value_is_refused():
         plan("lr", "smoke", {"lr": "0.1"})
 
 
-@pytest.mark.parametrize("study, profile, message", [
-    ("colour", "smoke", "unknown study 'colour'"),
-    ("lr", "huge", "unknown profile 'huge'"),
-])
+@pytest.mark.parametrize(
+    "study, profile, message",
+    [
+        ("colour", "smoke", "unknown study 'colour'"),
+        ("lr", "huge", "unknown profile 'huge'"),
+    ],
+)
 def test_unknown_names(study, profile, message):
     with pytest.raises(InputError, match=message):
         plan(study, profile, {})

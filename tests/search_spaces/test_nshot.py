@@ -30,14 +30,17 @@ def test_shots_parsing():
         parse_shots("0,1", ())
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    ({"methods": "OL-max"}, "unknown method 'OL-max'"),
-    ({"splits": 0}, "--splits=0 is out of range"),
-    ({"runs": -1}, "--runs=-1 is out of range"),
-    ({"sets": {"knowledge_epochs": "0"}}, "knowledge_epochs=0 is out of range"),
-    ({"sets": {"colour": "1"}}, "unknown --set key 'colour'"),
-    ({"profile": "huge"}, "unknown profile 'huge'"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"methods": "OL-max"}, "unknown method 'OL-max'"),
+        ({"splits": 0}, "--splits=0 is out of range"),
+        ({"runs": -1}, "--runs=-1 is out of range"),
+        ({"sets": {"knowledge_epochs": "0"}}, "knowledge_epochs=0 is out of range"),
+        ({"sets": {"colour": "1"}}, "unknown --set key 'colour'"),
+        ({"profile": "huge"}, "unknown profile 'huge'"),
+    ],
+)
 def test_bad_plans(kwargs, message):
     with pytest.raises(InputError, match=message):
         plan(**kwargs)

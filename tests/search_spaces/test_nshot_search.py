@@ -56,18 +56,21 @@ def test_a_knob_given_with_set_is_fixed_and_not_searched():
     assert spec["key"] == "nshot/search/abc123" and spec["run_name"] == "OL-mean steps=12"
 
 
-@pytest.mark.parametrize("sets, kw, message", [
-    ({}, {}, "nshot --search optuna needs --set method=NAME, one of the methods with knobs: NK, OL-FCL"),
-    ({"method": "OL-max"}, {}, "unknown method 'OL-max'; methods with knobs to search: NK"),
-    ({"method": "NN"}, {}, "method NN has no knobs to search"),
-    ({"method": "OL-mean"}, {"scheduler": "asha"}, "--scheduler asha does not apply to nshot"),
-    ({"method": "OL-mean"}, {"trials": 0}, "--trials=0 is out of range"),
-    ({"method": "OL-mean", "lr": "0.1"}, {}, "unknown --set key 'lr' for nshot --search optuna"),
-    ({"method": "OL-mean", "steps": "0"}, {}, "steps=0 is out of range"),
-    ({"method": "OL-mean", "s": "-1"}, {}, "s=-1 is out of range"),
-    ({"method": "OL-mean", "steps": "5", "s": "1"}, {}, "nothing to search: every parameter is fixed"),
-    ({"method": "OL-mean"}, {"runs": 0}, "--runs=0 is out of range"),
-])
+@pytest.mark.parametrize(
+    "sets, kw, message",
+    [
+        ({}, {}, "nshot --search optuna needs --set method=NAME, one of the methods with knobs: NK, OL-FCL"),
+        ({"method": "OL-max"}, {}, "unknown method 'OL-max'; methods with knobs to search: NK"),
+        ({"method": "NN"}, {}, "method NN has no knobs to search"),
+        ({"method": "OL-mean"}, {"scheduler": "asha"}, "--scheduler asha does not apply to nshot"),
+        ({"method": "OL-mean"}, {"trials": 0}, "--trials=0 is out of range"),
+        ({"method": "OL-mean", "lr": "0.1"}, {}, "unknown --set key 'lr' for nshot --search optuna"),
+        ({"method": "OL-mean", "steps": "0"}, {}, "steps=0 is out of range"),
+        ({"method": "OL-mean", "s": "-1"}, {}, "s=-1 is out of range"),
+        ({"method": "OL-mean", "steps": "5", "s": "1"}, {}, "nothing to search: every parameter is fixed"),
+        ({"method": "OL-mean"}, {"runs": 0}, "--runs=0 is out of range"),
+    ],
+)
 def test_bad_searches(sets, kw, message):
     with pytest.raises(InputError, match=message.replace("(", r"\(")):
         _plan(sets, **kw)
@@ -93,5 +96,15 @@ def test_the_search_and_its_confirmation_are_the_recorded_ones():
     trials = best_trials(best, 2)
     rows = [[t.key, t.study, t.repeat, t.run_name, t.config, list(t.read_at)] for t in trials]
     assert hashlib.sha1(json.dumps(rows, default=str).encode()).hexdigest()[:16] == "505ec63c4ca8fff2"
-    assert list(trials[0].config)[:10] == ["knowledge_lr", "l2", "feature_dim", "precision", "knowledge_epochs",
-                                           "finetune_steps", "nk_epochs", "shots", "runs", "threads"]
+    assert list(trials[0].config)[:10] == [
+        "knowledge_lr",
+        "l2",
+        "feature_dim",
+        "precision",
+        "knowledge_epochs",
+        "finetune_steps",
+        "nk_epochs",
+        "shots",
+        "runs",
+        "threads",
+    ]

@@ -6,10 +6,16 @@ from tactile_tune.errors import InputError
 from tactile_tune.search_spaces.search import Dist
 
 
-@pytest.mark.parametrize("kind, args, message", [
-    ("loguniform", (0, 1), "need 0 < low < high"), ("uniform", (2, 1), "need low < high"),
-    ("choice", (), "at least one value"), ("normal", (0, 1), "unknown distribution"),
-    ("uniform", ("a", 1), "must be numbers")])
+@pytest.mark.parametrize(
+    "kind, args, message",
+    [
+        ("loguniform", (0, 1), "need 0 < low < high"),
+        ("uniform", (2, 1), "need low < high"),
+        ("choice", (), "at least one value"),
+        ("normal", (0, 1), "unknown distribution"),
+        ("uniform", ("a", 1), "must be numbers"),
+    ],
+)
 def test_bad_distributions_are_refused(kind, args, message):
     with pytest.raises(InputError, match=message):
         Dist(kind, args)

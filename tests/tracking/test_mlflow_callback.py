@@ -16,9 +16,12 @@ def _trial(tid, key, tmp_path, error=None):
     if error:
         err = tmp_path / f"{tid}.txt"
         err.write_text(f"Traceback (most recent call last):\n  ...\n{error}\n")
-    return SimpleNamespace(trial_id=tid, checkpoint=None, error_file=str(err) if err else None,
-                           config={"trial": {"key": key, "study": "lr", "repeat": 0,
-                                             "run_name": key, "lr": 0.1}})
+    return SimpleNamespace(
+        trial_id=tid,
+        checkpoint=None,
+        error_file=str(err) if err else None,
+        config={"trial": {"key": key, "study": "lr", "repeat": 0, "run_name": key, "lr": 0.1}},
+    )
 
 
 def _logger(tmp_path):
@@ -33,8 +36,11 @@ def _logger(tmp_path):
 
 def test_outcomes_are_told_apart_and_epochs_logged_once(tmp_path):
     log, client, exp, parent = _logger(tmp_path)
-    ok, div, bad = (_trial("a", "k/a", tmp_path), _trial("b", "k/b", tmp_path),
-                    _trial("c", "k/c", tmp_path, error="RuntimeError: boom"))
+    ok, div, bad = (
+        _trial("a", "k/a", tmp_path),
+        _trial("b", "k/b", tmp_path),
+        _trial("c", "k/c", tmp_path, error="RuntimeError: boom"),
+    )
     for t in (ok, div, bad):
         log.on_trial_start(0, [], t)
     for step in (1, 2, 2, 1):  # a replayed epoch after a restore is not logged twice
@@ -45,8 +51,10 @@ def test_outcomes_are_told_apart_and_epochs_logged_once(tmp_path):
     log.on_trial_error(0, [], bad)
     log.flush()
 
-    runs = {r.data.tags["tactile_tune.trial_key"]: r for r in client.search_runs(
-        [exp], f"tags.`mlflow.parentRunId` = '{parent}'")}
+    runs = {
+        r.data.tags["tactile_tune.trial_key"]: r
+        for r in client.search_runs([exp], f"tags.`mlflow.parentRunId` = '{parent}'")
+    }
     assert set(runs) == {"k/a", "k/b", "k/c"}
     assert [m.step for m in client.get_metric_history(runs["k/a"].info.run_id, "train_loss")] == [1, 2]
     assert runs["k/a"].data.tags["tactile_tune.outcome"] == "completed"
@@ -92,15 +100,25 @@ def test_a_resumed_trial_first_writes_epochs_ray_had_but_mlflow_missed(tmp_path)
     log.flush()
     trial_dir = tmp_path / "trial_a"
     trial_dir.mkdir()
-    rows = [{"epoch": e, "train_loss": 1.0 / e, "time_this_iter_s": 2.0 + e, "training_iteration": e,
-             "config": {"trial": {"key": "k/a"}}} for e in (1, 2, 3)]
+    rows = [
+        {
+            "epoch": e,
+            "train_loss": 1.0 / e,
+            "time_this_iter_s": 2.0 + e,
+            "training_iteration": e,
+            "config": {"trial": {"key": "k/a"}},
+        }
+        for e in (1, 2, 3)
+    ]
     (trial_dir / "result.json").write_text(
-        "".join(json.dumps(r) + "\n" for r in rows) + '{"epoch": 4, "train_lo')  # cut by the kill
+        "".join(json.dumps(r) + "\n" for r in rows) + '{"epoch": 4, "train_lo'
+    )  # cut by the kill
 
     again = MlflowSweepLogger(log.uri, exp, parent, {})
     again.setup()
-    t2 = SimpleNamespace(**vars(_trial("z", "k/a", tmp_path)), local_path=str(trial_dir),
-                         path=str(tmp_path / "nowhere"))
+    t2 = SimpleNamespace(
+        **vars(_trial("z", "k/a", tmp_path)), local_path=str(trial_dir), path=str(tmp_path / "nowhere")
+    )
     again.on_trial_start(0, [], t2)
     again.on_trial_complete(0, [], t2)
     again.flush()
@@ -123,8 +141,10 @@ def test_a_trial_that_reports_once_is_completed_whatever_its_epochs_knob(tmp_pat
         log.on_trial_result(0, [], t, {"epoch": 1, "val_acc": 0.5})
         log.on_trial_complete(0, [], t)
     log.flush()
-    runs = {r.data.tags["tactile_tune.trial_key"]: r for r in client.search_runs(
-        [exp], f"tags.`mlflow.parentRunId` = '{parent}'")}
+    runs = {
+        r.data.tags["tactile_tune.trial_key"]: r
+        for r in client.search_runs([exp], f"tags.`mlflow.parentRunId` = '{parent}'")
+    }
     assert runs["k/once"].data.tags["tactile_tune.outcome"] == "completed"
     assert runs["k/short"].data.tags["tactile_tune.outcome"] == "stopped"
 
@@ -141,8 +161,7 @@ def test_trials_stopped_by_ctrl_c_are_not_taken_as_finished(tmp_path):
     """Ray calls every trial it stops at the experiment's end TERMINATED; only those that
     completed (or were restored finished) may be reconciled as done."""
     log, client, exp, parent = _logger(tmp_path)
-    done, cut, restored = (_trial("a", "k/a", tmp_path), _trial("b", "k/b", tmp_path),
-                           _trial("c", "k/c", tmp_path))
+    done, cut, restored = (_trial("a", "k/a", tmp_path), _trial("b", "k/b", tmp_path), _trial("c", "k/c", tmp_path))
     for t in (done, cut):
         log.on_trial_start(0, [], t)
     log.on_trial_result(0, [], cut, {"epoch": 1, "train_loss": 1.0})
@@ -160,23 +179,26 @@ def test_a_writer_behind_catches_up_with_one_call_per_run(tmp_path):
         log.on_trial_start(0, [], t)
     calls = []
     log_batch = log.client.log_batch
+
     def counted(run_id, *a, **k):  # the calls that carry epochs' metrics
         if a and a[0]:
             calls.append(run_id)
         return log_batch(run_id, *a, **k)
+
     log.client.log_batch = counted
     gate = threading.Event()
     log._submit(gate.wait)  # the writer is busy: the next 40 results queue up behind it
     for step in range(1, 21):
         for t in (a, b):
-            log.on_trial_result(0, [], t, {"epoch": step, "train_loss": 1.0 / step,
-                                           "node": f"n{step}"})
+            log.on_trial_result(0, [], t, {"epoch": step, "train_loss": 1.0 / step, "node": f"n{step}"})
     log.on_trial_complete(0, [], a)
     log.on_trial_result(0, [], b, {"epoch": 21, "train_loss": 0.01})
     gate.set()
     log.flush()
-    runs = {r.data.tags["tactile_tune.trial_key"]: r for r in client.search_runs(
-        [exp], f"tags.`mlflow.parentRunId` = '{parent}'")}
+    runs = {
+        r.data.tags["tactile_tune.trial_key"]: r
+        for r in client.search_runs([exp], f"tags.`mlflow.parentRunId` = '{parent}'")
+    }
     for key, last in (("k/a", 20), ("k/b", 21)):
         hist = client.get_metric_history(runs[key].info.run_id, "train_loss")
         assert sorted(m.step for m in hist) == list(range(1, last + 1))
@@ -201,10 +223,25 @@ def test_a_searched_trials_params_and_config_tag_are_the_recorded_ones(tmp_path)
     run = client.get_run(log.by_key["glove_grid/search/abc123"])
     assert run.info.run_name == "resnet10_v1 batch_size=64 dropout=0.25 lr=0.00123 n_frames=2"
     assert run.data.params == {
-        "arch": "resnet10_v1", "lr": "0.00123456", "epochs": "1", "batch_size": "64", "dropout": "0.25",
-        "n_frames": "2", "lr_period": "1000.0", "precision": "auto", "protocol": "2", "study": "search",
-        "space": "glove_grid", "searched": "batch_size,dropout,lr,n_frames", "samples_per_epoch": "54",
-        "threads": "1", "read_at": "1", "key": "glove_grid/search/abc123",
-        "value": "batch_size=64 dropout=0.25 lr=0.00123 n_frames=2", "seed": "234056", "repeat": "0"}
+        "arch": "resnet10_v1",
+        "lr": "0.00123456",
+        "epochs": "1",
+        "batch_size": "64",
+        "dropout": "0.25",
+        "n_frames": "2",
+        "lr_period": "1000.0",
+        "precision": "auto",
+        "protocol": "2",
+        "study": "search",
+        "space": "glove_grid",
+        "searched": "batch_size,dropout,lr,n_frames",
+        "samples_per_epoch": "54",
+        "threads": "1",
+        "read_at": "1",
+        "key": "glove_grid/search/abc123",
+        "value": "batch_size=64 dropout=0.25 lr=0.00123 n_frames=2",
+        "seed": "234056",
+        "repeat": "0",
+    }
     tag = run.data.tags["tactile_tune.config"]
     assert hashlib.sha1(tag.encode()).hexdigest()[:16] == "5fd589ef9f110f14"

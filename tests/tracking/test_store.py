@@ -68,12 +68,15 @@ def test_a_store_in_a_folder_that_cannot_be_written_names_it(tmp_path):
         check_reachable(f"sqlite:///{where}/mlflow.db")
 
 
-@pytest.mark.parametrize("uri, driver, package", [
-    ("postgresql://u:secret@127.0.0.1:1/db", "psycopg", "psycopg[binary]"),
-    ("postgresql+psycopg2://u:secret@127.0.0.1:1/db", "psycopg2", "psycopg2-binary"),
-    ("mysql://u:secret@127.0.0.1:1/db", "MySQLdb", "mysqlclient"),
-    ("mssql://u:secret@127.0.0.1:1/db", "pyodbc", "pyodbc"),
-])
+@pytest.mark.parametrize(
+    "uri, driver, package",
+    [
+        ("postgresql://u:secret@127.0.0.1:1/db", "psycopg", "psycopg[binary]"),
+        ("postgresql+psycopg2://u:secret@127.0.0.1:1/db", "psycopg2", "psycopg2-binary"),
+        ("mysql://u:secret@127.0.0.1:1/db", "MySQLdb", "mysqlclient"),
+        ("mssql://u:secret@127.0.0.1:1/db", "pyodbc", "pyodbc"),
+    ],
+)
 def test_a_database_uri_without_its_driver_names_the_driver(uri, driver, package):
     pytest.importorskip("sqlalchemy")
     try:
@@ -83,8 +86,10 @@ def test_a_database_uri_without_its_driver_names_the_driver(uri, driver, package
         pass
     with pytest.raises(InputError) as e:
         check_reachable(uri)
-    assert str(e.value) == (f"tracking store {redact(uri)} needs the database driver {driver!r}, which is "
-                            f"not installed: pip install '{package}'")
+    assert str(e.value) == (
+        f"tracking store {redact(uri)} needs the database driver {driver!r}, which is "
+        f"not installed: pip install '{package}'"
+    )
     assert "secret" not in str(e.value)
 
 

@@ -59,8 +59,16 @@ def test_a_constant_network_scores_its_share_of_the_classes(tiny_bundle):
 
 def test_only_the_asked_parts_are_scored_and_one_frame_copies_the_random_metrics(tiny_bundle):
     b = tiny_bundle(1)
-    m = _evaluate(Constant(b.n_classes), b, torch.from_numpy(b.x), {**CFG, "n_frames": 1}, "cpu", keep_confusion=False,
-                  parts=("val",), cluster=True)
+    m = _evaluate(
+        Constant(b.n_classes),
+        b,
+        torch.from_numpy(b.x),
+        {**CFG, "n_frames": 1},
+        "cpu",
+        keep_confusion=False,
+        parts=("val",),
+        cluster=True,
+    )
     assert set(m) == {"val_top1", "val_top3", "val_cluster_top1", "val_cluster_top3"}
     assert m["val_cluster_top1"] == m["val_top1"]
 
@@ -94,12 +102,25 @@ def test_train_glove_runs_an_epoch_and_checkpoints_it(tiny_bundle, ray_address, 
     from ray import tune
 
     b = tiny_bundle(1)
-    cfg = {"key": "glove_grid/test/x/repeat=0", "arch": "resnet10_v1", "lr": 1e-3, "epochs": 1, "batch_size": 8,
-           "dropout": 0.1, "n_frames": 1, "lr_period": 1000.0, "precision": "fp32", "seed": 0, "threads": 1,
-           "read_at": [1]}
-    tuner = tune.Tuner(tune.with_resources(tune.with_parameters(train_glove, bundle=b), {"cpu": 1}),
-                       param_space={"trial": cfg},
-                       run_config=tune.RunConfig(name="glove", storage_path=str(tmp_path), verbose=0))
+    cfg = {
+        "key": "glove_grid/test/x/repeat=0",
+        "arch": "resnet10_v1",
+        "lr": 1e-3,
+        "epochs": 1,
+        "batch_size": 8,
+        "dropout": 0.1,
+        "n_frames": 1,
+        "lr_period": 1000.0,
+        "precision": "fp32",
+        "seed": 0,
+        "threads": 1,
+        "read_at": [1],
+    }
+    tuner = tune.Tuner(
+        tune.with_resources(tune.with_parameters(train_glove, bundle=b), {"cpu": 1}),
+        param_space={"trial": cfg},
+        run_config=tune.RunConfig(name="glove", storage_path=str(tmp_path), verbose=0),
+    )
     result = tuner.fit()[0]
     assert result.error is None
     m = result.metrics
