@@ -8,6 +8,7 @@ search space"); ``tests/orchestrator/test_spaces.py`` then runs it through the c
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -80,6 +81,12 @@ class Space:
     rerun_options: Callable[[dict, dict], dict] = _as_recorded
 
 
+# The built-in spaces: each module defines ``SPACE``.  A new space is one module and one line here.
+BUILTIN = (
+    "tactile_tune.orchestrator.glove_space",
+    "tactile_tune.orchestrator.nshot_space",
+)
+
 _SPACES: dict[str, Space] = {}
 _loaded = False
 
@@ -117,8 +124,6 @@ def _load_builtin() -> None:
     global _loaded
     if _loaded:
         return
-    from tactile_tune.orchestrator import glove_space, nshot_space
-
-    for space in (glove_space.SPACE, nshot_space.SPACE):
-        _add(space)
+    for module in BUILTIN:
+        _add(importlib.import_module(module).SPACE)
     _loaded = True
