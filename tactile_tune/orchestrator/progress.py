@@ -19,8 +19,6 @@ from ray.tune import Callback
 
 from tactile_tune.trials import trial_spec
 
-MODES = ("auto", "live", "plain", "quiet")
-
 
 def expected_cost(cfg: dict) -> float:
     """A trial's expected cost in relative units: the glove grid's model of it, else 1."""

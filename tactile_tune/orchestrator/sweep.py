@@ -298,13 +298,7 @@ def _confirmation(space: Space, plan: SweepPlan, client, exp_id, parent_id) -> S
     runs = [r for r in store.children(client, exp_id, parent_id) if r.data.tags.get(f"{TAG}study") == plan.study]
     if sum(r.info.status in (store.FINISHED, store.FAILED) for r in runs) < plan.search.trials:
         return None
-    complete = [
-        r
-        for r in runs
-        if r.info.status == store.FINISHED
-        and r.data.tags.get(f"{TAG}outcome") == "completed"
-        and metric in r.data.metrics
-    ]
+    complete = [r for r in runs if store.completed(r) and metric in r.data.metrics]
     if not complete:
         return None
     best = max(complete, key=lambda r: r.data.metrics[metric])

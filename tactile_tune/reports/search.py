@@ -21,7 +21,7 @@ from tactile_tune.reports.document import Section, Table  # noqa: E402
 from tactile_tune.reports.record import SweepRecord  # noqa: E402
 from tactile_tune.reports.stats import fmt_cell, fmt_pct, summarize  # noqa: E402
 from tactile_tune.search_spaces.search import Dist, dists_from_json  # noqa: E402
-from tactile_tune.tracking.store import FINISHED, TAG  # noqa: E402
+from tactile_tune.tracking.store import TAG, completed  # noqa: E402
 from tactile_tune.trials import short_value  # noqa: E402
 
 
@@ -140,9 +140,7 @@ def _optuna_study(runs, dists: dict[str, Dist], metric: str):
         cfg = json.loads(r.data.tags.get(f"{TAG}config", "{}"))
         if any(k not in cfg for k in dists):
             continue
-        complete = (
-            r.info.status == FINISHED and r.data.tags.get(f"{TAG}outcome") == "completed" and metric in r.data.metrics
-        )
+        complete = completed(r) and metric in r.data.metrics
         study.add_trial(
             create_trial(
                 params={k: cfg[k] for k in dists},

@@ -219,6 +219,11 @@ FAILED = RunStatus.to_string(RunStatus.FAILED)
 KILLED = RunStatus.to_string(RunStatus.KILLED)
 
 
+def completed(run) -> bool:
+    """A trial run that ran to its end (FINISHED, outcome ``completed``): what a search ranks."""
+    return run.info.status == FINISHED and run.data.tags.get(f"{TAG}outcome") == "completed"
+
+
 def sqlite_path(uri: str) -> Path | None:
     """The database file of a ``sqlite:///`` URI; None for another store."""
     return Path(uri[len("sqlite:///") :]) if uri.startswith("sqlite:///") else None
