@@ -1,7 +1,7 @@
 """ResNets for 32x32 tactile-glove maps, with a shared per-frame trunk.
 
 One :class:`ResNet` class and a table of configurations, as in torchvision's
-``models/resnet.py`` (see ``docs/protocol_glove.md``, "Models"):
+``models/resnet.py`` (see ``docs/protocol_glove.md``, "Networks"):
 
 - ``resnet10_v1``: the glove paper's network.  Its authors built it from ResNet18
   by turning the 7x7 stride-2 stem into a 3x3 stride-1 one and keeping two stages.

@@ -31,7 +31,7 @@ def collect(client: MlflowClient, runs: list) -> dict[tuple[str, str, int], dict
             values = {m: {read_at[0]: run.data.metrics.get(m)} for m in METRICS}
         else:
             values = {m: {h.step: h.value for h in client.get_metric_history(run.info.run_id, m)} for m in METRICS}
-        # A trial shared by several studies (plan._shared) counts in each of them.
+        # A trial shared by several studies (``glove_grid._shared``) counts in each of them.
         # Its aliases are read at its last epoch only.
         members = [(p["study"], p["value"], read_at)] + [
             (*a.split(":", 1), read_at[-1:]) for a in p.get("aliases", "").split(",") if a

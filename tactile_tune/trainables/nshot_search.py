@@ -1,6 +1,6 @@
 """The trainable of an nshot search: a method's knobs scored on knowledge-set episodes.
 
-No task class is seen (``search_spaces/nshot_search.py``): the inner-knowledge
+No task class is seen (``trials.inner_split``): the inner-knowledge
 network is trained once, before the search, on the inner-knowledge classes
 (:func:`inner_knowledge`, cached under the cache folder), and shipped to every
 trial through the object store.  A trial builds the method with its knobs and
