@@ -104,13 +104,17 @@ def _run_sweep(space: Space, plan: SweepPlan, opts: RunOptions) -> Outcome:
         # holds as finished are skipped in any case (see _fit).
         tune_resume = opts.resume and state_exists
         connect(address)
-        parent_id = _start_parent(client, exp_id, parent, plan, prepared, name)
         try:
+            parent_id = _start_parent(client, exp_id, parent, plan, prepared, name)
             return _phases(
                 space, plan, prepared, opts, name, storage, uri, client, exp_id, parent_id, via_client, tune_resume
             )
         except KeyboardInterrupt:  # Ctrl-C where Ray Tune's handler is not (yet, or any more)
-            _mark_stopped(client, exp_id, parent_id)
+            # The parent run may exist without its id here (Ctrl-C as it was created): look it up.
+            found = store.find_parent(client, exp_id, name)
+            if found is None:  # stopped before the sweep had a record: nothing to resume
+                raise
+            _mark_stopped(client, exp_id, found.info.run_id)
             raise Interrupted(name) from None
 
 
