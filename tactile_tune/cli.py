@@ -82,6 +82,7 @@ def entry() -> None:
 
 
 @click.group(cls=Cli)
+@click.version_option(package_name="tactile-tune", prog_name="tactile-tune")
 def main() -> None:
     """Reproduce the tactile glove and n-shot papers as Ray Tune sweeps recorded in MLflow."""
 

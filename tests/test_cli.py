@@ -213,3 +213,11 @@ def test_overwrite_in_a_script_needs_yes(monkeypatch):
     monkeypatch.setattr(sys, "stdin", open(os.devnull))
     with pytest.raises(InputError, match=r"discards sweep 'x'\. In a script, add --yes to confirm"):
         _ask_before_discarding("--overwrite discards sweep 'x'")
+
+
+def test_version_prints_the_installed_package_version():
+    from importlib.metadata import version
+
+    result = CliRunner().invoke(main, ["--version"])
+    assert result.exit_code == 0
+    assert result.output.strip() == f"tactile-tune, version {version('tactile-tune')}"
