@@ -8,6 +8,7 @@ import csv
 import json
 import math
 from collections import defaultdict
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -23,17 +24,24 @@ from tactile_tune.reports.stats import fmt_cell, fmt_pct  # noqa: E402
 from tactile_tune.tracking.store import TAG  # noqa: E402
 
 
-def protocol_runs(rec: SweepRecord) -> list:
-    """The finished per-split trials: all of a grid sweep's, a search's confirmation trials."""
-    if not rec.parent.data.tags.get(f"{TAG}search"):
-        return rec.finished
-    return [r for r in rec.finished if r.data.tags.get(f"{TAG}study") == "best"]
+def protocol_runs(rec: SweepRecord, study: str = "transfer") -> list:
+    """The finished per-split trials of one study.
+
+    ``transfer`` (Tables I and II, Figs. 5 and 6): a grid sweep's transfer trials (older records
+    carry no study tag), or a search's confirmation trials. ``efficiency``: the sample-efficiency
+    study's trials (section IV-D), which no search has.
+    """
+    tagged = [(r, r.data.tags.get(f"{TAG}study")) for r in rec.finished]
+    if study == "transfer":
+        want = ("best",) if rec.parent.data.tags.get(f"{TAG}search") else ("transfer", None)
+        return [r for r, s in tagged if s in want]
+    return [r for r, s in tagged if s == study]
 
 
-def load_rows(rec: SweepRecord) -> dict[int, tuple[str, list[tuple]]]:
-    """split index -> (run id, rows of (kind, method, shots, run, s_factor, accuracy))."""
+def load_rows(rec: SweepRecord, study: str = "transfer") -> dict[int, tuple[str, list[tuple]]]:
+    """split index -> (run id, rows of (kind, method, shots, run, s_factor, accuracy)), for one study."""
     out = {}
-    for run in protocol_runs(rec):
+    for run in protocol_runs(rec, study):
         with rec.artifact(run, "accuracies.csv").open() as f:
             rows = [
                 (r["kind"], r["method"], int(r["shots"]), int(r["run"]), float(r["s_factor"]), float(r["accuracy"]))
@@ -54,7 +62,8 @@ def table_one(splits: dict) -> list[dict]:
                 per[(m, n)].append(a)
                 by_split[(m, n)].append(a)
         for key, accs in by_split.items():
-            sig[key].append(float(np.std(accs, ddof=1)) if len(accs) > 1 else math.nan)
+            if len(accs) > 1:  # one run has no sigma_R
+                sig[key].append(float(np.std(accs, ddof=1)))
     out = []
     for (m, n), accs in per.items():
         a = np.asarray(accs)
@@ -66,7 +75,7 @@ def table_one(splits: dict) -> list[dict]:
                 "mean": float(a.mean()),
                 "std": float(a.std(ddof=1)) if len(a) > 1 else math.nan,
                 "ci95": 1.96 * float(a.std(ddof=1)) / math.sqrt(len(a)) if len(a) > 1 else math.nan,
-                "sigmaR": float(np.nanmean(sig[(m, n)])) if sig[(m, n)] else math.nan,
+                "sigmaR": float(np.mean(sig[(m, n)])) if sig[(m, n)] else math.nan,
             }
         )
     return out
@@ -81,15 +90,136 @@ def split_means(splits: dict, method: str, n: int) -> dict[int, tuple[float, flo
     return out
 
 
-def efficiency_factor(curve_nk: dict[int, float], target: float) -> float | None:
-    """The (interpolated) n at which NK first reaches ``target``, i.e. the factor over 1 shot."""
-    ns = sorted(curve_nk)
+# -- sample efficiency (section IV-D) ----------------------------------------------------------
+
+BOOTSTRAP = 2000  # resamples of the splits for a factor's interval
+BOOTSTRAP_SEED = 0
+EFFICIENCY_METHODS = ("OL-mean", "NK")
+
+
+def crossing(curve: dict[int, float], target: float) -> tuple[float, str]:
+    """The n at which ``curve`` (n -> accuracy) first reaches ``target``, linearly interpolated
+    between the grid's n, and what kind of number that is: ``("", n)`` exact, ``(">", n_max)``
+    never reached within the grid (a lower bound), ``("≤", n_min)`` reached at the grid's first n
+    already (an upper bound)."""
+    ns = sorted(curve)
+    if curve[ns[0]] >= target:
+        return float(ns[0]), "≤"
     for lo, hi in zip(ns, ns[1:]):
-        if curve_nk[lo] < target <= curve_nk[hi]:
-            return lo + (target - curve_nk[lo]) / (curve_nk[hi] - curve_nk[lo]) * (hi - lo)
-    if ns and curve_nk[ns[0]] >= target:
-        return float(ns[0])
-    return None
+        if curve[lo] < target <= curve[hi]:
+            return lo + (target - curve[lo]) / (curve[hi] - curve[lo]) * (hi - lo), ""
+    return float(ns[-1]), ">"
+
+
+def _match_shot(k: int):
+    """NK's n to reach OL-mean's k-shot accuracy, over k: the paper's 15x at k = 1."""
+
+    def factor(ol: dict[int, float], nk: dict[int, float]) -> tuple[float, str] | None:
+        if k not in ol:
+            return None
+        n, bound = crossing(nk, ol[k])
+        return n / k, bound
+
+    return factor
+
+
+def _match_level(level: float):
+    """NK's n over OL-mean's n, each where its curve first reaches ``level``: the paper's 5x at 90%."""
+
+    def factor(ol: dict[int, float], nk: dict[int, float]) -> tuple[float, str] | None:
+        n_ol, b_ol = crossing(ol, level)
+        if b_ol == ">":  # OL-mean never reaches the level: no factor
+            return None
+        n_nk, b_nk = crossing(nk, level)
+        if b_ol == "≤":  # OL-mean's n is an upper bound, so the ratio is a lower one
+            return None if b_nk == "≤" else (n_nk / n_ol, ">" if b_nk == ">" else "≥")
+        return n_nk / n_ol, b_nk
+
+    return factor
+
+
+FACTORS = {  # name -> (what it is, its definition, the paper's value)
+    "1-shot": ("NK's n to reach OL-mean's 1-shot accuracy, over 1", _match_shot(1), paper.NSHOT_EFFICIENCY_1SHOT),
+    "10-shot": ("NK's n to reach OL-mean's 10-shot accuracy, over 10", _match_shot(10), paper.NSHOT_EFFICIENCY_90),
+    "90%": ("NK's n over OL-mean's n, each where it first reaches 90%", _match_level(0.9), paper.NSHOT_EFFICIENCY_90),
+}
+
+
+def split_curves(splits: dict, methods=EFFICIENCY_METHODS) -> tuple[list[int], dict[str, np.ndarray]]:
+    """The n grid every split has for every method, and method -> (splits x n) mean accuracy over runs."""
+    per = {m: defaultdict(lambda: defaultdict(list)) for m in methods}
+    for i, (_, rows) in splits.items():
+        for kind, m, n, _, _, a in rows:
+            if kind == "method" and m in per:
+                per[m][i][n].append(a)
+    ids = sorted(i for i in splits if all(i in per[m] for m in methods))
+    grids = [set(per[m][i]) for m in methods for i in ids]
+    ns = sorted(set.intersection(*grids)) if grids else []
+    return ns, {m: np.array([[np.mean(per[m][i][n]) for n in ns] for i in ids]) for m in methods}
+
+
+@dataclass(frozen=True)
+class Factor:
+    """A sample-efficiency factor, with its 95% percentile interval over a bootstrap of the splits.
+
+    ``bound`` says what ``value`` is: ``""`` an estimate, ``">"`` a lower bound (NK does not reach the
+    target within the grid: ``value`` is n_max over the reference n), ``"≥"``/``"≤"`` a bound set by
+    the grid's first n. ``lo``/``hi`` are ``inf`` where the resample's NK never reaches its target;
+    ``undefined`` counts the resamples with no factor (OL-mean below the level)."""
+
+    value: float
+    bound: str
+    lo: float
+    hi: float
+    ci_cap: float  # what the interval's ``inf`` bounds it by; NaN where that differs between resamples
+    resamples: int
+    undefined: int
+
+    def text(self) -> str:
+        def one(x: float, bound: str = "") -> str:
+            if bound == ">":
+                return f"> {x:.3g}x"
+            if math.isinf(x):
+                return "beyond the grid" if math.isnan(self.ci_cap) else f"> {self.ci_cap:.3g}x"
+            return f"{bound + ' ' if bound else ''}{x:.3g}x"
+
+        ci = "one split: no interval" if self.resamples == 0 else f"95% CI {one(self.lo)} to {one(self.hi)}"
+        if self.undefined:
+            ci += f", {self.undefined} of {self.resamples} resamples without a factor"
+        return f"{one(self.value, self.bound)} ({ci})"
+
+
+def efficiency_factor(
+    ns: list[int], curves: dict[str, np.ndarray], name: str, resamples: int = BOOTSTRAP, seed: int = BOOTSTRAP_SEED
+) -> Factor | None:
+    """Factor ``name`` (see ``FACTORS``) on the mean curves over splits, with its interval from
+    ``resamples`` bootstrap draws of the splits (fixed ``seed``); None where it cannot be computed
+    (its reference n is not in the grid, or OL-mean never reaches the level)."""
+    _, fn, _ = FACTORS[name]
+    ol, nk = curves["OL-mean"], curves["NK"]
+    point = fn(dict(zip(ns, ol.mean(0))), dict(zip(ns, nk.mean(0))))
+    if point is None:
+        return None
+    value, bound = point
+    k = {"1-shot": 1, "10-shot": 10}.get(name)
+    # Where NK never reaches the target, the factor is at least n_max over the reference n; for the
+    # level's factor that n is OL-mean's, which varies across resamples, so the interval's bound does.
+    ci_cap = ns[-1] / k if k else math.nan
+    n_splits = ol.shape[0]
+    if n_splits < 2:
+        return Factor(value, bound, math.nan, math.nan, ci_cap, 0, 0)
+    rng = np.random.default_rng(seed)
+    vals, undefined = [], 0
+    for idx in rng.integers(0, n_splits, size=(resamples, n_splits)):
+        got = fn(dict(zip(ns, ol[idx].mean(0))), dict(zip(ns, nk[idx].mean(0))))
+        if got is None:
+            undefined += 1
+        else:
+            vals.append(math.inf if got[1] == ">" else got[0])
+    if not vals:
+        return Factor(value, bound, math.nan, math.nan, ci_cap, resamples, undefined)
+    lo, hi = np.quantile(np.asarray(vals), [0.025, 0.975], method="inverted_cdf")
+    return Factor(value, bound, float(lo), float(hi), ci_cap, resamples, undefined)
 
 
 def build(rec: SweepRecord, out: Path) -> tuple[Report, list[tuple]]:
@@ -106,35 +236,26 @@ def build(rec: SweepRecord, out: Path) -> tuple[Report, list[tuple]]:
     )
     searched = _search_sections(rec, images)
     report.sections += searched
-    splits = load_rows(rec)
-    if not splits:
+    splits, eff = load_rows(rec), load_rows(rec, "efficiency")
+    if not splits and not eff:
         report.sections.append(Section("No results yet", ["No split of this sweep has finished."]))
         return report, []
     t1 = sorted(table_one(splits), key=lambda r: (r["shots"], r["method"]))
-    methods = list(dict.fromkeys(r["method"] for r in t1))
-    shots = sorted({r["shots"] for r in t1})
-    cell = {(r["method"], r["shots"]): r for r in t1}
-    ref = "OL-mean" if "OL-mean" in methods else methods[0]
-    means = split_means(splits, ref, shots[0])
-    hard, easy = min(means, key=lambda i: means[i][0]), max(means, key=lambda i: means[i][0])
-    if searched:
-        report.sections.append(_tuned(rec, cell, shots))
-    report.sections += [_table_i(cell, methods, shots), _table_ii(splits, cell, ref, shots[0], hard, easy)]
-    curve = _efficiency(cell, ref, shots)
-    _plot_curve(cell, shots, images / "accuracy_vs_n.png")
-    curve.images.append(("accuracy_vs_n.png", "accuracy against shots n, mean and 95% CI over tasks"))
-    report.sections.append(curve)
-    if _plot_strength(splits, images / "regularisation_strength.png"):
-        report.sections.append(
-            Section(
-                "Regularisation strength (paper Fig. 5)",
-                [
-                    "OL-mean accuracy with its L2 strength scaled around the computed s = 1/(2 sigma^2); "
-                    "the paper finds the computed s at the optimum."
-                ],
-                images=[("regularisation_strength.png", "OL-mean accuracy against the L2 strength")],
-            )
-        )
+    if splits:
+        methods = list(dict.fromkeys(r["method"] for r in t1))
+        shots = sorted({r["shots"] for r in t1})
+        cell = {(r["method"], r["shots"]): r for r in t1}
+        ref = "OL-mean" if "OL-mean" in methods else methods[0]
+        if searched:
+            report.sections.append(_tuned(rec, cell, shots))
+        table_ii, hard, easy = _table_ii(splits, cell, ref, shots)
+        report.sections += [_table_i(cell, methods, shots), table_ii]
+    report.sections.append(_efficiency(eff or splits, bool(eff), images / "accuracy_vs_n.png"))
+    if not splits:
+        return report, []
+    strength = _strength(rec, splits, images / "regularisation_strength.png")
+    if strength is not None:
+        report.sections.append(strength)
     _plot_tsne(rec, splits, {"hardest": hard, "easiest": easy}, images / "tsne.png")
     report.sections.append(
         Section(
@@ -221,38 +342,62 @@ def _table_i(cell: dict, methods: list[str], shots: list[int]) -> Section:
     )
 
 
-def _table_ii(splits, cell, ref: str, n: int, hard: int, easy: int) -> Section:
-    means, nk = split_means(splits, ref, n), split_means(splits, "NK", n)
-    p = paper.NSHOT_TABLE_II
-    rows = []
-    for label, i in (("hard", hard), ("easy", easy)):
-        rows.append(
-            [
-                f"{label} (split {i})",
-                _with_sigma(*means[i]),
-                _with_sigma(*nk[i]) if i in nk else "—",
-                f"{p[label][0]} ({p[label][1]})",
-                f"{p[label][2]}",
-            ]
-        )
-    r_ref, r_nk = cell[(ref, n)], cell.get(("NK", n))
-    rows.append(
+def table_two(splits: dict, cell: dict, ref: str, shots: list[int]) -> tuple[list[list[str]], list[dict], int, int]:
+    """Table II's display rows and CSV rows, and the hardest and easiest split by ``ref`` at the
+    smallest n. Rows: hard, easy and mean, each for ``ref`` and NK; per n, ours (mean and sigma_R)
+    and the paper's at the same n and method, ``—`` where the paper has none."""
+    first = split_means(splits, ref, shots[0])
+    hard, easy = min(first, key=lambda i: first[i][0]), max(first, key=lambda i: first[i][0])
+    methods = [ref, *(["NK"] if ref != "NK" and any(m == "NK" for m, _ in cell) else [])]
+    per = {(m, n): split_means(splits, m, n) for m in methods for n in shots}
+    rows, data = [], []
+    for task, i in (("hard", hard), ("easy", easy), ("mean", None)):
+        for m in methods:
+            row = [task if i is None else f"{task} (split {i})", m]
+            for n in shots:
+                if i is None:
+                    ours = (cell[(m, n)]["mean"], cell[(m, n)]["sigmaR"]) if (m, n) in cell else None
+                else:
+                    ours = per[(m, n)].get(i)
+                theirs = paper.NSHOT_TABLE_II[task].get(m, {}).get(n)
+                row += [
+                    _with_sigma(*ours) if ours else "—",
+                    f"{theirs[0]:.1f} ({theirs[1]:.1f})" if theirs else "—",
+                ]
+                data.append(
+                    {
+                        "task": task,
+                        "split": "" if i is None else i,
+                        "method": m,
+                        "shots": n,
+                        "mean": ours[0] if ours else math.nan,
+                        "sigmaR": ours[1] if ours else math.nan,
+                        "paper_acc": theirs[0] / 100 if theirs else math.nan,
+                        "paper_sigmaR": theirs[1] / 100 if theirs else math.nan,
+                    }
+                )
+            rows.append(row)
+    return rows, data, hard, easy
+
+
+def table_two_header(shots: list[int]) -> list[str]:
+    return ["task", "method", *(h for n in shots for h in (f"n={n}", f"paper n={n}"))]
+
+
+def _table_ii(splits, cell, ref: str, shots: list[int]) -> tuple[Section, int, int]:
+    rows, data, hard, easy = table_two(splits, cell, ref, shots)
+    methods = list(dict.fromkeys(r[1] for r in rows))
+    section = Section(
+        f"Table II: the hardest and the easiest split by {ref} at n={shots[0]}, {' and '.join(methods)}",
         [
-            "mean",
-            _with_sigma(r_ref["mean"], r_ref["sigmaR"]),
-            _with_sigma(r_nk["mean"], r_nk["sigmaR"]) if r_nk else "—",
-            f"{p['mean'][0]} ({p['mean'][1]})",
-            f"{p['mean'][2]} ({p['mean'][3]})",
-        ]
-    )
-    return Section(
-        f"Table II: hardest and easiest split, {ref} and NK at n={n}",
-        [
-            "Accuracy in %, with sigma_R (std over the runs within a split) in brackets; "
-            "the mean row's sigma_R is averaged over splits."
+            "Accuracy in %, with sigma_R (std over the runs within a split) in brackets; the mean row "
+            "is over every split and run, its sigma_R averaged over splits. Beside each of ours, the "
+            "paper's at the same n and method (its hardest and easiest of 100 splits, its data); — where "
+            "the paper has none."
         ],
-        [Table("table2", ["split", ref, "NK", "paper OL-mean", "paper NK"], rows)],
+        [Table("table2", table_two_header(shots), rows, data=data)],
     )
+    return section, hard, easy
 
 
 def _with_sigma(mean: float, sigma: float) -> str:
@@ -260,58 +405,129 @@ def _with_sigma(mean: float, sigma: float) -> str:
     return f"{fmt_pct(mean)} ({'—' if math.isnan(sigma) else fmt_pct(sigma)})"
 
 
-def _efficiency(cell: dict, ref: str, shots: list[int]) -> Section:
-    text = []
-    r_ref = cell.get((ref, shots[0]))
-    if ref == "OL-mean" and shots[0] == 1 and any(m == "NK" for m, _ in cell):
-        curve = {n: cell[("NK", n)]["mean"] for n in shots if ("NK", n) in cell}
-        f = efficiency_factor(curve, r_ref["mean"])
-        text.append(
-            "Sample efficiency: NK needs "
-            + (f"about {f:.1f}x the samples" if f else f"more than {max(shots)}x the samples")
-            + f" to match 1-shot OL-mean ({fmt_pct(r_ref['mean'])}%); the paper reports about "
-            f"{paper.NSHOT_EFFICIENCY}x."
-        )
-    else:
-        text.append("The sample-efficiency factor needs OL-mean at n=1 and NK in the same sweep.")
-    return Section("Sample efficiency", text)
+def _efficiency(splits: dict, own: bool, path: Path) -> Section:
+    """Section IV-D: OL-mean and NK against n, and the paper's two factors, from the efficiency
+    study (``own``) or else from the transfer runs' n."""
+    ns, curves = split_curves(splits)
+    title = "Sample efficiency (paper section IV-D)"
+    if not ns:
+        return Section(title, ["The sample-efficiency study needs OL-mean and NK in the same sweep."])
+    source = (
+        f"the efficiency study ({len(curves['NK'])} class split(s), n in {_grid(ns)})"
+        if own
+        else f"the transfer runs' OL-mean and NK (no efficiency study in this sweep; n in {_grid(ns)})"
+    )
+    text = [
+        f"From {source}. The paper compares OL-mean and NK for n = 1..{paper.NSHOT_EFFICIENCY_MAX_N}. "
+        "Each factor is read off the mean curves over splits, linearly interpolated between the grid's n; "
+        f"its 95% interval is the percentile interval of {BOOTSTRAP} bootstrap resamples of the splits "
+        f"(seed {BOOTSTRAP_SEED}), each with its curves and factor recomputed. Where NK does not reach the "
+        "target within the grid, the factor is given as a lower bound (> n_max over the reference n)."
+    ]
+    for name, (what, _, theirs) in FACTORS.items():
+        f = efficiency_factor(ns, curves, name)
+        if f is None:
+            why = "OL-mean does not reach 90% within the grid" if name == "90%" else f"the grid has no n={name[:-5]}"
+            got = f"not computed ({why})"
+        else:
+            got = f.text()
+        text.append(f"{what}: {got}; the paper: about {theirs}x.")
+    _plot_curve(splits, ns, path)
+    return Section(title, text, images=[(path.name, "OL-mean and NK accuracy against shots n, mean and 95% CI")])
 
 
-def _plot_curve(cell, shots, path: Path) -> None:
+def _grid(ns: list[int]) -> str:
+    return f"{ns[0]}..{ns[-1]} ({len(ns)} values)" if len(ns) > 5 else "{" + ",".join(map(str, ns)) + "}"
+
+
+def _plot_curve(splits: dict, ns: list[int], path: Path) -> None:
+    cell = {(r["method"], r["shots"]): r for r in table_one(splits)}
     fig, ax = plt.subplots(figsize=(6, 4))
-    for m in sorted({m for m, _ in cell}):
-        ns = [n for n in shots if (m, n) in cell]
+    for m in EFFICIENCY_METHODS:
         ax.errorbar(
             ns,
             [100 * cell[(m, n)]["mean"] for n in ns],
             yerr=[0 if math.isnan(cell[(m, n)]["ci95"]) else 100 * cell[(m, n)]["ci95"] for n in ns],
             marker="o",
+            ms=3,
             capsize=3,
             label=m,
-            lw=2.5 if m in ("OL-mean", "NK") else 1,
         )
+    ax.axhline(90, color="grey", ls=":", lw=1, label="90%")
+    if ns[-1] / ns[0] > 20:
+        ax.set_xscale("log")
+    ax.set_ylim(0, 100)
     ax.set_xlabel("shots n per class")
     ax.set_ylabel("6-way accuracy (%)")
-    ax.set_title("accuracy against n (95% CI)")
-    ax.legend(fontsize=7)
+    ax.set_title("OL-mean and NK against n (paper section IV-D), 95% CI")
+    ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
 
 
-def _plot_strength(splits, path: Path) -> bool:
-    acc = defaultdict(list)
+def strength_points(splits: dict) -> tuple[dict[float, float], tuple[float, float] | None]:
+    """Fig. 5's curve (factor over the computed s -> mean OL-mean accuracy) and OL's default strength
+    from the knowledge-set search as (geometric-mean factor, mean accuracy), None where not recorded."""
+    acc, default = defaultdict(list), []
     for _, rows in splits.values():
         for kind, _, _, _, f, a in rows:
             if kind == "s_factor":
                 acc[f].append(a)
-    if not acc:
-        return False
-    fs = sorted(acc)
+            elif kind == "s_default":
+                default.append((f, a))
+    curve = {f: float(np.mean(acc[f])) for f in sorted(acc)}
+    if not default:
+        return curve, None
+    fs, accs = np.array(default).T
+    return curve, (float(np.exp(np.log(fs).mean())), float(accs.mean()))
+
+
+def _strength(rec: SweepRecord, splits: dict, path: Path) -> Section | None:
+    curve, default = strength_points(splits)
+    l2 = [r.data.metrics["knowledge_l2"] for r in protocol_runs(rec) if "knowledge_l2" in r.data.metrics]
+    if not curve and not l2:
+        return None
+    text = []
+    if curve:
+        text.append(
+            "OL-mean accuracy with its L2 strength scaled around the computed s = 1/(2 sigma^2) (red); "
+            "the paper finds the computed s at the optimum."
+        )
+    if default:
+        text.append(
+            f"Green cross: OL's default strength from the knowledge-set search, at {default[0]:.3g}x the computed "
+            f"s (geometric mean over splits and runs), OL-mean {fmt_pct(default[1])}% there (the paper's green cross)."
+        )
+    if l2:
+        text.append(
+            f"The knowledge-set search chose l2 = {_spread(l2)} over {len(l2)} split(s) (OL's default strength)."
+        )
+    if not curve:
+        return Section("Regularisation strength (paper Fig. 5)", text)
+    _plot_strength(curve, default, path)
+    return Section(
+        "Regularisation strength (paper Fig. 5)",
+        text,
+        images=[(path.name, "OL-mean accuracy against the L2 strength")],
+    )
+
+
+def _spread(xs: list[float]) -> str:
+    lo, hi = min(xs), max(xs)
+    return f"{lo:.3g}" if lo == hi else f"{float(np.median(xs)):.3g} (median; {lo:.3g} to {hi:.3g})"
+
+
+def _plot_strength(curve: dict[float, float], default: tuple[float, float] | None, path: Path) -> None:
+    fs = list(curve)
     fig, ax = plt.subplots(figsize=(6, 4))
-    ax.semilogx(fs, [100 * np.mean(acc[f]) for f in fs], marker="o")
-    ax.axvline(1.0, color="k", ls="--", label="computed s = 1/(2 sigma^2)")
+    ax.semilogx(fs, [100 * curve[f] for f in fs], marker="o", color="C0", label="OL-mean")
+    ax.axvline(1.0, color="red", ls="--", lw=1)
+    if 1.0 in curve:
+        ax.plot([1.0], [100 * curve[1.0]], "x", color="red", ms=12, mew=3, label="computed s = 1/(2 sigma^2)")
+    if default is not None:
+        ax.plot([default[0]], [100 * default[1]], "x", color="green", ms=12, mew=3, label="default (knowledge search)")
     ax.set_xlabel("L2 strength / computed s")
     ax.set_ylabel("OL-mean accuracy (%)")
     ax.set_title("OL-mean against the regularisation strength (paper Fig. 5)")
@@ -320,7 +536,6 @@ def _plot_strength(splits, path: Path) -> bool:
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
-    return True
 
 
 def _plot_tsne(rec: SweepRecord, splits, which: dict[str, int], path: Path) -> None:

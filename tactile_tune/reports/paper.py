@@ -32,9 +32,24 @@ NSHOT_TABLE_I = {
     "OL-opt": (75.1, 87.6, 90.2),
     "OL-mean": (75.5, 87.9, 90.3),
 }
-NSHOT_TABLE_II = {  # split -> (OL-mean, its sigma_R, NK, NK's sigma_R or None)
-    "hard": (56.0, 5.5, 26.3, None),
-    "easy": (90.4, 4.7, 43.7, None),
-    "mean": (75.5, 5.5, 33.8, 5.3),
+# Table II: task -> method -> n -> (accuracy, sigma_R), sigma_R the std over the R = 10 runs within
+# the split; the mean row's sigma_R is the average over the splits.
+NSHOT_TABLE_II = {
+    "hard": {
+        "OL-mean": {1: (56.0, 5.5), 5: (75.1, 2.9), 10: (80.8, 2.1)},
+        "NK": {1: (26.3, 4.3), 5: (43.8, 3.5), 10: (53.4, 5.2)},
+    },
+    "easy": {
+        "OL-mean": {1: (90.4, 4.7), 5: (96.8, 0.6), 10: (97.3, 0.4)},
+        "NK": {1: (43.7, 4.3), 5: (77.0, 3.6), 10: (89.8, 2.6)},
+    },
+    "mean": {
+        "OL-mean": {1: (75.5, 5.5), 5: (87.9, 1.8), 10: (90.3, 1.3)},
+        "NK": {1: (33.8, 5.3), 5: (57.0, 5.1), 10: (68.7, 3.4)},
+    },
 }
-NSHOT_EFFICIENCY = 15  # NK needs about 15x the samples to match 1-shot OL-mean
+# Section IV-D, OL-mean against NK for n = 1..80: NK needs about 15x the samples to reach 1-shot
+# OL-mean's accuracy, and where >90% is wanted, 10-shot OL-mean needs about 5x fewer samples than NK.
+NSHOT_EFFICIENCY_1SHOT = 15
+NSHOT_EFFICIENCY_90 = 5
+NSHOT_EFFICIENCY_MAX_N = 80

@@ -1,0 +1,208 @@
+"""The n-shot report's tables and factors on hand-made per-split rows (no Ray, no MLflow)."""
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from tactile_tune.reports import nshot
+from tactile_tune.reports.nshot import (
+    crossing,
+    efficiency_factor,
+    protocol_runs,
+    split_curves,
+    strength_points,
+    table_one,
+    table_two,
+    table_two_header,
+)
+from tactile_tune.tracking.store import TAG
+
+
+def _splits(acc, methods, shots, runs=2, spread=0.02, n_splits=3):
+    """split -> (run id, rows): ``acc(method, n, split)`` plus +-spread over the runs."""
+    out = {}
+    for i in range(n_splits):
+        rows = []
+        for m in methods:
+            for n in shots:
+                for r in range(runs):
+                    a = acc(m, n, i) + (spread if r % 2 else -spread)
+                    rows.append(("method", m, n, r, 1.0, a))
+        out[i] = (f"run{i}", rows)
+    return out
+
+
+def _flat(m, n, i):
+    return {"OL-mean": 0.70, "OL": 0.68, "NN": 0.66, "NK": 0.30}[m] + 0.01 * n + 0.1 * (i - 1)
+
+
+def _cells(splits):
+    return {(r["method"], r["shots"]): r for r in table_one(splits)}
+
+
+def test_table_two_has_every_n_beside_the_papers_at_the_same_n():
+    splits = _splits(_flat, ["OL-mean", "NK"], [1, 5, 10])
+    rows, data, hard, easy = table_two(splits, _cells(splits), "OL-mean", [1, 5, 10])
+    assert table_two_header([1, 5, 10]) == [
+        "task",
+        "method",
+        "n=1",
+        "paper n=1",
+        "n=5",
+        "paper n=5",
+        "n=10",
+        "paper n=10",
+    ]
+    assert (hard, easy) == (0, 2)
+    assert [r[:2] for r in rows] == [
+        ["hard (split 0)", "OL-mean"],
+        ["hard (split 0)", "NK"],
+        ["easy (split 2)", "OL-mean"],
+        ["easy (split 2)", "NK"],
+        ["mean", "OL-mean"],
+        ["mean", "NK"],
+    ]
+    # the paper's whole Table II, each in its own column: NK's sigma_R is 4.3 hard and easy at n=1
+    assert rows[0][3::2] == ["56.0 (5.5)", "75.1 (2.9)", "80.8 (2.1)"]
+    assert rows[1][3::2] == ["26.3 (4.3)", "43.8 (3.5)", "53.4 (5.2)"]
+    assert rows[3][3::2] == ["43.7 (4.3)", "77.0 (3.6)", "89.8 (2.6)"]
+    assert rows[5][3::2] == ["33.8 (5.3)", "57.0 (5.1)", "68.7 (3.4)"]
+    # ours: split 0's OL-mean at n=5 is 0.70 + 0.05 - 0.1, runs +-0.02 (std of two runs 0.0283)
+    assert rows[0][4] == "65.0 (2.8)"
+    mean_nk_10 = next(d for d in data if d["task"] == "mean" and d["method"] == "NK" and d["shots"] == 10)
+    assert mean_nk_10["mean"] == pytest.approx(0.40) and mean_nk_10["paper_sigmaR"] == pytest.approx(0.034)
+
+
+def test_table_two_compares_only_the_same_n_and_names_the_method():
+    splits = _splits(_flat, ["OL", "NK"], [1, 2])
+    rows, _, _, _ = table_two(splits, _cells(splits), "OL", [1, 2])
+    assert table_two_header([1, 2]) == ["task", "method", "n=1", "paper n=1", "n=2", "paper n=2"]
+    assert [r[1] for r in rows] == ["OL", "NK"] * 3
+    for r in rows:
+        assert r[5] == "—"  # the paper has no n=2
+        if r[1] == "OL":
+            assert r[3] == "—"  # nor OL in Table II: never OL-mean's numbers beside another method
+    assert rows[1][3] == "26.3 (4.3)"
+
+
+def test_table_two_section_title_names_the_reference_method():
+    splits = _splits(_flat, ["OL", "NK"], [2, 5])
+    section, _, _ = nshot._table_ii(splits, _cells(splits), "OL", [2, 5])
+    assert section.title.startswith("Table II: the hardest and the easiest split by OL at n=2, OL and NK")
+    assert "OL-mean" not in " ".join(section.tables[0].header)
+    assert [r[3] for r in section.tables[0].rows] == ["—", "—", "—", "—", "—", "—"]
+
+
+GRID = [1, 2, 5, 10, 20, 40, 80]
+
+
+def _curves(ol, nk, offsets=(0.0,)):
+    """Splits whose curves are ``ol``/``nk`` shifted by each offset."""
+    return GRID, {
+        "OL-mean": np.array([[ol(n) + o for n in GRID] for o in offsets]),
+        "NK": np.array([[nk(n) + o for n in GRID] for o in offsets]),
+    }
+
+
+def test_crossing_interpolates_and_bounds():
+    curve = {1: 0.2, 10: 0.3, 20: 0.4}
+    assert crossing(curve, 0.35) == (pytest.approx(15.0), "")
+    assert crossing(curve, 0.5) == (20.0, ">")
+    assert crossing(curve, 0.1) == (1.0, "≤")
+
+
+def test_the_one_shot_factor_and_its_bootstrap_interval():
+    # NK = 0.20 + 0.01 n reaches 1-shot OL-mean's 0.35 at n = 15
+    ns, curves = _curves(lambda n: 0.345 + 0.005 * n, lambda n: 0.20 + 0.01 * n, offsets=(0.0, 0.0, 0.0))
+    f = efficiency_factor(ns, curves, "1-shot")
+    assert (f.value, f.bound, f.lo, f.hi) == (pytest.approx(15.0), "", pytest.approx(15.0), pytest.approx(15.0))
+    # splits that differ: OL-mean and NK shift together, so the factor moves little; NK alone shifting does
+    ns, curves = _curves(lambda n: 0.35, lambda n: 0.20 + 0.01 * n, offsets=(-0.02, 0.0, 0.02))
+    curves["NK"] = curves["NK"] + np.array([[0.03], [0.0], [-0.03]])
+    f = efficiency_factor(ns, curves, "1-shot")
+    assert f.value == pytest.approx(15.0) and f.lo < 15.0 < f.hi and f.resamples == nshot.BOOTSTRAP
+    assert efficiency_factor(ns, curves, "1-shot") == f  # a fixed seed: the same interval each time
+    assert f.text().startswith("15x (95% CI ")
+
+
+def test_a_factor_nk_never_reaches_is_a_lower_bound():
+    ns, curves = _curves(lambda n: 0.60, lambda n: 0.20 + 0.003 * n, offsets=(-0.01, 0.0, 0.01))
+    f = efficiency_factor(ns, curves, "1-shot")
+    assert (f.value, f.bound) == (80.0, ">") and math.isinf(f.hi)
+    assert f.text() == "> 80x (95% CI > 80x to > 80x)"
+    f = efficiency_factor(ns, curves, "10-shot")
+    assert f.text().startswith("> 8x")
+
+
+def test_the_ninety_percent_factor_needs_both_curves_there():
+    # OL-mean = 0.8 + 0.01 n reaches 0.9 at n = 10; NK = 0.5 + 0.005 n at n = 80: 8x
+    ns, curves = _curves(lambda n: 0.80 + 0.01 * n, lambda n: 0.50 + 0.005 * n, offsets=(0.0, 0.0))
+    f = efficiency_factor(ns, curves, "90%")
+    assert (f.value, f.bound) == (pytest.approx(8.0), "")
+    # NK short of 90%: a lower bound; OL-mean short of it: no factor at all
+    ns, curves = _curves(lambda n: 0.80 + 0.01 * n, lambda n: 0.50 + 0.004 * n, offsets=(0.0, 0.0))
+    f = efficiency_factor(ns, curves, "90%")
+    assert (f.value, f.bound) == (pytest.approx(8.0), ">") and f.text().startswith("> 8x (95% CI beyond the grid")
+    ns, curves = _curves(lambda n: 0.80, lambda n: 0.95, offsets=(0.0, 0.0))
+    assert efficiency_factor(ns, curves, "90%") is None
+
+
+def test_one_split_has_no_interval():
+    ns, curves = _curves(lambda n: 0.35, lambda n: 0.20 + 0.01 * n)
+    f = efficiency_factor(ns, curves, "1-shot")
+    assert f.resamples == 0 and f.text() == "15x (one split: no interval)"
+
+
+def test_split_curves_keep_the_grid_every_split_has():
+    splits = _splits(_flat, ["OL-mean", "NK", "NN"], [1, 5, 10], n_splits=2)
+    splits[1][1].extend([("method", "NK", 20, 0, 1.0, 0.5)])  # one split's extra n is not on the curve
+    ns, curves = split_curves(splits)
+    assert ns == [1, 5, 10] and set(curves) == {"OL-mean", "NK"} and curves["NK"].shape == (2, 3)
+    assert curves["OL-mean"][0, 0] == pytest.approx(0.61)
+
+
+def _run(study, split=0, metrics=None):
+    return SimpleNamespace(
+        data=SimpleNamespace(tags={} if study is None else {f"{TAG}study": study}, metrics=metrics or {}, params={})
+    )
+
+
+def _rec(runs, search=False):
+    return SimpleNamespace(
+        finished=runs, parent=SimpleNamespace(data=SimpleNamespace(tags={f"{TAG}search": "{}"} if search else {}))
+    )
+
+
+def test_tables_use_the_transfer_runs_and_the_efficiency_section_its_own():
+    old, transfer, eff = _run(None), _run("transfer"), _run("efficiency")
+    rec = _rec([old, transfer, eff])
+    assert protocol_runs(rec) == [old, transfer]
+    assert protocol_runs(rec, "efficiency") == [eff]
+    best = _run("best")
+    assert protocol_runs(_rec([_run("search"), best], search=True)) == [best]
+
+
+def _strength_rows(default=True):
+    rows = [("s_factor", "OL-mean", 1, r, f, a) for r in range(2) for f, a in ((0.1, 0.5), (1.0, 0.7), (10.0, 0.6))]
+    if default:
+        rows += [("s_default", "OL-mean", 1, 0, 0.01, 0.40), ("s_default", "OL-mean", 1, 1, 1.0, 0.60)]
+    return {0: ("run0", rows)}
+
+
+def test_the_default_strength_marker_sits_at_the_geometric_mean(tmp_path):
+    curve, default = strength_points(_strength_rows())
+    assert curve == {0.1: pytest.approx(0.5), 1.0: pytest.approx(0.7), 10.0: pytest.approx(0.6)}
+    assert default == (pytest.approx(0.1), pytest.approx(0.5))
+    rec = _rec([_run("transfer", metrics={"knowledge_l2": 3e-3})])
+    section = nshot._strength(rec, _strength_rows(), tmp_path / "s.png")
+    text = " ".join(section.text)
+    assert "Green cross" in text and "0.1x the computed s" in text and "l2 = 0.003" in text
+    assert (tmp_path / "s.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_no_default_rows_no_marker(tmp_path):
+    assert strength_points(_strength_rows(default=False))[1] is None
+    section = nshot._strength(_rec([_run("transfer")]), _strength_rows(default=False), tmp_path / "s.png")
+    assert "Green cross" not in " ".join(section.text) and "l2 =" not in " ".join(section.text)
