@@ -206,3 +206,26 @@ def test_no_default_rows_no_marker(tmp_path):
     assert strength_points(_strength_rows(default=False))[1] is None
     section = nshot._strength(_rec([_run("transfer")]), _strength_rows(default=False), tmp_path / "s.png")
     assert "Green cross" not in " ".join(section.text) and "l2 =" not in " ".join(section.text)
+
+
+def test_the_efficiency_section_says_its_source_and_the_papers_factors(tmp_path):
+    def acc(m, n, i):
+        return {"OL-mean": 0.345 + 0.005 * n, "NK": 0.20 + 0.01 * n}[m] + 0.01 * (i - 1)
+
+    splits = _splits(acc, ["OL-mean", "NK"], GRID)
+    section = nshot._efficiency(splits, False, tmp_path / "curve.png")
+    text = section.text
+    assert "the transfer runs' OL-mean and NK (no efficiency study in this sweep; n in 1..80 (7 values))" in text[0]
+    assert text[1].startswith("NK's n to reach OL-mean's 1-shot accuracy, over 1: 15x (95% CI ")
+    assert text[1].endswith("the paper: about 15x.")
+    assert text[3].startswith("NK's n over OL-mean's n, each where it first reaches 90%: not computed")
+    assert (tmp_path / "curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    own = nshot._efficiency(splits, True, tmp_path / "curve.png").text[0]
+    assert own.startswith("From the efficiency study (3 class split(s), n in 1..80")
+
+
+def test_the_efficiency_section_without_nk():
+    splits = _splits(_flat, ["OL-mean", "OL"], [1, 5])
+    assert nshot._efficiency(splits, False, None).text == [
+        "The sample-efficiency study needs OL-mean and NK in the same sweep."
+    ]
