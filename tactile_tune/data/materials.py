@@ -43,10 +43,20 @@ NORMAL_FORCE_N = 1.0
 # along the sliding direction (2 mm at 30 mm/s -> 50 samples).
 TAXEL_PITCH_MM = 2.0
 # Bump when the synthetic model changes, so stale caches are not reused.
-GENERATOR_VERSION = 1
+# v2 (2026-12-17): the finger resonance is the sensor's, drawn per sample, not a line per material.
+GENERATOR_VERSION = 2
 # Counts per unit relative pressure (peak ~ 50-100 counts at 1 N) and the sensor noise.
 SIGNAL_SCALE = 200.0
 NOISE_COUNTS = 0.5
+# choice: the finger/skin resonance that each slip rings (docs/data_materials.md).  It belongs to
+# the finger and the skin, so it is the same for every material: a nominal frequency and decay
+# time at 1 N, a Hertz-like stiffening with force (f ~ k^(1/2) ~ F^(1/6)), and a per-contact
+# spread (log-normal sigma) for the skin's state: pre-load, temperature, where on the tip it touches.
+RING_HZ = 150.0
+RING_DECAY_S = 0.011
+RING_FORCE_EXPONENT = 1.0 / 6.0
+RING_HZ_SPREAD = 0.1
+RING_DECAY_SPREAD = 0.25
 _MIN_LENGTH = 32
 
 
@@ -322,9 +332,12 @@ _PARAMS = (
     "v_stribeck_mm_s",  # Stribeck velocity: stick-slip fades above it
     "stiffness_n_m",  # tangential contact stiffness
     "slip_jitter",  # irregularity of the stick-slip period
-    "ring_hz",  # finger resonance excited by each slip
-    "ring_decay_s",
 )
+
+
+# v1 drew a resonance per material (80-250 Hz, decay 4-30 ms; its last two parameters).  The
+# resonance is the sensor's now (_ring), but the draws stay, so every other parameter is as in v1.
+_V1_RING_DRAWS = 2
 
 
 def _material_params(seed: int) -> np.ndarray:
@@ -336,7 +349,7 @@ def _material_params(seed: int) -> np.ndarray:
             # The reverse side: the same weave/material seen from behind, so nearly
             # the same parameters, a little more or less rough and compliant.
             base = out[k - 1].copy()
-            jitter = np.exp(rng.normal(0.0, 0.06, size=len(_PARAMS)))
+            jitter = np.exp(rng.normal(0.0, 0.06, size=len(_PARAMS) + _V1_RING_DRAWS))[: len(_PARAMS)]
             twin = base * jitter
             twin[_PARAMS.index("coherence")] = min(twin[_PARAMS.index("coherence")], 0.95)
             twin[_PARAMS.index("compliance")] = min(twin[_PARAMS.index("compliance")], 1.0)
@@ -359,9 +372,8 @@ def _material_params(seed: int) -> np.ndarray:
             j(20.0, 60.0),
             1e3 * j(0.6, 1.6) * (1.3 - 0.6 * comp),
             j(0.08, 0.5),
-            j(80.0, 250.0),
-            j(0.004, 0.03),
         )
+        rng.uniform(size=_V1_RING_DRAWS)
     return out
 
 
@@ -519,6 +531,8 @@ def _stick_slip(
     The tangential force builds at k v until it exceeds the static friction,
     then drops by (mu_s - mu_k) W: a sawtooth of frequency k v / ((mu_s - mu_k) W)
     whose amplitude fades with speed (Stribeck).  Both are relative to the static pressure.
+    Each slip rings the finger's own resonance (:func:`_ring`): the material sets when and how
+    hard, not at what frequency.
     """
     fs = SAMPLE_RATE_HZ
     n = len(speed)
@@ -531,13 +545,26 @@ def _stick_slip(
     ss_amp = dmu * (force / NORMAL_FORCE_N) * stribeck  # relative to the static pressure
     saw = (phase % 1.0) - 0.5
     slips = np.diff(np.floor(phase), axis=1, prepend=np.floor(phase[:, :1])) > 0
-    k_t = np.arange(int(0.1 * fs)) / fs
-    kernel = np.exp(-k_t / p["ring_decay_s"]) * np.sin(2 * np.pi * p["ring_hz"] * k_t)
-    n_conv = 1 << (length + kernel.size - 1).bit_length()
+    kernel = _ring(force, rng)  # (n, K)
+    n_conv = 1 << (length + kernel.shape[1] - 1).bit_length()
     ring = np.fft.irfft(np.fft.rfft(slips.astype(float), n_conv) * np.fft.rfft(kernel, n_conv), n_conv)[:, :length]
     ring *= ss_amp[:, None] * 0.4
     ft = saw * ss_amp[:, None]  # tangential stick-slip force, relative
     return ft, ring
+
+
+def _ring(force: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """The impulse response of the finger and its skin, one per sample, shape (n, K).
+
+    A damped sine at the sensor's resonance: :data:`RING_HZ` at 1 N, stiffening with the
+    contact force as a Hertz contact does, and spread per contact for the skin's state; its
+    decay time is spread per contact too.  No material parameter enters.
+    """
+    n = len(force)
+    f_ring = RING_HZ * (force / NORMAL_FORCE_N) ** RING_FORCE_EXPONENT * np.exp(RING_HZ_SPREAD * rng.standard_normal(n))
+    decay = RING_DECAY_S * np.exp(RING_DECAY_SPREAD * rng.standard_normal(n))
+    k_t = np.arange(int(0.1 * SAMPLE_RATE_HZ)) / SAMPLE_RATE_HZ
+    return np.exp(-k_t[None, :] / decay[:, None]) * np.sin(2 * np.pi * f_ring[:, None] * k_t[None, :])
 
 
 def _contact(

@@ -293,3 +293,39 @@ def test_the_material_cache_on_a_full_disk_is_one_line_and_leaves_nothing(tmp_pa
     ):
         materials.synthetic_materials(tmp_path / "cache", samples_per_class=2)
     assert os.listdir(tmp_path / "cache") == []
+
+
+def _loo_1nn(F: np.ndarray, y: np.ndarray) -> float:
+    """Leave-one-out 1-NN accuracy on z-scored features."""
+    F = (F - F.mean(0)) / (F.std(0) + 1e-9)
+    sq = (F**2).sum(1)
+    d = sq[:, None] + sq[None, :] - 2.0 * F @ F.T
+    np.fill_diagonal(d, np.inf)
+    return float((y[np.argmin(d, axis=1)] == y).mean())
+
+
+def _bands() -> list[tuple[float, float]]:
+    """Octave and 1/3-octave bands from 10 Hz to Nyquist, and 80-250 Hz, where a finger
+    resonance lies (generator v1 put a line per material there)."""
+    out = [(80.0, 250.0)]
+    for step in (2.0, 2 ** (1 / 3)):
+        a = 10.0
+        while a < 375.0:
+            out.append((a, min(a * step, 375.0)))
+            a *= step
+    return out
+
+
+def test_no_narrow_frequency_band_is_a_label_shortcut():
+    # v1 gave each material its own constant "finger resonance" line at 80-250 Hz: that band
+    # alone gave 0.90 of the full spectrum's leave-one-out 1-NN accuracy here (66% of 73%).
+    # The resonance is the sensor's now, the same for all materials: 0.57 (27% of 47%).  The
+    # highest band left is the 40-80 Hz octave, where the gratings' fundamentals lie (0.61).
+    ds = generate_materials(seed=0, samples_per_class=12)
+    f, _ = welch(np.zeros(ds.X.shape[1]), fs=750, nperseg=128)
+    F = _log_psd(ds.X)
+    full = _loo_1nn(F, ds.y)
+    assert full > 0.3  # the classes can be told apart (chance is 1/36)
+    ratios = {(a, b): _loo_1nn(F[:, (f >= a) & (f < b)], ds.y) / full for a, b in _bands()}
+    (a, b), worst = max(ratios.items(), key=lambda kv: kv[1])
+    assert worst < 0.7, f"{a:.0f}-{b:.0f} Hz alone gives {worst:.2f} of the full spectrum's 1-NN accuracy"
