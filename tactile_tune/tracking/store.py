@@ -154,7 +154,9 @@ def _check_database(uri: str, timeout: float) -> None:
             socket.create_connection((url.host, url.port or DB_PORTS[url.get_backend_name()]), timeout=timeout).close()
         except OSError as e:
             raise InputError(f"tracking store {shown} is unreachable: {reason(e)}") from None
-    engine = sqlalchemy.create_engine(url)
+    # libpq's own limit on the login too (a port that accepts and never answers): psycopg's and psycopg2's.
+    connect_args = {"connect_timeout": max(1, round(timeout))} if url.get_backend_name() == "postgresql" else {}
+    engine = sqlalchemy.create_engine(url, connect_args=connect_args)
     try:
         with engine.connect():
             pass

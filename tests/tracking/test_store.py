@@ -1,7 +1,9 @@
 """The tracking store's checks: what is not an MLflow store, unreachable, or not writable, in one line."""
 
 import os
+import socket
 import sqlite3
+import sys
 import threading
 from http.server import BaseHTTPRequestHandler, HTTPServer
 
@@ -77,13 +79,9 @@ def test_a_store_in_a_folder_that_cannot_be_written_names_it(tmp_path):
         ("mssql://u:secret@127.0.0.1:1/db", "pyodbc", "pyodbc"),
     ],
 )
-def test_a_database_uri_without_its_driver_names_the_driver(uri, driver, package):
-    pytest.importorskip("sqlalchemy")
-    try:
-        __import__(driver)
-        pytest.skip(f"{driver} is installed here")
-    except ImportError:
-        pass
+def test_a_database_uri_without_its_driver_names_the_driver(monkeypatch, uri, driver, package):
+    # The test extra installs psycopg; None in sys.modules makes its import fail as a missing one does.
+    monkeypatch.setitem(sys.modules, driver, None)
     with pytest.raises(InputError) as e:
         check_reachable(uri)
     assert str(e.value) == (
@@ -93,14 +91,36 @@ def test_a_database_uri_without_its_driver_names_the_driver(uri, driver, package
     assert "secret" not in str(e.value)
 
 
-def test_an_unreachable_database_server_is_one_line(monkeypatch):
-    from sqlalchemy.dialects.postgresql.psycopg import PGDialect_psycopg
-
-    # The driver stands in (none is installed here); the connection to port 1 is real.
-    monkeypatch.setattr(PGDialect_psycopg, "import_dbapi", classmethod(lambda cls: object()))
+def test_an_unreachable_database_server_is_one_line():
+    # The real driver (psycopg, in the test extra) and a real connection to a closed port.
     with pytest.raises(InputError) as e:
         check_reachable("postgresql://u:secret@127.0.0.1:1/db", timeout=2)
     assert str(e.value) == "tracking store postgresql://u:***@127.0.0.1:1/db is unreachable: connection refused"
+
+
+def test_a_port_that_is_not_postgresql_is_one_line_naming_the_store():
+    """Something listens, but it is not PostgreSQL: it closes the connection at once."""
+    listener = socket.create_server(("127.0.0.1", 0))
+
+    def serve():
+        for _ in range(4):  # psycopg may try more than once (SSL, then plain)
+            try:
+                conn, _ = listener.accept()
+            except OSError:
+                return
+            conn.sendall(b"HTTP/1.0 400 Bad Request\r\n\r\n")
+            conn.close()
+
+    threading.Thread(target=serve, daemon=True).start()
+    port = listener.getsockname()[1]
+    try:
+        with pytest.raises(InputError) as e:
+            check_reachable(f"postgresql://u:secret@127.0.0.1:{port}/db", timeout=5)
+    finally:
+        listener.close()
+    msg = str(e.value)
+    assert msg.startswith(f"tracking store postgresql://u:***@127.0.0.1:{port}/db cannot be opened: "), msg
+    assert "\n" not in msg and "secret" not in msg
 
 
 def test_passwords_are_redacted():
@@ -129,3 +149,16 @@ def test_a_server_with_credentials_in_its_uri_is_reached():
     finally:
         server.shutdown()
         server.server_close()
+
+
+def test_a_port_that_accepts_and_never_answers_is_given_up_on():
+    """libpq's connect_timeout: without it the login would wait as long as the server stays silent."""
+    listener = socket.create_server(("127.0.0.1", 0))
+    port = listener.getsockname()[1]
+    try:
+        with pytest.raises(InputError) as e:
+            check_reachable(f"postgresql://u:secret@127.0.0.1:{port}/db", timeout=1)
+    finally:
+        listener.close()
+    assert str(e.value).startswith(f"tracking store postgresql://u:***@127.0.0.1:{port}/db cannot be opened: ")
+    assert "timeout" in str(e.value)
