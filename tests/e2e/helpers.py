@@ -118,3 +118,119 @@ def stop_server(proc):
     except ProcessLookupError:
         pass
     proc.wait(timeout=30)
+
+
+def free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def postgres_bin() -> str:
+    """The folder of PostgreSQL's server programs: on PATH, else Debian's /usr/lib/postgresql/N/bin.
+    Missing, the test fails (CI installs PostgreSQL; a skip would hide that it did not)."""
+    import glob
+    import shutil
+    from pathlib import Path
+
+    on_path = shutil.which("initdb")
+    if on_path:
+        return str(Path(on_path).resolve().parent)
+    found = sorted(glob.glob("/usr/lib/postgresql/*/bin/initdb"), key=lambda p: int(p.split("/")[4]))
+    if not found:
+        pytest.fail(
+            "PostgreSQL is not installed: no initdb on PATH or in /usr/lib/postgresql/*/bin "
+            "(Debian: apt-get install postgresql; .ci/run installs it as root)"
+        )
+    return str(Path(found[-1]).parent)
+
+
+def postgres_server(user="mlflow", password=None):
+    """A generator: a fresh PostgreSQL server on 127.0.0.1 and a free port, its data and socket
+    in a new folder under /tmp; yields ``(host, port, user, password)``, then stops the server
+    and removes the folder. As root it runs as the ``postgres`` account (initdb refuses root)."""
+    import shutil
+    import tempfile
+    from pathlib import Path
+
+    bindir = postgres_bin()
+    password = password or "pw-" + os.urandom(6).hex()
+    tmp = Path(tempfile.mkdtemp(prefix="tt-pg-", dir="/tmp"))
+    as_user: list[str] = []
+    if os.geteuid() == 0:
+        import pwd
+
+        try:
+            account = pwd.getpwnam("postgres")
+        except KeyError:
+            shutil.rmtree(tmp)
+            pytest.fail("running as root and there is no 'postgres' account to run PostgreSQL as")
+        os.chown(tmp, account.pw_uid, account.pw_gid)
+        as_user = ["runuser", "-u", "postgres", "--"]
+    pwfile = tmp / "pw"
+    pwfile.write_text(password + "\n")
+    if as_user:
+        os.chown(pwfile, account.pw_uid, account.pw_gid)
+    data, port = tmp / "data", free_port()
+
+    def pg(*args, timeout=120):
+        return subprocess.run(
+            [*as_user, *args], capture_output=True, text=True, timeout=timeout, env={**os.environ, "LC_ALL": "C"}
+        )
+
+    r = pg(f"{bindir}/initdb", "-D", str(data), "-U", user, f"--pwfile={pwfile}", "--auth=scram-sha-256", "-E", "UTF8")
+    if r.returncode:
+        shutil.rmtree(tmp, ignore_errors=True)
+        pytest.fail(f"initdb failed: {r.stdout}{r.stderr}")
+    opts = f"-h 127.0.0.1 -p {port} -k {tmp} -c fsync=off"  # fsync off: a throwaway test database
+    r = pg(f"{bindir}/pg_ctl", "-D", str(data), "-l", str(tmp / "log"), "-o", opts, "-w", "-t", "60", "start")
+    try:
+        if r.returncode:
+            log = (tmp / "log").read_text() if (tmp / "log").exists() else ""
+            pytest.fail(f"PostgreSQL did not start: {r.stdout}{r.stderr}{log}")
+        yield "127.0.0.1", port, user, password
+    finally:
+        pg(f"{bindir}/pg_ctl", "-D", str(data), "-m", "fast", "-w", "stop")
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def mlflow_server_on(tmp_path, port, backend_uri):
+    """``mlflow server`` on 127.0.0.1:``port`` with the backend store ``backend_uri`` (a
+    database), its artifacts under ``tmp_path``; stop it with :func:`stop_server`."""
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "mlflow",
+            "server",
+            "--backend-store-uri",
+            backend_uri,
+            "--artifacts-destination",
+            str(tmp_path / "art"),
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            "--workers",
+            "1",
+        ],
+        cwd=tmp_path,
+        env=server_env(),
+        stdout=open(tmp_path / "server.log", "w"),  # the server's own; closed with the test's process
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 120:
+        try:
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}/health", timeout=2) as r:
+                if r.status == 200:
+                    return proc
+        except OSError:
+            if proc.poll() is not None:
+                break
+            time.sleep(0.5)
+    stop_server(proc)
+    pytest.fail("mlflow server did not come up:\n" + (tmp_path / "server.log").read_text()[-3000:])
