@@ -42,7 +42,9 @@ class KnowledgeContext:
         seed: the trial's seed; every method is deterministic given it.
         l2_default: the weight decay of the knowledge training (OL's L2 strength).
         epochs_finetune: optimisation steps for fine-tuning the output layers.
-        nk_epochs: the largest epoch budget of NK's from-scratch training.
+        nk_epochs: NK's epoch floor: its from-scratch training runs at least this many epochs.
+        nk_steps: NK's optimiser-step floor at every n (``methods.scratch.steps_for``); 0, as
+            in contexts built before it, leaves the epoch budget alone.
         cache: per-trial memo (features of support/query sets, the OL prior,
             NK's hyperparameters per n); start each trial with a fresh dict.
     """
@@ -57,6 +59,7 @@ class KnowledgeContext:
     l2_default: float = 1e-4
     epochs_finetune: int = 100
     nk_epochs: int = 30
+    nk_steps: int = 0
     cache: dict = field(default_factory=dict)
 
 

@@ -89,6 +89,57 @@ def train_knowledge(
     return net.eval()
 
 
+L2_HOLDOUT = 0.2  # the share of each knowledge class held out to score an L2 value
+
+
+def holdout_rows(y: Tensor, share: float, seed: int) -> tuple[Tensor, Tensor]:
+    """(train, validation) row indices: ``share`` of each class's samples (at least one) held out."""
+    gen = torch.Generator().manual_seed(seed)
+    train, val = [], []
+    for c in torch.unique(y).tolist():
+        idx = torch.nonzero(y == c).flatten()
+        idx = idx[torch.randperm(idx.numel(), generator=gen)]
+        k = max(1, round(share * idx.numel())) if idx.numel() > 1 else 0
+        val.append(idx[:k])
+        train.append(idx[k:])
+    return torch.sort(torch.cat(train)).values, torch.sort(torch.cat(val)).values
+
+
+def search_l2(
+    x: Tensor,
+    y: Tensor,
+    n_classes: int,
+    grid: list[float] | tuple[float, ...],
+    epochs: int,
+    lr: float,
+    seed: int,
+    device: torch.device | str = "cpu",
+    feature_dim: int = 64,
+    precision: str = "fp32",
+) -> tuple[float, dict[float, float]]:
+    """TactNet-II's default L2, searched on the knowledge set alone.
+
+    Bäuml & Tulbure (seed 001), Fig. 5: the default strength is "found by hyperparameter
+    search for training on the knowledge set".  Each value of ``grid`` trains TactNet-II for
+    ``epochs`` on the knowledge samples less a held-out ``L2_HOLDOUT`` of each class, and is
+    scored by its accuracy on the held-out rest.  ``x, y`` must be the knowledge set only.
+
+    Returns:
+        (the best value, {value: held-out accuracy}); ties keep the smaller value.
+    """
+    train, val = holdout_rows(y, L2_HOLDOUT, seed)
+    scores: dict[float, float] = {}
+    for l2 in sorted(grid):
+        net = train_knowledge(
+            x[train], y[train], n_classes, epochs, lr, l2, seed, device, feature_dim=feature_dim, precision=precision
+        )
+        with torch.no_grad():
+            pred = torch.cat([net(x[val[i : i + 256]].to(device)).argmax(1).cpu() for i in range(0, val.numel(), 256)])
+        scores[float(l2)] = float((pred == y[val]).float().mean())
+    best = max(scores, key=lambda v: (scores[v], -v))
+    return best, scores
+
+
 def train_siamese(
     x: Tensor,
     y: Tensor,

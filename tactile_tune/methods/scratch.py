@@ -2,15 +2,18 @@
 
 Bäuml & Tulbure (seed 001), Sec. III-A: "the original TactNet-II is directly
 trained on the task set ... We use the knowledge set only for an individual
-hyperparameter search for each n".  The search here is a tiny grid over the
-learning rate and the epoch budget, scored on n-shot episodes drawn from the
-knowledge classes only (never the task data), and memoised per (n_way, n)
-in ``knowledge.cache``.
+hyperparameter search for each n".  The budget is in optimiser steps
+(:func:`steps_for`): at least ``knowledge.nk_steps`` at every n and at least
+``knowledge.nk_epochs`` epochs, so that n = 1 (6 samples, one batch an epoch)
+is not left with a handful of steps.  The search is over the learning rate
+(``LR_GRID``) at that budget (the cosine decay to 0 ends every budget
+converged), scored on an n-shot episode drawn from the knowledge classes only
+(never the task data), and memoised per (n_way, n) in ``knowledge.cache``.
 """
 
 from __future__ import annotations
 
-import itertools
+import math
 
 import torch
 from torch import Tensor
@@ -19,13 +22,24 @@ from tactile_tune.methods.base import FewShotMethod, KnowledgeContext
 from tactile_tune.methods.knowledge import train_knowledge
 from tactile_tune.methods.registry import register_method
 
-LR_GRID = (1e-3, 1e-2)
-_QUERY_PER_CLASS = 10
+LR_GRID = (1e-3, 3e-3, 1e-2)
+BATCH_SIZE = 16
+_QUERY_PER_CLASS = 30
 
 
-def epoch_grid(nk_epochs: int) -> tuple[int, ...]:
-    """The epoch budgets searched: half and all of ``nk_epochs``."""
-    return tuple(sorted({max(1, nk_epochs // 2), max(1, nk_epochs)}))
+def steps_for(n_support: int, nk_steps: int, nk_epochs: int, batch_size: int = BATCH_SIZE) -> int:
+    """NK's optimiser steps on ``n_support`` samples: the step floor or ``nk_epochs`` epochs, the larger.
+
+    ``nk_steps = 0`` (contexts built before the floor) leaves the epoch budget alone.
+    """
+    batches = math.ceil(n_support / max(1, min(batch_size, n_support)))
+    return max(nk_steps, nk_epochs * batches)
+
+
+def epochs_for(n_support: int, steps: int, batch_size: int = BATCH_SIZE) -> int:
+    """The whole epochs that give at least ``steps`` steps on ``n_support`` samples."""
+    batches = math.ceil(n_support / max(1, min(batch_size, n_support)))
+    return max(1, math.ceil(steps / batches))
 
 
 def knowledge_episode(
@@ -58,8 +72,8 @@ class NoKnowledge(FewShotMethod):
 
     Bäuml & Tulbure (seed 001), Sec. III-A, the no-pre-knowledge baseline.
     Hyperparameters ``lr`` and ``epochs`` (both given) skip the search;
-    ``search_episodes`` (default 2) sets how many knowledge episodes score
-    each grid point; ``batch_size`` defaults to 16.
+    ``search_episodes`` (default 1, up to 30 queries a class) sets how many
+    knowledge episodes score each learning rate; ``batch_size`` defaults to 16.
     """
 
     name = "NK"
@@ -67,27 +81,30 @@ class NoKnowledge(FewShotMethod):
 
     def _train(self, x: Tensor, y: Tensor, n_way: int, lr: float, epochs: int, seed: int):
         k = self.knowledge
-        bs = int(self.hparams.get("batch_size", 16))
+        bs = int(self.hparams.get("batch_size", BATCH_SIZE))
         return train_knowledge(
             x, y, n_way, epochs, lr, k.l2_default, seed, k.device, batch_size=bs, precision=k.precision
         )
 
     def search(self, n_way: int, n_shot: int) -> dict[str, float]:
-        """The best (lr, epochs) for n_way n_shot on knowledge episodes, memoised."""
+        """The best lr for n_way n_shot at :func:`steps_for`'s budget, on knowledge episodes, memoised."""
         k: KnowledgeContext = self.knowledge
-        key = ("NK-hparams", n_way, n_shot, k.nk_epochs)
+        bs = int(self.hparams.get("batch_size", BATCH_SIZE))
+        epochs = epochs_for(n_way * n_shot, steps_for(n_way * n_shot, k.nk_steps, k.nk_epochs, bs), bs)
+        key = ("NK-hparams", n_way, n_shot, epochs, bs)
         if key in k.cache:
             return k.cache[key]
         gen = torch.Generator().manual_seed(k.seed * 1009 + n_shot)
-        n_episodes = int(self.hparams.get("search_episodes", 2))
+        n_episodes = int(self.hparams.get("search_episodes", 1))
         episodes = [knowledge_episode(k.knowledge_y, n_way, n_shot, gen) for _ in range(n_episodes)]
         best, best_acc = None, -1.0
-        for lr, epochs in itertools.product(LR_GRID, epoch_grid(k.nk_epochs)):
+        for lr in LR_GRID:
             accs = []
             for e, (s_idx, s_y, q_idx, q_y) in enumerate(episodes):
                 net = self._train(k.knowledge_x[s_idx], s_y, n_way, lr, epochs, k.seed + e)
                 with torch.no_grad():
-                    pred = net(k.knowledge_x[q_idx].to(k.device)).argmax(dim=1).cpu()
+                    q = k.knowledge_x[q_idx]
+                    pred = torch.cat([net(q[i : i + 256].to(k.device)).argmax(1).cpu() for i in range(0, len(q), 256)])
                 accs.append(float((pred == q_y).float().mean()))
             acc = sum(accs) / len(accs)
             if acc > best_acc:  # ties keep the earlier (smaller) setting

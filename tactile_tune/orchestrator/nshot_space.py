@@ -32,9 +32,9 @@ def check_data(plan: SweepPlan, data: Path | None) -> None:
         most = samples // (trials.TASK_CLASSES + 1)  # the smallest class's most, of at least C + 1
         if plan.options["max_shot"] > most - 1:
             raise InputError(
-                f"--shots {plan.options['max_shot']} is too large: {data.name} holds {samples} "
+                f"{nshot.shots_named(plan)} is too large: {data.name} holds {samples} "
                 f"samples of at least {trials.TASK_CLASSES + 1} classes, so n can be at most "
-                f"{most - 1}"
+                f"{most - 1}{nshot.study_hint(plan)}"
             )
 
 
@@ -144,6 +144,8 @@ def check_settings(given: dict[str, str]) -> None:
     """A recorded trial's settings, checked as ``--set`` checks them: types, ranges, precision."""
     for key, raw in given.items():
         kind, lo, hi, lo_open = nshot.SETTABLE[key]
+        if key == "l2" and raw == "None":  # searched on the knowledge set (l2_grid), not fixed
+            continue
         if kind is not str:
             typed(key, raw, kind, lo, hi, lo_open)
     if given.get("precision", "fp32") not in nshot.NSHOT_PRECISIONS:
@@ -152,7 +154,10 @@ def check_settings(given: dict[str, str]) -> None:
 
 SPACE = Space(
     name="nshot",
-    summary="the material paper's n-shot transfer protocol (NK, NN, Siamese, OL-FCL, OL, OL-opt, OL-mean)",
+    summary=(
+        "the material paper's n-shot transfer protocol (NK, NN, Siamese, OL-FCL, OL, OL-opt, OL-mean) "
+        "and its sample-efficiency study (OL-mean against NK, n up to 80)"
+    ),
     plan=_plan,
     studies=nshot.study_names,
     profiles=lambda: nshot.PROFILES,
@@ -162,7 +167,7 @@ SPACE = Space(
     trainable="nshot",
     space_file=_space_file,
     precisions=nshot.NSHOT_PRECISIONS,
-    required=("knowledge_lr", "l2", "feature_dim", "finetune_steps", "nk_epochs", "split", "shots", "runs"),
+    required=("knowledge_lr", "feature_dim", "finetune_steps", "nk_epochs", "split", "shots", "runs"),
     settable=nshot.SETTABLE,
     check_settings=check_settings,
     search_plan=_search_plan,

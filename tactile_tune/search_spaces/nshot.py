@@ -33,6 +33,17 @@ class NShotProfile:
     siamese_epochs: int
     siamese_pairs: int
     description: str
+    # TactNet-II's default L2 (weight decay), searched per split on its knowledge classes only:
+    # each value trained for l2_epochs on the knowledge samples less a held-out fifth, scored there.
+    l2_grid: tuple[float, ...] = (1e-5, 1e-4, 1e-3, 1e-2)
+    l2_epochs: int = 2
+    # NK's optimiser-step floor at every n (methods/scratch.py, steps_for): budgets in epochs gave
+    # n = 1 a step or two per epoch.
+    nk_steps: int = 40
+    # The sample-efficiency study (Sec. IV-D): OL-mean against NK over an n grid up to 80.
+    efficiency_splits: int = 2
+    efficiency_runs: int = 2
+    efficiency_shots: tuple[int, ...] = (1, 2, 5, 10, 20, 40, 80)
 
 
 PROFILES = {
@@ -50,6 +61,12 @@ PROFILES = {
             siamese_epochs=1,
             siamese_pairs=256,
             description="seconds; for tests",
+            l2_grid=(1e-4, 1e-2),
+            l2_epochs=1,
+            nk_steps=4,
+            efficiency_splits=1,
+            efficiency_runs=2,
+            efficiency_shots=(1, 3),
         ),
         # Ten knowledge epochs reach the same few-shot accuracy as twenty on the synthetic set
         # (docs/data_materials.md); the Siamese budget is two knowledge epochs' worth of samples.
@@ -80,6 +97,12 @@ PROFILES = {
             siamese_epochs=10,
             siamese_pairs=27000,
             description="the paper's S=100 x R=10, n in {1,5,10}",
+            l2_grid=(1e-6, 1e-5, 1e-4, 1e-3, 1e-2),
+            l2_epochs=10,
+            nk_steps=200,
+            efficiency_splits=100,
+            efficiency_runs=10,
+            efficiency_shots=(1, 2, 3, 4, 5, 6, 8, 10, 12, 15, 20, 25, 30, 40, 50, 60, 70, 80),
         ),
     ]
 }
@@ -89,6 +112,7 @@ SETTABLE = {  # key -> (type, low, high, low is open)
     "l2": (float, 0.0, 1.0, False),
     "finetune_steps": (int, 1, 100_000, False),
     "nk_epochs": (int, 1, 10_000, False),
+    "nk_steps": (int, 1, 1_000_000, False),
     "siamese_epochs": (int, 1, 10_000, False),
     "siamese_pairs": (int, 2, 10_000_000, False),
     "margin": (float, 0.0, None, True),
@@ -98,6 +122,7 @@ SETTABLE = {  # key -> (type, low, high, low is open)
 # TactNet-II's training loops (knowledge, Siamese, NK) in fp32 or under bf16 autocast;
 # auto is bf16 where the device has it natively (docs/benchmarks.md, "nshot in bf16").
 NSHOT_PRECISIONS = ("auto", "fp32", "bf16")
+# l2 here is the optuna search's fixed value (nshot_search); a plan searches it unless --set l2=X.
 DEFAULTS = {"knowledge_lr": 1e-3, "l2": 1e-4, "margin": 1.0, "feature_dim": 64, "precision": "auto"}
 
 
@@ -136,6 +161,10 @@ def check_counts(splits: int | None, runs: int | None) -> None:
             typed(f"--{key}", str(value), int, 1, MAX_SPLITS_OR_RUNS)
 
 
+STUDIES = ("transfer", "efficiency")
+EFFICIENCY_METHODS = ("OL-mean", "NK")  # Sec. IV-D compares these two
+
+
 def plan(
     profile: str = "quick",
     methods: str | None = None,
@@ -146,9 +175,14 @@ def plan(
     threads: int = 1,
     study: str = "all",
 ) -> SweepPlan:
+    """The transfer study (Table I, Fig. 5), the efficiency study (Sec. IV-D), or both (``all``).
+
+    ``--methods``, ``--shots``, ``--splits`` and ``--runs`` shape the transfer study; the
+    efficiency study's are the profile's (its methods are always OL-mean and NK).
+    """
     check_profile(profile, PROFILES)
-    if study not in ("all", "transfer"):
-        raise InputError(f"unknown study {study!r} for nshot; known: transfer, all")
+    if study not in (*STUDIES, "all"):
+        raise InputError(f"unknown study {study!r} for nshot; known: {', '.join(STUDIES)}, all")
     prof = PROFILES[profile]
     names = parse_methods(methods or "all")
     n_values = parse_shots(shots, prof.shots)
@@ -169,44 +203,81 @@ def plan(
         "knowledge_epochs": prof.knowledge_epochs,
         "finetune_steps": prof.finetune_steps,
         "nk_epochs": prof.nk_epochs,
+        "nk_steps": prof.nk_steps,
         "siamese_epochs": prof.siamese_epochs,
         "siamese_pairs": prof.siamese_pairs,
+        # Without l2, searched on the split's knowledge classes over l2_grid; --set l2=X fixes it.
+        "l2_grid": list(prof.l2_grid),
+        "l2_epochs": prof.l2_epochs,
         **over,
     }
-    n_splits, n_runs = splits or prof.splits, runs or prof.runs
-    trials = [
+    if "l2" in over:
+        cfg["l2_grid"] = []
+    else:
+        del cfg["l2"]
+    chosen = list(STUDIES) if study == "all" else [study]
+    trials, parts = [], []
+    if "transfer" in chosen:
+        n_splits, n_runs = splits or prof.splits, runs or prof.runs
+        trials += _study_trials("transfer", "nshot/split={i}", cfg, names, n_values, n_splits, n_runs, threads, True)
+        parts.append(
+            f"n-shot transfer: {n_splits} class splits x {n_runs} runs, methods {', '.join(names)}, "
+            f"n in {_shots_text(n_values)}"
+        )
+    if "efficiency" in chosen:
+        eff = list(EFFICIENCY_METHODS)
+        trials += _study_trials(
+            "efficiency",
+            "nshot/efficiency/split={i}",
+            cfg,
+            eff,
+            prof.efficiency_shots,
+            prof.efficiency_splits,
+            prof.efficiency_runs,
+            threads,
+            False,
+        )
+        parts.append(
+            f"sample efficiency: {prof.efficiency_splits} splits x {prof.efficiency_runs} runs, "
+            f"{' against '.join(eff)}, n in {_shots_text(prof.efficiency_shots)}"
+        )
+    most = max(trials, key=lambda t: max(t.config["shots"])).config
+    return SweepPlan(
+        "nshot",
+        study,
+        profile,
+        trials,
+        description=f"Material paper {'; '.join(parts)}; {prof.name} profile ({prof.description}).",
+        options={
+            "max_shot": max(most["shots"]),
+            "samples_per_class": prof.samples_per_class,
+            "shots_from": "--shots" if most["study"] == "transfer" else "the efficiency study's n",
+        },
+    )
+
+
+def _study_trials(study, key, cfg, names, n_values, n_splits, n_runs, threads, fig5) -> list[TrialSpec]:
+    return [
         TrialSpec(
-            key=f"nshot/split={i}",
-            study="transfer",
+            key=key.format(i=i),
+            study=study,
             repeat=i,
-            run_name=f"split {i}",
+            run_name=f"split {i}" if study == "transfer" else f"{study} split {i}",
             config={
                 **cfg,
-                "study": "transfer",
+                "study": study,
                 "split": i,
                 "repeat": i,
                 "seed": i,
-                "methods": names,
+                "methods": list(names),
                 "shots": list(n_values),
                 "runs": n_runs,
                 "threads": threads,
-                "s_factors": list(S_FACTORS) if "OL-mean" in names else [],
+                "s_factors": list(S_FACTORS) if fig5 and "OL-mean" in names else [],
             },
         )
         for i in range(n_splits)
     ]
-    return SweepPlan(
-        "nshot",
-        "transfer",
-        profile,
-        trials,
-        description=(
-            f"Material paper n-shot transfer: {n_splits} class splits x "
-            f"{n_runs} runs, methods {', '.join(names)}, n in "
-            f"{_shots_text(n_values)}, {prof.name} profile ({prof.description})."
-        ),
-        options={"max_shot": max(n_values), "samples_per_class": prof.samples_per_class},
-    )
 
 
 def check_against_data(plan: SweepPlan, n_classes: int, per_class: int) -> None:
@@ -215,9 +286,19 @@ def check_against_data(plan: SweepPlan, n_classes: int, per_class: int) -> None:
         raise InputError(f"the data has {n_classes} classes; n-shot needs at least {TASK_CLASSES + 1}")
     if plan.options["max_shot"] > per_class - 1:
         raise InputError(
-            f"--shots {plan.options['max_shot']} is too large: the smallest class has "
-            f"{per_class} samples, so n can be at most {per_class - 1}"
+            f"{shots_named(plan)} is too large: the smallest class has "
+            f"{per_class} samples, so n can be at most {per_class - 1}{study_hint(plan)}"
         )
+
+
+def shots_named(plan: SweepPlan) -> str:
+    """The largest n of a plan, named by where it came from: ``--shots 50`` or the efficiency study's."""
+    return f"{plan.options.get('shots_from', '--shots')} {plan.options['max_shot']}"
+
+
+def study_hint(plan: SweepPlan) -> str:
+    efficiency = plan.options.get("shots_from", "--shots") != "--shots"
+    return "; --study transfer runs without the efficiency study" if efficiency and plan.study == "all" else ""
 
 
 def _shots_text(n: tuple[int, ...]) -> str:
@@ -227,4 +308,4 @@ def _shots_text(n: tuple[int, ...]) -> str:
 
 
 def study_names() -> list[str]:
-    return ["transfer"]
+    return list(STUDIES)

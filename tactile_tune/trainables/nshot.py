@@ -7,10 +7,15 @@ method x shot on that same draw.  The support set of n shots is the first n of
 the run's permutation of each class, so the draws are nested across n and the
 rest of the class is the query set (m - n samples).
 
+Unless the config fixes ``l2``, TactNet-II's default L2 is first searched over
+``l2_grid`` on the knowledge classes alone (``methods.knowledge.search_l2``); the
+knowledge net trains with the chosen value, and OL, OL-FCL and NK use it.
+
 Reports: the knowledge loss per epoch (steps 1..E), then the evaluation at step
 E + 1: ``acc_<method>_<n>shot`` (mean over runs) and ``sigmaR_<method>_<n>shot``
-(std over runs).  The knowledge model is checkpointed once trained, so a
-resumed trial goes straight to the evaluation.
+(std over runs); every report carries ``knowledge_l2``, the L2 in use.  The
+knowledge model (and the chosen L2) is checkpointed once trained, so a resumed
+trial goes straight to the evaluation.
 """
 
 from __future__ import annotations
@@ -36,7 +41,7 @@ from tactile_tune.checkpoints import (
 from tactile_tune.data.materials import MaterialDataset
 from tactile_tune.methods.base import KnowledgeContext, embed_frozen, remember_features, rows_of
 from tactile_tune.methods.concept_learning import ol_prior
-from tactile_tune.methods.knowledge import train_knowledge, train_siamese
+from tactile_tune.methods.knowledge import search_l2, train_knowledge, train_siamese
 from tactile_tune.methods.registry import create_method, method_class
 from tactile_tune.runtime import device_label, resolve_precision, shared_tensor, trial_device
 from tactile_tune.trials import draw_split
@@ -81,8 +86,10 @@ def train_nshot(config: dict, data: MaterialDataset, done: frozenset = frozenset
     E = cfg["knowledge_epochs"]
 
     need_siamese = any(method_class(m).needs_siamese for m in cfg["methods"])
-    model, siamese = _restore(cfg, device, need_siamese)
+    model, siamese, l2 = _restore(cfg, device, need_siamese)
     if model is None:
+        l2 = knowledge_l2(cfg, kx, ky, len(know), device, precision)
+        where["knowledge_l2"] = l2
         losses: list[float] = []
         model = train_knowledge(
             kx,
@@ -90,7 +97,7 @@ def train_nshot(config: dict, data: MaterialDataset, done: frozenset = frozenset
             len(know),
             E,
             cfg["knowledge_lr"],
-            cfg["l2"],
+            l2,
             cfg["seed"],
             device,
             feature_dim=cfg["feature_dim"],
@@ -113,7 +120,9 @@ def train_nshot(config: dict, data: MaterialDataset, done: frozenset = frozenset
             tune.report({"epoch": e + 1, "train_loss": loss, **where})
         with tempfile.TemporaryDirectory() as d:
             save_knowledge(Path(d), model, siamese)
+            (Path(d) / L2_FILE).write_text(json.dumps({"l2": l2}))
             tune.report({"epoch": E, "train_loss": losses[-1], **where}, checkpoint=tune.Checkpoint.from_directory(d))
+    where["knowledge_l2"] = l2
 
     knowledge = KnowledgeContext(
         model=model,
@@ -123,14 +132,16 @@ def train_nshot(config: dict, data: MaterialDataset, done: frozenset = frozenset
         device=device,
         seed=cfg["seed"],
         precision=precision,
-        l2_default=cfg["l2"],
+        l2_default=l2,
         epochs_finetune=cfg["finetune_steps"],
         nk_epochs=cfg["nk_epochs"],
+        nk_steps=cfg.get("nk_steps", 0),  # older records: the epoch budget alone
     )
     rows, metrics = evaluate(knowledge, tx, ty, cfg)
     with tempfile.TemporaryDirectory() as d:
         # The knowledge model again: Ray keeps one checkpoint, and the tracking callback logs it from this one.
         save_knowledge(Path(d), model, siamese)
+        (Path(d) / L2_FILE).write_text(json.dumps({"l2": l2}))
         _write_results(
             Path(d),
             rows,
@@ -139,7 +150,30 @@ def train_nshot(config: dict, data: MaterialDataset, done: frozenset = frozenset
             [data.classes[c] for c in task],
             [data.classes[c] for c in know],
         )
-        tune.report({"epoch": E + 1, **metrics}, checkpoint=tune.Checkpoint.from_directory(d))
+        tune.report({"epoch": E + 1, "knowledge_l2": l2, **metrics}, checkpoint=tune.Checkpoint.from_directory(d))
+
+
+L2_FILE = "knowledge_l2.json"  # the chosen L2, beside the knowledge model in the checkpoint
+
+
+def knowledge_l2(cfg: dict, kx: torch.Tensor, ky: torch.Tensor, n_classes: int, device, precision: str) -> float:
+    """The config's fixed ``l2``, or the best of ``l2_grid`` on the knowledge set (``kx, ky`` only)."""
+    grid = cfg.get("l2_grid") or []
+    if not grid:
+        return float(cfg["l2"])
+    best, _ = search_l2(
+        kx,
+        ky,
+        n_classes,
+        grid,
+        cfg["l2_epochs"],
+        cfg["knowledge_lr"],
+        cfg["seed"],
+        device,
+        feature_dim=cfg["feature_dim"],
+        precision=precision,
+    )
+    return best
 
 
 def variants(cfg: dict) -> list[tuple[str, str, dict]]:
@@ -186,6 +220,10 @@ def evaluate(
                 for f in cfg["s_factors"]:
                     acc = _score("OL-mean", knowledge, sx, sy, qx, qy, r, s=s0 * f)
                     rows.append(("s_factor", "OL-mean", n, r, f, acc))
+                # Fig. 5's green cross: OL-mean at OL's default strength s = N * l2 / 2.
+                s_default = len(s) * knowledge.l2_default / 2.0
+                acc = _score("OL-mean", knowledge, sx, sy, qx, qy, r, s=s_default)
+                rows.append(("s_default", "OL-mean", n, r, s_default / s0, acc))
     metrics = {}
     for name, _, _ in scored:
         for n in cfg["shots"]:
@@ -207,17 +245,21 @@ def _score(name, knowledge, sx, sy, qx, qy, run: int, **hp) -> float:
 def _restore(cfg: dict, device, need_siamese: bool):
     ckpt = tune.get_checkpoint()
     if ckpt is None:
-        return None, None
+        return None, None, None
     with ckpt.as_directory() as d:
         state = load_knowledge(Path(d), device)
+        chosen = Path(d) / L2_FILE
+        l2 = float(json.loads(chosen.read_text())["l2"]) if chosen.is_file() else cfg.get("l2")
+    if l2 is None:  # a searched L2 whose choice was not kept: train again
+        return None, None, None
     model = knowledge_net(state["model"], cfg["feature_dim"]).to(device)
     siamese = None
     if need_siamese:
         if state["siamese"] is None:
-            return None, None
+            return None, None, None
         siamese = knowledge_net(state["siamese"], cfg["feature_dim"]).to(device)
         siamese.eval()
-    return model.eval(), siamese
+    return model.eval(), siamese, float(l2)
 
 
 def _write_results(d: Path, rows, features: np.ndarray, labels: np.ndarray, task: list[str], know: list[str]) -> None:

@@ -13,9 +13,10 @@ from tactile_tune.methods.registry import method_names
 
 
 def test_nshot_smoke_all_methods(cli, ray_address, tmp_path):
+    # The default study `all`: the transfer study's 2 splits and the efficiency study's 1.
     result = cli("run", "nshot", "--profile", "smoke", "--methods", "all")
     assert result.exit_code == 0, result.output
-    assert "2 of 2 trials finished" in result.output
+    assert "3 of 3 trials finished" in result.output
 
     client = MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}")
     exp = client.get_experiment_by_name("nshot")
@@ -23,7 +24,24 @@ def test_nshot_smoke_all_methods(cli, ray_address, tmp_path):
     parent = next(r for r in runs if r.data.tags["tactile_tune.role"] == "sweep")
     kids = [r for r in runs if r.data.tags["tactile_tune.role"] == "trial"]
     assert parent.info.status == "FINISHED" and parent.data.tags["tactile_tune.data"] == "synthetic"
-    assert sorted(k.data.tags["tactile_tune.trial_key"] for k in kids) == ["nshot/split=0", "nshot/split=1"]
+    assert sorted(k.data.tags["tactile_tune.trial_key"] for k in kids) == [
+        "nshot/efficiency/split=0",
+        "nshot/split=0",
+        "nshot/split=1",
+    ]
+    for kid in kids:  # OL's default L2, searched on the split's knowledge classes, on every run
+        assert kid.data.metrics["knowledge_l2"] in (1e-4, 1e-2)
+    (eff,) = [k for k in kids if k.data.tags["tactile_tune.study"] == "efficiency"]
+    assert eff.data.tags["tactile_tune.trial_key"] == "nshot/efficiency/split=0"
+    path = client.download_artifacts(eff.info.run_id, "accuracies.csv", str(tmp_path / eff.info.run_id))
+    eff_rows = list(csv.DictReader(open(path)))
+    assert {(r["kind"], r["method"], r["shots"]) for r in eff_rows} == {
+        ("method", m, n) for m in ("OL-mean", "NK") for n in ("1", "3")
+    }
+    assert len(eff_rows) == 2 * 2 * 2  # methods x shots x runs
+    for m in ("OL-mean", "NK"):
+        assert 0.0 <= eff.data.metrics[f"acc_{m}_3shot"] <= 1.0 and eff.data.metrics[f"sigmaR_{m}_3shot"] >= 0.0
+    kids = [k for k in kids if k.data.tags["tactile_tune.study"] == "transfer"]
 
     from tactile_tune.runtime import native_bf16
 
@@ -51,6 +69,8 @@ def test_nshot_smoke_all_methods(cli, ray_address, tmp_path):
             all_accs.setdefault((r["method"], int(r["shots"])), []).append(float(r["accuracy"]))
         assert abs(sum(accs) / len(accs) - m["acc_OL-mean_1shot"]) < 1e-9
         assert any(r["kind"] == "s_factor" for r in rows)
+        marks = [r for r in rows if r["kind"] == "s_default"]  # Fig. 5's default strength, one a run
+        assert [(r["method"], r["shots"], r["run"]) for r in marks] == [("OL-mean", "1", "0"), ("OL-mean", "1", "1")]
         models = client.search_logged_models([exp.experiment_id], filter_string=f"source_run_id = '{kid.info.run_id}'")
         assert [x.name for x in models] == [
             "tactnet2-knowledge-" + kid.data.tags["tactile_tune.trial_key"].replace("/", "-").replace("=", "-")
@@ -63,7 +83,7 @@ def test_nshot_smoke_all_methods(cli, ray_address, tmp_path):
     assert len(task_sets) == 2  # two different class splits
 
     tables = {a.path for a in client.list_artifacts(parent.info.run_id, "report/tables")}
-    assert tables == {"report/tables/table1.csv", "report/tables/table2.csv"}
+    assert tables >= {"report/tables/table1.csv", "report/tables/table2.csv"}
     table1 = list(
         csv.DictReader(open(client.download_artifacts(parent.info.run_id, "report/tables/table1.csv", str(tmp_path))))
     )
@@ -76,7 +96,7 @@ def test_nshot_smoke_all_methods(cli, ray_address, tmp_path):
     md = open(client.download_artifacts(parent.info.run_id, "report/report.md", str(tmp_path))).read()
     assert "Table I" in md and "Table II" in md and "| OL-mean |" in md
     plots = {a.path for a in client.list_artifacts(parent.info.run_id, "report/images")}
-    assert plots == {
+    assert plots >= {
         "report/images/accuracy_vs_n.png",
         "report/images/regularisation_strength.png",
         "report/images/tsne.png",

@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import dataclasses
 
-from tactile_tune.methods import create_method
+import pytest
+import torch
+
+from tactile_tune.methods import create_method, scratch
+from tactile_tune.methods.scratch import epochs_for, steps_for
 
 
 def test_nk_search_uses_knowledge_only_and_is_memoised(fresh_knowledge, tiny_episode):
@@ -12,7 +16,8 @@ def test_nk_search_uses_knowledge_only_and_is_memoised(fresh_knowledge, tiny_epi
     m = create_method("NK", fresh_knowledge)
     m.fit(sx, sy)
     keys = [k for k in fresh_knowledge.cache if k[0] == "NK-hparams"]
-    assert keys == [("NK-hparams", 3, 2, fresh_knowledge.nk_epochs)]
+    # 6 samples, one batch an epoch: nk_steps = 0 leaves the epoch budget, nk_epochs steps.
+    assert keys == [("NK-hparams", 3, 2, fresh_knowledge.nk_epochs, 16)]
     chosen = fresh_knowledge.cache[keys[0]]
     # Corrupting the task data must not change the search's choice: it never sees it.
     m2 = create_method("NK", dataclasses.replace(fresh_knowledge, cache={}))
@@ -25,3 +30,34 @@ def test_nk_explicit_hparams_skip_the_search(fresh_knowledge, tiny_episode):
     m = create_method("NK", fresh_knowledge, lr=1e-3, epochs=1)
     m.fit(sx, sy)
     assert not [k for k in fresh_knowledge.cache if k[0] == "NK-hparams"]
+
+
+@pytest.mark.parametrize(
+    "n, steps, epochs",
+    # The quick profile (nk_steps 40, nk_epochs 10, batch 16), 6-way: the step floor lifts small n,
+    # the epoch floor large n.  The old budget gave n = 1 ten steps (5 at the half budget).
+    [(1, 40, 40), (2, 40, 40), (5, 40, 20), (10, 40, 10), (20, 80, 10), (40, 150, 10), (80, 300, 10)],
+)
+def test_nk_steps_per_n(n, steps, epochs):
+    assert steps_for(6 * n, 40, 10) == steps
+    assert epochs_for(6 * n, steps) == epochs
+    assert epochs_for(6 * n, steps) * -(-6 * n // 16) >= steps
+
+
+def test_nk_search_trains_each_lr_at_the_step_budget(fresh_knowledge, tiny_episode, monkeypatch):
+    sx, sy, _, _ = tiny_episode
+    seen = []
+    real = scratch.NoKnowledge._train
+
+    def spy(self, x, y, n_way, lr, epochs, seed):
+        seen.append((x.shape[0], lr, epochs))
+        return real(self, x, y, n_way, lr, epochs, seed)
+
+    monkeypatch.setattr(scratch.NoKnowledge, "_train", spy)
+    k = dataclasses.replace(fresh_knowledge, cache={}, nk_steps=5, nk_epochs=1)
+    m = create_method("NK", k)
+    m.fit(sx, sy)
+    # Three learning rates on one knowledge episode of 3 x 2 samples, then the fit: 5 steps each.
+    assert [lr for _, lr, _ in seen[:3]] == list(scratch.LR_GRID) and len(seen) == 4
+    assert {e for _, _, e in seen} == {5} and m.chosen["lr"] in scratch.LR_GRID
+    assert all(x == 6 for x, _, _ in seen) and torch.is_tensor(sx)

@@ -11,8 +11,8 @@ from tactile_tune.trials import draw_split
 
 
 def test_splits_are_fixed_and_the_same_for_every_method():
-    a = plan("paper", methods="OL-mean,NK")
-    b = plan("paper", methods="all")
+    a = plan("paper", methods="OL-mean,NK", study="transfer")
+    b = plan("paper", methods="all", study="transfer")
     assert len(a.trials) == 100 and a.trials[3].key == "nshot/split=3"
     assert [t.config["split"] for t in a.trials] == [t.config["split"] for t in b.trials]
     task, know = draw_split(3, 36)
@@ -65,7 +65,7 @@ def test_splits_and_runs_are_bounded(key):
         plan("quick", **{key: 5000})
     with pytest.raises(InputError, match=rf"^--{key}=5000 is out of range: must be <= 1000$"):
         search_plan("quick", {"method": "OL"}, 1, 5, "tpe", "fifo", **{key: 5000})
-    assert len(plan("quick", splits=1000).trials) == 1000
+    assert len(plan("quick", splits=1000, study="transfer").trials) == 1000
 
 
 def test_data_limits():
@@ -83,5 +83,49 @@ def test_plans_are_the_ones_recorded_sweeps_were_built_from():
         rows = [[t.key, t.study, t.repeat, t.run_name, t.config, list(t.read_at)] for t in p.trials]
         return hashlib.sha1(json.dumps(rows, default=str).encode()).hexdigest()[:16]
 
-    assert digest(plan("quick", threads=1)) == "a171bb115928f238"
-    assert digest(plan("smoke", methods="OL-mean,NN", shots="1,3", threads=2)) == "f94ee3d9ea257c24"
+    # Re-pinned on 2026-12-17: the transfer trials gained l2_grid, l2_epochs and nk_steps (OL's
+    # default L2 searched on the knowledge set, NK's step floor), and `all` adds the efficiency study.
+    assert digest(plan("quick", threads=1)) == "bcea94c352dfdcf3"
+    assert digest(plan("quick", threads=1, study="transfer")) == "9204cb5ad3dbcac0"
+    assert digest(plan("smoke", methods="OL-mean,NN", shots="1,3", threads=2)) == "8dd52f5b5a10c92d"
+
+
+def test_the_efficiency_study_is_ol_mean_against_nk_up_to_80_shots():
+    eff = plan("paper", study="efficiency")
+    assert len(eff.trials) == 100 and eff.study == "efficiency"
+    t = eff.trials[7]
+    assert (t.key, t.study, t.config["study"], t.config["split"]) == (
+        "nshot/efficiency/split=7",
+        "efficiency",
+        "efficiency",
+        7,
+    )
+    assert t.config["methods"] == ["OL-mean", "NK"] and t.config["s_factors"] == []
+    assert t.config["shots"][0] == 1 and t.config["shots"][-1] == 80 and len(t.config["shots"]) >= 15
+    assert t.config["runs"] == 10 and eff.options["max_shot"] == 80
+    quick = plan("quick", study="efficiency")
+    assert [t.config["shots"] for t in quick.trials] == [[1, 2, 5, 10, 20, 40, 80]] * 2
+    # `all` is both studies, keys apart; the transfer study's options do not shape the efficiency one.
+    both = plan("quick", methods="OL,NN", shots="1,3", splits=1, runs=3)
+    assert [t.key for t in both.trials] == ["nshot/split=0", "nshot/efficiency/split=0", "nshot/efficiency/split=1"]
+    assert both.trials[1].config["methods"] == ["OL-mean", "NK"] and both.trials[1].config["runs"] == 2
+    assert both.options["max_shot"] == 80
+    # m = 100 samples a class leave >= 20 queries at n = 80; fewer samples refuse the plan.
+    check_against_data(quick, 36, 100)
+    with pytest.raises(
+        InputError,
+        match="^the efficiency study's n 80 is too large: the smallest class has 80 samples, so n can be at most 79$",
+    ):
+        check_against_data(quick, 36, 80)
+    check_against_data(plan("quick", study="transfer"), 36, 80)
+    with pytest.raises(InputError, match="at most 79; --study transfer runs without the efficiency study$"):
+        check_against_data(plan("quick"), 36, 80)
+    with pytest.raises(InputError, match="unknown study 'curve' for nshot; known: transfer, efficiency, all"):
+        plan(study="curve")
+
+
+def test_l2_is_searched_unless_set():
+    cfg = plan("quick", study="transfer").trials[0].config
+    assert "l2" not in cfg and cfg["l2_grid"] == [1e-5, 1e-4, 1e-3, 1e-2] and cfg["l2_epochs"] == 2
+    fixed = plan("quick", sets={"l2": "0.003"}).trials
+    assert all(t.config["l2"] == 0.003 and t.config["l2_grid"] == [] for t in fixed)
