@@ -20,16 +20,17 @@ if TYPE_CHECKING:
 
 
 def prepare(plan: SweepPlan, data: Path | None, cache_dir: Path) -> Prepared:
-    from tactile_tune.data.glove_synth import synthetic_dataset
+    from tactile_tune.data.glove_synth import GENERATOR_VERSION, synthetic_dataset
     from tactile_tune.data.stag import load_stag
     from tactile_tune.glove_bundle import prepare_bundle
     from tactile_tune.reports.findings import COLUMNS
     from tactile_tune.reports.glove import split_note
-    from tactile_tune.tracking.glove_artifacts import GloveArtifacts
+    from tactile_tune.tracking.glove_artifacts import GloveArtifacts, glove_datasets
     from tactile_tune.trainables.glove import train_glove
 
     prof = PROFILES[plan.profile]
     norm = plan.options.get("normalization", "stag")
+    synth = {"generator": "glove_synth", "version": GENERATOR_VERSION, "seed": 0, "size": prof.synth_size}
     if data is None:
         ds = synthetic_dataset(cache_dir / "data", profile=prof.synth_size, seed=0, normalization=norm)
     else:
@@ -48,7 +49,11 @@ def prepare(plan: SweepPlan, data: Path | None, cache_dir: Path) -> Prepared:
         trainable=train_glove,
         params={"bundle": bundle},
         data_tag=ds.source,
-        artifact_hook=GloveArtifacts(bundle.classes, bundle.cluster_files),
+        artifact_hook=GloveArtifacts(
+            bundle.classes,
+            bundle.cluster_files,
+            datasets=glove_datasets(ds, bundle, data, synth),
+        ),
         metric="val_top1",
         summary_columns=COLUMNS,
         summary_caption=split_note(plan.options["split"]),

@@ -11,6 +11,16 @@ It is idempotent by trial key: on a resumed sweep it finds the child run a key
 already has and reuses it, and it logs an epoch's metrics only if that step is
 not in the run yet.  So after any number of interruptions each trial has one
 child run and each epoch's metrics are recorded exactly once.
+
+MLflow 3's logged models: each child run gets its logged model when the run is
+created (``create_logged_model``, status PENDING, with the trial's params and
+tags), so every epoch's metrics are linked to it (``model_id``) as they arrive;
+the artifact hook then logs the trained network into that same model at the
+end, which makes it READY (or FAILED, for a crashed trial).  The hook's
+``datasets`` (``tracking/datasets.py``) are logged as the run's inputs, and each
+metric names the dataset it was computed on by its prefix (``train_``,
+``val_``, ``test_``).  The trainable's ``sys_*`` numbers (its process's CPU and
+memory) become MLflow's ``system/*`` metrics, linked to neither.
 """
 
 from __future__ import annotations
@@ -29,6 +39,7 @@ from mlflow.tracking import MlflowClient
 from ray.tune import Callback
 
 from tactile_tune.files import is_disk_full
+from tactile_tune.tracking import datasets as data_inputs
 from tactile_tune.tracking.store import FAILED, FINISHED, TAG, children
 from tactile_tune.trials import TrialConfig, complete_spec, trial_spec
 
@@ -50,7 +61,9 @@ _RAY_KEYS = {
     "should_checkpoint",
     "epoch",
 }
-ArtifactHook = Callable[[MlflowClient, str, dict, Path], None]
+# (client, run id, trial config, checkpoint folder, logged model id) -> None
+ArtifactHook = Callable[[MlflowClient, str, dict, Path, str | None], None]
+MODEL_TAG = f"{TAG}model_id"  # the child run's logged model, found again on a resume
 
 
 class MlflowSweepLogger(Callback):
@@ -67,6 +80,8 @@ class MlflowSweepLogger(Callback):
         self.hook = artifact_hook
         self.client = MlflowClient(tracking_uri)
         self.by_key: dict[str, str] = {}  # trial key -> child run id
+        self.model_of: dict[str, str] = {}  # child run id -> its logged model id
+        self.datasets = tuple(getattr(artifact_hook, "datasets", ()) or ())
         self.last_step: dict[str, int] = {}  # run id -> last epoch recorded
         self.run_of: dict[str, str] = {}  # Ray trial id -> run id
         self.checkpoints: dict[str, object] = {}
@@ -196,6 +211,8 @@ class MlflowSweepLogger(Callback):
                 continue
             self.by_key[key] = run.info.run_id
             self.last_step[run.info.run_id] = self._last_step(run.info.run_id)
+            if MODEL_TAG in run.data.tags:
+                self.model_of[run.info.run_id] = run.data.tags[MODEL_TAG]
             if run.info.status == FINISHED:
                 self.finished.add(key)
 
@@ -241,12 +258,35 @@ class MlflowSweepLogger(Callback):
             self._created.add(run_id)
             params = [Param(k, _param(v)) for k, v in TrialConfig(spec).params().items()]
             self.client.log_batch(run_id, params=params)
+            if self.datasets:
+                self.client.log_inputs(run_id, datasets=data_inputs.inputs(self.datasets))
             self.by_key[spec["key"]] = run_id
             self.last_step[run_id] = 0
         else:  # a resumed trial: same child run, marked running again
             self.client.update_run(run_id, status="RUNNING")
             self.client.set_tag(run_id, f"{TAG}trial_id", trial_id)
+        if run_id not in self.model_of and self.hook is not None:
+            try:
+                self._create_model(run_id, spec)
+            except Exception as e:  # the trial's metrics are recorded all the same, unlinked
+                self._write_failed("create_logged_model", e)
         return run_id
+
+    def _create_model(self, run_id: str, spec: dict) -> None:
+        """The run's logged model, PENDING until the hook logs the trained network into it."""
+        name = getattr(self.hook, "model_name", lambda s: s["key"])(spec)
+        tags = {
+            f"{TAG}{k}": str(v)
+            for k, v in (("study", spec.get("study")), ("repeat", spec.get("repeat")), ("trial_key", spec["key"]))
+            if v is not None
+        }
+        tags.update(self.run_tags)
+        params = {k: _param(v) for k, v in TrialConfig(spec).params().items()}
+        model = self.client.create_logged_model(
+            self.exp_id, name=name, source_run_id=run_id, tags=tags, params=params, model_type=spec.get("arch")
+        )
+        self.client.set_tag(run_id, MODEL_TAG, model.model_id)
+        self.model_of[run_id] = model.model_id
 
     def on_trial_result(self, iteration, trials, trial, result, **info) -> None:
         spec = trial_spec(trial)
@@ -262,8 +302,9 @@ class MlflowSweepLogger(Callback):
         if step <= self.last_step.get(run_id, 0):
             return None  # already recorded before an interruption
         now = int(time.time() * 1000)
+        model_id = self.model_of.get(run_id)
         metrics = [
-            Metric(k, float(v), now, step)
+            self._metric(k, float(v), now, step, model_id)
             for k, v in result.items()
             if k not in _RAY_KEYS
             and not k.startswith("config/")
@@ -271,7 +312,7 @@ class MlflowSweepLogger(Callback):
             and not isinstance(v, bool)
             and math.isfinite(float(v))
         ]
-        metrics.append(Metric("epoch_seconds", float(result.get("time_this_iter_s", 0.0)), now, step))
+        metrics.append(Metric("epoch_seconds", float(result.get("time_this_iter_s", 0.0)), now, step, model_id))
         # Where the trial ran (its latest attempt): the trainable reports both once per start.
         tags = [
             RunTag(f"{TAG}{k}", result[k]) for k in ("node", "device", "precision") if isinstance(result.get(k), str)
@@ -281,6 +322,15 @@ class MlflowSweepLogger(Callback):
             self.diverged.add(spec["key"])
         self.last_step[run_id] = step
         return run_id, metrics, [], tags
+
+    def _metric(self, key: str, value: float, now: int, step: int, model_id: str | None) -> Metric:
+        """One reported number: ``sys_*`` as MLflow's ``system/*``, the rest linked to the
+        run's logged model and to the dataset it was computed on."""
+        if key.startswith(SYSTEM_PREFIX):
+            return Metric(f"system/{key[len(SYSTEM_PREFIX) :]}", value, now, step)
+        ds = data_inputs.dataset_of(self.datasets, key)
+        name, digest = (ds["name"], ds["digest"]) if ds else (None, None)
+        return Metric(key, value, now, step, model_id=model_id, dataset_name=name, dataset_digest=digest)
 
     def reconcile(self, results) -> list[str]:
         """Record what Ray Tune finished but MLflow missed, and return those keys.
@@ -337,11 +387,14 @@ class MlflowSweepLogger(Callback):
         logged = run_id in self._logged or (
             run_id not in self._created and self.client.get_run(run_id).data.tags.get(done_tag) == "logged"
         )
+        model_id = self.model_of.get(run_id)
         if self.hook is not None and ckpt is not None and not logged:
             with ckpt.as_directory() as d:
-                self.hook(self.client, run_id, spec, Path(d))
+                self.hook(self.client, run_id, spec, Path(d), model_id)
             self._logged.add(run_id)
             logged = True
+        if model_id is not None and not logged:  # no checkpoint: the model holds no network
+            self.client.finalize_logged_model(model_id, "FAILED")
         tags = [RunTag(f"{TAG}outcome", self._outcome(run_id, spec))]
         self.client.log_batch(run_id, tags=tags + [RunTag(done_tag, "logged")] * logged)
         self.client.set_terminated(run_id, FINISHED)
@@ -368,11 +421,14 @@ class MlflowSweepLogger(Callback):
             tags = [RunTag(f"{TAG}outcome", "crashed"), RunTag(f"{TAG}error", message[:5000])]
             self._submit(self.client.log_batch, run_id, [], [], tags)
             self._submit(self.client.set_terminated, run_id, FAILED)
+            if run_id in self.model_of:
+                self._submit(self.client.finalize_logged_model, self.model_of[run_id], "FAILED")
 
 
 # MLflow's limits for one log_batch call (1,000 metrics, 100 tags); the most writes taken
 # off the queue per round.
 _MLFLOW_MAX_METRICS, _MLFLOW_MAX_TAGS, _MAX_DRAIN = 1000, 100, 2000
+SYSTEM_PREFIX = "sys_"  # a trainable's own CPU and memory numbers: logged as system/<rest>
 RETRY_DELAYS_S = (0.5, 1.0, 2.0, 4.0, 8.0)  # a tracking server restart of ~15 s is ridden out
 
 

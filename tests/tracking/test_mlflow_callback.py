@@ -7,6 +7,7 @@ from types import SimpleNamespace
 
 from mlflow.tracking import MlflowClient
 
+from tactile_tune.tracking.datasets import describe
 from tactile_tune.tracking.mlflow_callback import MlflowSweepLogger
 from tactile_tune.tracking.store import experiment_id
 
@@ -245,3 +246,74 @@ def test_a_searched_trials_params_and_config_tag_are_the_recorded_ones(tmp_path)
     }
     tag = run.data.tags["tactile_tune.config"]
     assert hashlib.sha1(tag.encode()).hexdigest()[:16] == "5fd589ef9f110f14"
+
+
+class _Hook:
+    """An artifact hook stand-in: the callback's side of the contract (datasets, model name,
+    the model id it is handed), with the network's logging replaced by finalizing the model."""
+
+    datasets = tuple(
+        describe(f"d-{part}", context, "abc123", {"synthetic": {"seed": 0}}, 10)
+        for context, part in (("training", "train"), ("validation", "val"), ("test", "test"))
+    )
+
+    def __init__(self):
+        self.calls = []
+
+    def model_name(self, cfg):
+        return cfg["key"].replace("/", "-")
+
+    def __call__(self, client, run_id, cfg, ckpt_dir, model_id):
+        self.calls.append((run_id, model_id))
+        client.finalize_logged_model(model_id, "READY")
+
+
+def test_metrics_link_to_the_logged_model_and_their_dataset(tmp_path):
+    import contextlib
+
+    import mlflow
+
+    uri = f"sqlite:///{tmp_path / 'm.db'}"
+    client = MlflowClient(uri)
+    exp = experiment_id(client, "glove_grid")
+    parent = client.create_run(exp, run_name="sweep").info.run_id
+    hook = _Hook()
+    log = MlflowSweepLogger(uri, exp, parent, {"tactile_tune.sweep": "s"}, hook)
+    log.setup()
+    ok, bad = _trial("a", "k/a", tmp_path), _trial("c", "k/c", tmp_path, error="RuntimeError: boom")
+    ok.checkpoint = SimpleNamespace(as_directory=lambda: contextlib.nullcontext(str(tmp_path)))
+    for t in (ok, bad):
+        log.on_trial_start(0, [], t)
+    for step in (1, 2):
+        result = {"epoch": step, "train_loss": 1.0, "val_top1": 0.2 * step, "test_top1": 0.1, "lr": 0.1}
+        log.on_trial_result(0, [], ok, {**result, "sys_cpu_percent": 95.0, "sys_rss_mb": 300.0})
+    log.on_trial_complete(0, [], ok)
+    log.on_trial_error(0, [], bad)
+    log.flush()
+
+    run = client.get_run(log.by_key["k/a"])
+    model_id = run.data.tags["tactile_tune.model_id"]
+    assert hook.calls == [(run.info.run_id, model_id)]
+    model = client.get_logged_model(model_id)
+    assert (model.name, str(model.status), model.source_run_id) == ("k-a", "READY", run.info.run_id)
+    assert model.params["lr"] == "0.1" and model.tags["tactile_tune.study"] == "lr"
+    assert model.tags["tactile_tune.sweep"] == "s" and model.tags["tactile_tune.repeat"] == "0"
+    linked = {(m.key, m.step): m for m in model.metrics}
+    assert linked[("val_top1", 2)].value == 0.4 and linked[("val_top1", 2)].dataset_name == "d-val"
+    assert linked[("test_top1", 1)].dataset_digest == "abc123" and linked[("train_loss", 1)].dataset_name == "d-train"
+    assert linked[("lr", 1)].dataset_name is None
+    assert not any(k.startswith(("sys_", "system/")) for k, _ in linked)  # the process's, not the model's
+    assert run.data.metrics["system/cpu_percent"] == 95.0 and "sys_rss_mb" not in run.data.metrics
+    contexts = {d.dataset.name: [t.value for t in d.tags] for d in run.inputs.dataset_inputs}
+    assert contexts == {"d-train": ["training"], "d-val": ["validation"], "d-test": ["test"]}
+    crashed = client.get_run(log.by_key["k/c"]).data.tags["tactile_tune.model_id"]
+    assert str(client.get_logged_model(crashed).status) == "FAILED"
+    ranked = mlflow.MlflowClient(uri).search_logged_models(
+        [exp], order_by=[{"field_name": "metrics.val_top1", "ascending": False}]
+    )
+    assert [m.model_id for m in ranked][0] == model_id
+
+    # A new session (a resume) finds the run's model again instead of making another.
+    again = MlflowSweepLogger(uri, exp, parent, {}, hook)
+    again.setup()
+    assert again.model_of[run.info.run_id] == model_id
