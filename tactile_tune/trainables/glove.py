@@ -24,7 +24,10 @@ existed have no ``precision`` and ran in fp32 (or fp16 with the old ``amp``).
 from __future__ import annotations
 
 import math
+import os
+import resource
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -72,6 +75,7 @@ def train_glove(config: dict, bundle: GloveBundle, done: frozenset = frozenset()
 
     # On a GPU the whole set lives there (150 MB at the paper's size): no copy per batch.
     x = shared_tensor(bundle.x).to(device)
+    usage = ProcessUsage(device)
     for epoch in range(start, cfg["epochs"]):
         if cfg.get("fail_at_epoch") == epoch + 1:
             raise RuntimeError(f"fault injected at epoch {epoch + 1} (--set fail_at_epoch)")
@@ -97,11 +101,51 @@ def train_glove(config: dict, bundle: GloveBundle, done: frozenset = frozenset()
                 model, bundle, x, cfg, device, keep_confusion=last, parts=EVAL_PARTS if full else ("val",), cluster=full
             )
         metrics.update({k: v for k, v in evals.items() if not k.startswith("_")})
+        metrics.update(usage.since_last())
         with tempfile.TemporaryDirectory() as d:
             save_glove_state(Path(d), model, opt, sched, epoch + 1, scaler if amp else None)
             if last:
                 write_glove_final(Path(d), evals["_confusion"], bundle.classes)
             tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(d))
+
+
+class ProcessUsage:
+    """The trial process's own CPU and memory (and GPU memory where it has a GPU), per epoch:
+    ``sys_cpu_percent`` (CPU time over wall time since the last call, 100 = one core busy),
+    ``sys_rss_mb`` and ``sys_gpu_mem_mb`` (peak allocated since the last call).  The driver's
+    writer logs them as MLflow's ``system/*`` metrics; one call costs microseconds
+    (docs/benchmarks.md, "System metrics")."""
+
+    def __init__(self, device=None):
+        self.device = device
+        self.cpu, self.wall = _cpu_seconds(), time.perf_counter()
+
+    def since_last(self) -> dict[str, float]:
+        cpu, wall = _cpu_seconds(), time.perf_counter()
+        out = {
+            "sys_cpu_percent": 100.0 * (cpu - self.cpu) / max(wall - self.wall, 1e-9),
+            "sys_rss_mb": _rss_bytes() / 2**20,
+        }
+        if getattr(self.device, "type", None) == "cuda":
+            out["sys_gpu_mem_mb"] = torch.cuda.max_memory_allocated(self.device) / 2**20
+            torch.cuda.reset_peak_memory_stats(self.device)
+        self.cpu, self.wall = cpu, wall
+        return out
+
+
+def _cpu_seconds() -> float:
+    t = os.times()  # this process's user and system time, all its threads
+    return t.user + t.system
+
+
+def _rss_bytes() -> int:
+    """The resident set now (Linux's /proc), else the peak the kernel reports."""
+    try:
+        with open("/proc/self/statm", "rb") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        return peak if os.uname().sysname == "Darwin" else peak * 1024
 
 
 def trial_precision(cfg: dict) -> str:
