@@ -148,6 +148,13 @@ def main() -> None:
 @click.option("--trials", type=int, default=20, show_default=True, help="--search optuna: trials to run")
 @click.option("--sampler", default="tpe", show_default=True, help="--search optuna: tpe, random or qmc")
 @click.option("--scheduler", default="fifo", show_default=True, help="fifo, or asha to stop bad trials early")
+@click.option(
+    "--register/--no-register",
+    default=True,
+    show_default=True,
+    help="at the end, register each network's best model (by validation) in MLflow's model "
+    "registry as tactile-tune.<space>.<network>, alias best (docs/models.md)",
+)
 def run(
     space,
     profile,
@@ -178,6 +185,7 @@ def run(
     scheduler,
     quiet,
     progress_mode,
+    register,
 ):
     """Run a sweep of SPACE (glove_grid or nshot), or of a space file (my_space.yaml)."""
     from tactile_tune.orchestrator.sweep import RunOptions, resume_hint, run_sweep
@@ -241,6 +249,7 @@ def run(
         overwrite=overwrite,
         confirm_overwrite=None if yes else _ask_before_discarding,
         publish=publish_sweep,
+        register=register,
     )
     out = run_sweep(sp, plan, opts)
     _print_summary(out)

@@ -54,6 +54,8 @@ class RunOptions:
     # The end of the sweep: (tracking URI, client, parent run id) -> the console summary rows (the
     # CLI passes reports.publish_sweep, which writes and logs the report); None: no report, no summary.
     publish: Callable[[str, Any, str], list[tuple]] | None = None
+    # At the end: each network's best model (by validation) registered, alias best (docs/models.md).
+    register: bool = True
 
 
 @dataclass
@@ -256,7 +258,7 @@ def _phases(space, plan, prepared, opts, name, storage, uri, client, exp_id, par
                 )
             )
     try:
-        return _finish(plan, prepared, name, client, exp_id, parent_id, loggers, uri, opts.publish)
+        return _finish(plan, prepared, name, client, exp_id, parent_id, loggers, uri, opts.publish, opts.register)
     except Exception as e:  # the store went away during the sweep
         raise SweepFailure(
             f"the tracking store {store.redact(uri)} failed: {str(e).splitlines()[0][:200]}; "
@@ -327,6 +329,7 @@ def _finish(
     loggers,
     uri,
     publish: Callable[[str, Any, str], list[tuple]] | None,
+    register: bool = False,
 ) -> Outcome:
     runs = store.children(client, exp_id, parent_id)
     done = {r.data.tags.get(f"{TAG}trial_key") for r in runs if r.info.status == store.FINISHED}
@@ -337,6 +340,10 @@ def _finish(
     interrupted = finished + len(failed) < plan.total or any(getattr(lg, "interrupted", False) for lg in loggers)
     client.set_tag(parent_id, f"{TAG}coverage", f"{finished} of {plan.total} trials")
     client.set_tag(parent_id, f"{TAG}state", "interrupted" if interrupted else "finished")
+    if register and not interrupted:  # an interrupted sweep registers nothing; its resume does, once
+        from tactile_tune.tracking.registry import register_best
+
+        register_best(client, plan.space, exp_id, parent_id, prepared.metric)
     summary = publish(uri, client, parent_id) if publish is not None else []
     client.set_terminated(parent_id, store.KILLED if interrupted else store.FINISHED)
     return Outcome(
