@@ -31,7 +31,7 @@ def _train_split(monkeypatch, sets=None):
     reports, searched = [], []
     monkeypatch.setattr(tr.tune, "report", lambda metrics, checkpoint=None: reports.append(metrics))
     monkeypatch.setattr(tr.tune, "get_checkpoint", lambda: None)
-    node = types.SimpleNamespace(get_node_id=lambda: "node")
+    node = types.SimpleNamespace(get_node_id=lambda: "node", get_assigned_resources=lambda: {"CPU": 1})
     monkeypatch.setattr(tr.ray, "get_runtime_context", lambda: node)
     real = tr.search_l2
 
