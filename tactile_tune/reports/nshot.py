@@ -251,24 +251,25 @@ def build(rec: SweepRecord, out: Path) -> tuple[Report, list[tuple]]:
         table_ii, hard, easy = _table_ii(splits, cell, ref, shots)
         report.sections += [_table_i(cell, methods, shots), table_ii]
     report.sections.append(_efficiency(eff or splits, bool(eff), images / "accuracy_vs_n.png"))
-    if not splits:
-        return report, []
-    strength = _strength(rec, splits, images / "regularisation_strength.png")
-    if strength is not None:
-        report.sections.append(strength)
-    _plot_tsne(rec, splits, {"hardest": hard, "easiest": easy}, images / "tsne.png")
-    report.sections.append(
-        Section(
-            "t-SNE of the task features (paper Fig. 6)",
-            [
-                f"Features u of the knowledge-trained network for the task classes of the hardest (split {hard}) "
-                f"and the easiest (split {easy}) split by {ref} at n={shots[0]}."
-            ],
-            images=[("tsne.png", "t-SNE of task-class features")],
-        )
-    )
+    if splits:
+        report.sections += _figures(rec, splits, ref, shots[0], hard, easy, images)
     summary = [(r["method"], str(r["shots"]), fmt_pct(r["mean"]), f"±{fmt_pct(r['ci95'])}") for r in t1]
     return report, summary
+
+
+def _figures(rec: SweepRecord, splits: dict, ref: str, n: int, hard: int, easy: int, images: Path) -> list[Section]:
+    """Fig. 5 (where the runs scanned the strength or searched it) and Fig. 6."""
+    strength = _strength(rec, splits, images / "regularisation_strength.png")
+    _plot_tsne(rec, splits, {"hardest": hard, "easiest": easy}, images / "tsne.png")
+    tsne = Section(
+        "t-SNE of the task features (paper Fig. 6)",
+        [
+            f"Features u of the knowledge-trained network for the task classes of the hardest (split {hard}) "
+            f"and the easiest (split {easy}) split by {ref} at n={n}."
+        ],
+        images=[("tsne.png", "t-SNE of task-class features")],
+    )
+    return [*([strength] if strength else []), tsne]
 
 
 def _search_sections(rec: SweepRecord, images: Path) -> list[Section]:
