@@ -1,5 +1,6 @@
 """The n-shot report's tables and factors on hand-made per-split rows (no Ray, no MLflow)."""
 
+import csv
 import math
 from types import SimpleNamespace
 
@@ -17,6 +18,7 @@ from tactile_tune.reports.nshot import (
     table_two,
     table_two_header,
 )
+from tactile_tune.reports.record import SweepRecord
 from tactile_tune.tracking.store import TAG
 
 
@@ -229,3 +231,78 @@ def test_the_efficiency_section_without_nk():
     assert nshot._efficiency(splits, False, None).text == [
         "The sample-efficiency study needs OL-mean and NK in the same sweep."
     ]
+
+
+class _Record(SweepRecord):
+    """A sweep record whose artifacts are files in a folder (the report's store access, not under test)."""
+
+    def __init__(self, folder, runs):
+        parent = SimpleNamespace(
+            info=SimpleNamespace(status="FINISHED", run_id="p1", run_name="s1"),
+            data=SimpleNamespace(tags={f"{TAG}sweep": "s1", f"{TAG}data": "synthetic", f"{TAG}state": "finished"}),
+        )
+        super().__init__("sqlite:///x.db", None, "0", "nshot", parent, runs)
+        self.folder = folder
+
+    def artifact(self, run, path):
+        return self.folder / run.info.run_id / path
+
+
+def _record(tmp_path, studies):
+    """One finished run per (study, split, rows); each with its accuracies.csv and task features."""
+    runs = []
+    for k, (study, split, rows) in enumerate(studies):
+        run_id = f"r{k}"
+        d = tmp_path / run_id
+        d.mkdir(parents=True)
+        with open(d / "accuracies.csv", "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["kind", "method", "shots", "run", "s_factor", "accuracy"])
+            w.writerows(rows)
+        rng = np.random.default_rng(k)
+        np.savez(
+            d / "task_features.npz",
+            features=rng.normal(size=(24, 4)),
+            labels=np.arange(24) % 6,
+            classes=np.array(list("abcdef")),
+        )
+        tags = {f"{TAG}outcome": "completed", **({f"{TAG}study": study} if study else {})}
+        runs.append(
+            SimpleNamespace(
+                info=SimpleNamespace(status="FINISHED", run_id=run_id, run_name=run_id),
+                data=SimpleNamespace(tags=tags, params={"split": str(split)}, metrics={}),
+            )
+        )
+    return _Record(tmp_path, runs)
+
+
+def test_the_report_keeps_the_transfer_and_efficiency_runs_apart(tmp_path):
+    transfer = _splits(_flat, ["OL-mean", "NK"], [1, 5], n_splits=2)
+    eff = _splits(
+        lambda m, n, i: {"OL-mean": 0.345 + 0.005 * n, "NK": 0.20 + 0.01 * n}[m], ["OL-mean", "NK"], GRID, n_splits=2
+    )
+    rec = _record(
+        tmp_path / "store",
+        [
+            *(("transfer" if i else None, i, rows) for i, (_, rows) in transfer.items()),
+            *(("efficiency", i, rows) for i, (_, rows) in eff.items()),
+        ],
+    )
+    report, summary = nshot.build(rec, tmp_path / "out")
+    titles = [s.title for s in report.sections]
+    assert titles[:3] == [
+        "Table I: 6-way n-shot accuracy",
+        "Table II: the hardest and the easiest split by OL-mean at n=1, OL-mean and NK",
+        "Sample efficiency (paper section IV-D)",
+    ]
+    table1 = report.sections[0].tables[0]
+    assert table1.header == ["method", "n=1", "n=5", "paper n=1/5/10"]  # no efficiency n leaks in
+    assert {(d["method"], d["shots"], d["tasks"]) for d in table1.data} == {
+        (m, n, 4) for m in ("OL-mean", "NK") for n in (1, 5)
+    }
+    assert report.sections[2].text[0].startswith("From the efficiency study (2 class split(s), n in 1..80")
+    assert "15x" in report.sections[2].text[1]
+    # an efficiency study alone still gives its section
+    only = _record(tmp_path / "only", [("efficiency", i, rows) for i, (_, rows) in eff.items()])
+    report, summary = nshot.build(only, tmp_path / "out2")
+    assert [s.title for s in report.sections] == ["Sample efficiency (paper section IV-D)"] and summary == []
