@@ -53,7 +53,7 @@ def check_reachable(uri: str, timeout: float = 3.0, read_only: bool = False) -> 
         _check_server(uri, timeout)
         return
     if uri.startswith(tuple(DB_PORTS)):
-        _check_database(uri, timeout)
+        _check_database(uri, timeout, read_only)
         return
     if uri.startswith("databricks"):
         return
@@ -130,8 +130,9 @@ DRIVER_PACKAGES = {
 }
 
 
-def _check_database(uri: str, timeout: float) -> None:
-    """A database store: its driver installed, its server listening, and a login that works."""
+def _check_database(uri: str, timeout: float, read_only: bool) -> None:
+    """A database store: its driver installed, its server listening, and a login that works;
+    for a command that only reads, MLflow's tables in it (MLflow would create them)."""
     import sqlalchemy
     from sqlalchemy.engine import make_url
 
@@ -158,8 +159,8 @@ def _check_database(uri: str, timeout: float) -> None:
     connect_args = {"connect_timeout": max(1, round(timeout))} if url.get_backend_name() == "postgresql" else {}
     engine = sqlalchemy.create_engine(url, connect_args=connect_args)
     try:
-        with engine.connect():
-            pass
+        with engine.connect() as con:
+            tables = set(sqlalchemy.inspect(con).get_table_names()) if read_only else MLFLOW_TABLES
     except sqlalchemy.exc.SQLAlchemyError as e:
         detail = str(getattr(e, "orig", None) or e).strip().splitlines()[0][:200]
         if url.password:
@@ -167,6 +168,12 @@ def _check_database(uri: str, timeout: float) -> None:
         raise InputError(f"tracking store {shown} cannot be opened: {detail}") from None
     finally:
         engine.dispose()
+    if not MLFLOW_TABLES <= tables:
+        what = f"its tables are {', '.join(sorted(tables)[:5])}" if tables else "it has no tables"
+        raise InputError(
+            f"tracking store {shown} is not an MLflow store: {what} (MLflow's are "
+            f"{', '.join(sorted(MLFLOW_TABLES))}); pass --tracking-uri for another store"
+        )
 
 
 # MLflow 3's UI opens an experiment of unknown kind as a GenAI (traces) project;

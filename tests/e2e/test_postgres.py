@@ -66,8 +66,13 @@ def _tactile(tmp_path, *args):
 
 
 def test_the_check_reaches_a_real_postgresql_and_names_a_bad_login(postgres):
-    check_reachable(postgres)  # driver installed, port open, login accepted
-    check_reachable(postgres.replace("postgresql://", "postgresql+psycopg://"), read_only=True)
+    check_reachable(postgres)  # driver installed, port open, login accepted: MLflow may create its tables
+    with pytest.raises(InputError) as e:  # but report, compare and status would read an empty database
+        check_reachable(postgres.replace("postgresql://", "postgresql+psycopg://"), read_only=True)
+    assert str(e.value).endswith(
+        "/mlflow is not an MLflow store: it has no tables (MLflow's are alembic_version, "
+        "experiments, runs); pass --tracking-uri for another store"
+    ), str(e.value)
     user, rest = postgres.removeprefix("postgresql://").split(":", 1)
     password, where = rest.split("@", 1)
     with pytest.raises(InputError) as e:
@@ -135,6 +140,7 @@ def test_a_sweep_on_a_postgresql_server_killed_and_resumed_is_recorded_once(
             )
             assert len(models) == 1
         assert _progress(postgres) == (4, 4)  # all of it is in PostgreSQL
+        check_reachable(postgres, read_only=True)  # MLflow's tables now
         assert not (tmp_path / "mlflow.db").exists()
 
         # report through the server (it reads and logs artifacts) ...
