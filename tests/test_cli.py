@@ -221,3 +221,19 @@ def test_version_prints_the_installed_package_version():
     result = CliRunner().invoke(main, ["--version"])
     assert result.exit_code == 0
     assert result.output.strip() == f"tactile-tune, version {version('tactile-tune')}"
+
+
+@pytest.mark.parametrize("flag, expected", [([], True), (["--no-register"], False), (["--register"], True)])
+def test_register_is_on_unless_no_register(flag, expected, monkeypatch):
+    import tactile_tune.orchestrator.sweep as sweep
+
+    seen = {}
+
+    def stop(space, plan, opts):
+        seen["register"] = opts.register
+        raise InputError("stopped before the sweep")
+
+    monkeypatch.setattr(sweep, "run_sweep", stop)
+    result = CliRunner().invoke(main, GOOD + flag)
+    assert result.exit_code == 2 and "stopped before the sweep" in result.output
+    assert seen == {"register": expected}
