@@ -86,6 +86,9 @@ def build(rec: SweepRecord, out: Path, timing: bool = True) -> tuple[Report, lis
     s += [
         x for x in (_random_vs_cluster(groups, images), _curves(rec, images), _best(rec, rows, images)) if x is not None
     ]
+    models = _best_models(rec)
+    if models is not None:
+        s.append(models)
     if timing:
         s.append(_inference(rec, rows))
     s.append(_appendix(rows))
@@ -439,6 +442,42 @@ def _best(rec: SweepRecord, rows: list[dict], images: Path) -> Section | None:
         ],
         [table],
         [(png, "test confusion matrix of the best configuration, row-normalised")],
+    )
+
+
+def _best_models(rec: SweepRecord) -> Section | None:
+    """Each network's best logged model by validation top-1 (what ``--register`` registers as
+    ``tactile-tune.glove_grid.<network>@best``), with its test figure beside it; None where the
+    sweep has one network only, or its runs have no logged models (records from before them)."""
+    best: dict[str, object] = {}
+    for run in rec.finished:
+        arch, model_id = run.data.params.get("arch"), run.data.tags.get(f"{TAG}model_id")
+        if arch is None or model_id is None or "val_top1" not in run.data.metrics:
+            continue
+        if arch not in best or run.data.metrics["val_top1"] > best[arch].data.metrics["val_top1"]:
+            best[arch] = run
+    if len(best) < 2:
+        return None
+    rows, data = [], []
+    for arch in sorted(best):
+        run = best[arch]
+        model_id = run.data.tags[f"{TAG}model_id"]
+        try:
+            name = rec.client.get_logged_model(model_id).name
+        except Exception:  # a copied store without the logged model's row
+            name = "?"
+        val, test = run.data.metrics["val_top1"], run.data.metrics.get("test_top1", math.nan)
+        rows.append([arch, name, f"models:/{model_id}", f"{100 * val:.1f}", f"{100 * test:.1f}"])
+        data.append({"arch": arch, "model": name, "model_id": model_id, "val_top1": val, "test_top1": test})
+    return Section(
+        "Best logged model of each network",
+        [
+            "One trial's model per network, chosen by its validation top-1 (its last epoch); the test "
+            "top-1 is shown, not used to choose. These are the models `--register` registers, one "
+            "registered model per network with the alias `best` (see the MLflow UI's Models tab, and "
+            "`mlflow.search_logged_models`). A single trial, not a configuration's mean over repeats."
+        ],
+        [Table("best_models", ["network", "logged model", "URI", "val top-1 (%)", "test top-1 (%)"], rows, data=data)],
     )
 
 
