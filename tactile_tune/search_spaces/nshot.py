@@ -83,7 +83,9 @@ PROFILES = {
             nk_epochs=10,
             siamese_epochs=2,
             siamese_pairs=1500,
-            description="the default; --methods all in about 2.5 minutes on 2 cores",
+            # 2.5 minutes before the L2 search, NK's step floor and the efficiency study; about 2x
+            # that estimated (docs/benchmarks.md, 2026-12-17).
+            description="the default; --methods all in about 5 minutes on 2 cores (estimated)",
         ),
         NShotProfile(
             "paper",
