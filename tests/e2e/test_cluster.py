@@ -144,6 +144,19 @@ def test_a_ray_client_sweep_records_through_the_server_from_both_nodes(
         kmeans = {a.path for a in client.list_artifacts(k.info.run_id, "kmeans")}
         n = k.data.params["n_frames"]
         assert {f"kmeans/test_N{n}.npz", f"kmeans/val_N{n}.json"} <= kmeans
+        # MLflow 3 through the server: the run's datasets, its READY logged model with its
+        # metrics linked, and the network's best model registered with the alias best.
+        run = client.get_run(k.info.run_id)
+        contexts = {t.value for d in run.inputs.dataset_inputs for t in d.tags if t.key == "mlflow.data.context"}
+        assert contexts == {"training", "validation", "test"}
+        model = client.get_logged_model(k.data.tags["tactile_tune.model_id"])
+        assert str(model.status) == "READY" and model.source_run_id == k.info.run_id
+        assert {m.dataset_name for m in model.metrics if m.key == "test_top1"} == {"glove-synthetic-test"}
+    exp = client.get_experiment_by_name("glove_grid").experiment_id
+    ranked = client.search_logged_models([exp], order_by=[{"field_name": "metrics.test_top1", "ascending": False}])
+    assert {k.data.tags["tactile_tune.model_id"] for k in kids} <= {m.model_id for m in ranked}
+    best = client.get_model_version_by_alias("tactile-tune.glove_grid.resnet10_v1", "best")
+    assert best.run_id in {k.info.run_id for k in kids}
 
 
 def test_losing_a_worker_node_mid_sweep_costs_only_its_epochs(cluster, cluster_env, server, tmp_path, data_cache):
