@@ -4,6 +4,9 @@ and in which precision."""
 from __future__ import annotations
 
 import contextlib
+import os
+import resource
+import time
 import warnings
 
 import numpy as np
@@ -104,3 +107,42 @@ def autocast(device: torch.device, precision: str):
     if precision == "fp32":
         return contextlib.nullcontext()
     return torch.autocast(device.type, dtype=torch.bfloat16 if precision == "bf16" else torch.float16)
+
+
+class ProcessUsage:
+    """The trial process's own CPU and memory (and GPU memory where it has a GPU), per epoch:
+    ``sys_cpu_percent`` (CPU time over wall time since the last call, 100 = one core busy),
+    ``sys_rss_mb`` and ``sys_gpu_mem_mb`` (peak allocated since the last call).  The driver's
+    writer logs them as MLflow's ``system/*`` metrics; one call costs microseconds
+    (docs/benchmarks.md, "System metrics")."""
+
+    def __init__(self, device=None):
+        self.device = device
+        self.cpu, self.wall = _cpu_seconds(), time.perf_counter()
+
+    def since_last(self) -> dict[str, float]:
+        cpu, wall = _cpu_seconds(), time.perf_counter()
+        out = {
+            "sys_cpu_percent": 100.0 * (cpu - self.cpu) / max(wall - self.wall, 1e-9),
+            "sys_rss_mb": _rss_bytes() / 2**20,
+        }
+        if getattr(self.device, "type", None) == "cuda":
+            out["sys_gpu_mem_mb"] = torch.cuda.max_memory_allocated(self.device) / 2**20
+            torch.cuda.reset_peak_memory_stats(self.device)
+        self.cpu, self.wall = cpu, wall
+        return out
+
+
+def _cpu_seconds() -> float:
+    t = os.times()  # this process's user and system time, all its threads
+    return t.user + t.system
+
+
+def _rss_bytes() -> int:
+    """The resident set now (Linux's /proc), else the peak the kernel reports."""
+    try:
+        with open("/proc/self/statm", "rb") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        return peak if os.uname().sysname == "Darwin" else peak * 1024

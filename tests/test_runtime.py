@@ -34,3 +34,13 @@ def test_autocast_computes_in_the_asked_precision():
         assert conv(x).dtype == torch.float32
     with autocast(CPU, "bf16"):
         assert conv(x).dtype == torch.bfloat16
+
+
+def test_process_usage_reports_this_process_cpu_and_memory():
+    from tactile_tune.runtime import ProcessUsage
+
+    usage = ProcessUsage(torch.device("cpu"))
+    sum(i * i for i in range(200_000))  # some CPU time to count
+    out = usage.since_last()
+    assert set(out) == {"sys_cpu_percent", "sys_rss_mb"}  # no GPU number on a CPU
+    assert out["sys_cpu_percent"] > 0 and out["sys_rss_mb"] > 10

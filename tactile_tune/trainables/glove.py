@@ -24,10 +24,7 @@ existed have no ``precision`` and ran in fp32 (or fp16 with the old ``amp``).
 from __future__ import annotations
 
 import math
-import os
-import resource
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -40,7 +37,7 @@ from tactile_tune.checkpoints import build_model, load_glove_state, save_glove_s
 from tactile_tune.frames import random_selection
 from tactile_tune.glove_bundle import EVAL_PARTS, GloveBundle
 from tactile_tune.models.batchnorm import recalibrate_batchnorm
-from tactile_tune.runtime import autocast, device_label, resolve_precision, shared_tensor, trial_device
+from tactile_tune.runtime import ProcessUsage, autocast, device_label, resolve_precision, shared_tensor, trial_device
 from tactile_tune.trials import complete_spec
 
 AUGMENT_STD = 0.015  # the reference code's N(0, 0.015) training noise
@@ -107,45 +104,6 @@ def train_glove(config: dict, bundle: GloveBundle, done: frozenset = frozenset()
             if last:
                 write_glove_final(Path(d), evals["_confusion"], bundle.classes)
             tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(d))
-
-
-class ProcessUsage:
-    """The trial process's own CPU and memory (and GPU memory where it has a GPU), per epoch:
-    ``sys_cpu_percent`` (CPU time over wall time since the last call, 100 = one core busy),
-    ``sys_rss_mb`` and ``sys_gpu_mem_mb`` (peak allocated since the last call).  The driver's
-    writer logs them as MLflow's ``system/*`` metrics; one call costs microseconds
-    (docs/benchmarks.md, "System metrics")."""
-
-    def __init__(self, device=None):
-        self.device = device
-        self.cpu, self.wall = _cpu_seconds(), time.perf_counter()
-
-    def since_last(self) -> dict[str, float]:
-        cpu, wall = _cpu_seconds(), time.perf_counter()
-        out = {
-            "sys_cpu_percent": 100.0 * (cpu - self.cpu) / max(wall - self.wall, 1e-9),
-            "sys_rss_mb": _rss_bytes() / 2**20,
-        }
-        if getattr(self.device, "type", None) == "cuda":
-            out["sys_gpu_mem_mb"] = torch.cuda.max_memory_allocated(self.device) / 2**20
-            torch.cuda.reset_peak_memory_stats(self.device)
-        self.cpu, self.wall = cpu, wall
-        return out
-
-
-def _cpu_seconds() -> float:
-    t = os.times()  # this process's user and system time, all its threads
-    return t.user + t.system
-
-
-def _rss_bytes() -> int:
-    """The resident set now (Linux's /proc), else the peak the kernel reports."""
-    try:
-        with open("/proc/self/statm", "rb") as f:
-            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
-    except (OSError, ValueError, IndexError):
-        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-        return peak if os.uname().sysname == "Darwin" else peak * 1024
 
 
 def trial_precision(cfg: dict) -> str:

@@ -43,7 +43,7 @@ from tactile_tune.methods.base import KnowledgeContext, embed_frozen, remember_f
 from tactile_tune.methods.concept_learning import ol_prior
 from tactile_tune.methods.knowledge import search_l2, train_knowledge, train_siamese
 from tactile_tune.methods.registry import create_method, method_class
-from tactile_tune.runtime import device_label, resolve_precision, shared_tensor, trial_device
+from tactile_tune.runtime import ProcessUsage, device_label, resolve_precision, shared_tensor, trial_device
 from tactile_tune.trials import draw_split
 
 
@@ -76,6 +76,7 @@ def train_nshot(config: dict, data: MaterialDataset, done: frozenset = frozenset
     if cfg["key"] in done:  # recorded as finished already: nothing to compute
         return
     device = trial_device(cfg)
+    usage = ProcessUsage(device)  # over the knowledge training, then over the evaluation
     task, know = draw_split(cfg["split"], len(data.classes))
     X = shared_tensor(data.X)
     kx, ky = class_rows(X, data.y, know)
@@ -121,7 +122,10 @@ def train_nshot(config: dict, data: MaterialDataset, done: frozenset = frozenset
         with tempfile.TemporaryDirectory() as d:
             save_knowledge(Path(d), model, siamese)
             (Path(d) / L2_FILE).write_text(json.dumps({"l2": l2}))
-            tune.report({"epoch": E, "train_loss": losses[-1], **where}, checkpoint=tune.Checkpoint.from_directory(d))
+            tune.report(
+                {"epoch": E, "train_loss": losses[-1], **where, **usage.since_last()},
+                checkpoint=tune.Checkpoint.from_directory(d),
+            )
     where["knowledge_l2"] = l2
 
     knowledge = KnowledgeContext(
@@ -150,7 +154,10 @@ def train_nshot(config: dict, data: MaterialDataset, done: frozenset = frozenset
             [data.classes[c] for c in task],
             [data.classes[c] for c in know],
         )
-        tune.report({"epoch": E + 1, "knowledge_l2": l2, **metrics}, checkpoint=tune.Checkpoint.from_directory(d))
+        tune.report(
+            {"epoch": E + 1, "knowledge_l2": l2, **metrics, **usage.since_last()},
+            checkpoint=tune.Checkpoint.from_directory(d),
+        )
 
 
 L2_FILE = "knowledge_l2.json"  # the chosen L2, beside the knowledge model in the checkpoint

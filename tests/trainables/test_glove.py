@@ -143,13 +143,3 @@ def test_records_from_before_the_option_ran_fp32_or_fp16():
     assert trial_precision({}) == "fp32"
     assert trial_precision({"amp": True}) == "fp16"
     assert trial_precision({"precision": "bf16", "amp": True}) == "bf16"
-
-
-def test_process_usage_reports_this_process_cpu_and_memory():
-    from tactile_tune.trainables.glove import ProcessUsage
-
-    usage = ProcessUsage(torch.device("cpu"))
-    sum(i * i for i in range(200_000))  # some CPU time to count
-    out = usage.since_last()
-    assert set(out) == {"sys_cpu_percent", "sys_rss_mb"}  # no GPU number on a CPU
-    assert out["sys_cpu_percent"] > 0 and out["sys_rss_mb"] > 10
