@@ -90,7 +90,7 @@ def main() -> None:
 @main.command()
 @click.argument("space")
 @click.option("--profile", default="quick", show_default=True, help="smoke, quick or paper")
-@click.option("--study", default="all", show_default=True, help="glove_grid study, or all")
+@click.option("--study", default="all", show_default=True, help="one study (nshot: transfer, efficiency), or all")
 @click.option("--data", type=click.Path(path_type=Path), help="real data file (STAG .mat, materials .npz/.mat)")
 @click.option("--set", "sets", multiple=True, metavar="KEY=VALUE", help="override a fixed value")
 @click.option("--methods", help="nshot: comma-separated method names, or all")

@@ -55,6 +55,7 @@ def prepare(plan: SweepPlan, data: Path | None, cache_dir: Path) -> Prepared:
             raise InputError(f"material data must be a .npz or .mat file, got {data}")
         ds = load_materials(data)
     nshot.check_against_data(plan, len(ds.classes), int(np.bincount(ds.y).min()))
+    datasets = _datasets(ds, data)
     spec = plan.search.base if plan.search is not None else plan.trials[0].config
     if is_search_trial(spec):  # a search, or the rerun of one of its trials
         if len(ds.classes) < nshot_search.min_classes():
@@ -67,7 +68,7 @@ def prepare(plan: SweepPlan, data: Path | None, cache_dir: Path) -> Prepared:
             trainable=train_nshot_search,
             params={"data": ds, "inner": inner_knowledge(ds, spec, cache_dir)},
             data_tag=ds.source,
-            artifact_hook=NShotArtifacts(ds.X.shape[1]),
+            artifact_hook=NShotArtifacts(ds.X.shape[1], datasets=datasets),
             metric=trials.INNER_METRIC,
             summary_columns=("method", "shots", "accuracy %", "±95% CI"),
         )
@@ -75,9 +76,28 @@ def prepare(plan: SweepPlan, data: Path | None, cache_dir: Path) -> Prepared:
         trainable=train_nshot,
         params={"data": ds},
         data_tag=ds.source,
-        artifact_hook=NShotArtifacts(ds.X.shape[1]),
+        artifact_hook=NShotArtifacts(ds.X.shape[1], datasets=datasets),
         metric=_metric(plan),
         summary_columns=("method", "shots", "accuracy %", "±95% CI"),
+    )
+
+
+def _datasets(ds, data: Path | None) -> tuple[dict, ...]:
+    """The material set as MLflow datasets: a split's knowledge classes train TactNet-II
+    (``train_loss``), its task classes score the methods (``acc_*``, ``sigmaR_*``).  Which
+    classes are which is the run's ``task_classes`` tag: the data set is the same for all."""
+    from tactile_tune.data.materials import GENERATOR_VERSION
+    from tactile_tune.tracking.datasets import describe
+
+    if data is None:
+        source = {"synthetic": {"generator": "materials", "version": GENERATOR_VERSION, "seed": 0}}
+    else:
+        source = {"path": str(Path(data).resolve())}
+    stem = "synthetic" if data is None else Path(data).stem
+    profile = {"classes": len(ds.classes)}
+    return (
+        describe(f"materials-{stem}", "training", ds.fingerprint, source, len(ds.X), profile, prefix="train_"),
+        describe(f"materials-{stem}-task", "test", ds.fingerprint, source, len(ds.X), profile, prefix="acc_"),
     )
 
 

@@ -31,6 +31,10 @@ def test_nshot_smoke_all_methods(cli, ray_address, tmp_path):
     ]
     for kid in kids:  # OL's default L2, searched on the split's knowledge classes, on every run
         assert kid.data.metrics["knowledge_l2"] in (1e-4, 1e-2)
+        # The material set as the run's datasets, and the trial process's own CPU and memory.
+        inputs = {(d.dataset.name, d.tags[0].value) for d in kid.inputs.dataset_inputs}
+        assert inputs == {("materials-synthetic", "training"), ("materials-synthetic-task", "test")}
+        assert kid.data.metrics["system/rss_mb"] > 10 and "system/cpu_percent" in kid.data.metrics
     (eff,) = [k for k in kids if k.data.tags["tactile_tune.study"] == "efficiency"]
     assert eff.data.tags["tactile_tune.trial_key"] == "nshot/efficiency/split=0"
     path = client.download_artifacts(eff.info.run_id, "accuracies.csv", str(tmp_path / eff.info.run_id))
