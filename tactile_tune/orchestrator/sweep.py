@@ -332,6 +332,11 @@ def _finish(
     register: bool = False,
 ) -> Outcome:
     runs = store.children(client, exp_id, parent_id)
+    for run in runs:
+        # Ray Tune has returned, so no trial runs any more: a child still marked running was
+        # stopped by Ctrl-C (its run was created or reopened as the stop came).
+        if run.info.status == "RUNNING":
+            client.set_terminated(run.info.run_id, store.KILLED)
     done = {r.data.tags.get(f"{TAG}trial_key") for r in runs if r.info.status == store.FINISHED}
     expected = {t.key for t in plan.trials} if plan.search is None else done
     finished = len(done & expected)

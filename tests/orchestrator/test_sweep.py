@@ -11,3 +11,31 @@ def test_storage_through_a_ray_client_must_be_a_uri(tmp_path):
         _storage_path(str(tmp_path), client=True)
     assert _storage_path("s3://bucket/tactile/", client=True) == "s3://bucket/tactile"
     assert _storage_path(str(tmp_path), client=False) == str(tmp_path.resolve())
+
+
+def test_finish_marks_a_child_left_running_by_a_stop_killed(tmp_path):
+    """After Ray Tune returns no trial runs: a child run still RUNNING (created as Ctrl-C came)
+    ends KILLED, a finished one stays FINISHED, and the sweep counts as interrupted."""
+    from types import SimpleNamespace
+
+    from mlflow.tracking import MlflowClient
+
+    from tactile_tune.orchestrator.sweep import _finish
+
+    client = MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    exp_id = client.create_experiment("x", artifact_location=str(tmp_path / "art"))
+    parent = client.create_run(exp_id, tags={"tactile_tune.role": "sweep"}).info.run_id
+    kids = {}
+    for key in ("k/0", "k/1"):
+        tags = {"mlflow.parentRunId": parent, "tactile_tune.role": "trial", "tactile_tune.trial_key": key}
+        kids[key] = client.create_run(exp_id, tags=tags).info.run_id
+    client.set_terminated(kids["k/0"], "FINISHED")
+    keys = [SimpleNamespace(key="k/0"), SimpleNamespace(key="k/1")]
+    plan = SimpleNamespace(trials=keys, search=None, total=2, space="glove_grid")
+    prepared = SimpleNamespace(summary_columns=(), summary_caption="", metric="m")
+    logger = SimpleNamespace(failed={}, write_errors=[], interrupted=True)
+    out = _finish(plan, prepared, "x", client, exp_id, parent, [logger], "sqlite://", None)
+    assert out.interrupted and out.finished == 1
+    assert client.get_run(kids["k/0"]).info.status == "FINISHED"
+    assert client.get_run(kids["k/1"]).info.status == "KILLED"
+    assert client.get_run(parent).info.status == "KILLED"
