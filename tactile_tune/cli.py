@@ -153,7 +153,7 @@ def main() -> None:
     default=True,
     show_default=True,
     help="at the end, register each network's best model (by validation) in MLflow's model "
-    "registry as tactile-tune.<space>.<network>, alias best (docs/models.md)",
+    "registry as tactile-tune.<space>.<data>.<network>, alias best (docs/models.md)",
 )
 def run(
     space,

@@ -348,7 +348,10 @@ def _finish(
     if register and not interrupted:  # an interrupted sweep registers nothing; its resume does, once
         from tactile_tune.tracking.registry import register_best
 
-        register_best(client, plan.space, exp_id, parent_id, prepared.metric)
+        try:
+            register_best(client, plan.space, exp_id, parent_id, prepared.metric)
+        except Exception as e:  # the results are recorded; the registry is a convenience on top
+            errors.append(f"register_best: {str(e).splitlines()[0][:300] if str(e) else type(e).__name__}")
     summary = publish(uri, client, parent_id) if publish is not None else []
     client.set_terminated(parent_id, store.KILLED if interrupted else store.FINISHED)
     return Outcome(

@@ -447,7 +447,7 @@ def _best(rec: SweepRecord, rows: list[dict], images: Path) -> Section | None:
 
 def _best_models(rec: SweepRecord) -> Section | None:
     """Each network's best logged model by validation top-1 (what ``--register`` registers as
-    ``tactile-tune.glove_grid.<network>@best``), with its test figure beside it; None where the
+    ``tactile-tune.glove_grid.<data>.<network>@best``), with its test figure beside it; None where the
     sweep has one network only, or its runs have no logged models (records from before them)."""
     best: dict[str, object] = {}
     for run in rec.finished:

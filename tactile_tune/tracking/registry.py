@@ -1,9 +1,12 @@
 """The model registry: each network's best model of a sweep, registered under one name per
-space and network, with the alias ``best`` on the winning version.
+space, data set and network, with the alias ``best`` on the best version so far.
 
 The winner is picked on validation (the space's ``val_*`` metric, the one its live view
 calls best); its test figures are copied to the version's tags to be shown, never used to
-choose.  Registering is idempotent: a logged model already registered under the name (a
+choose.  The alias moves to a sweep's winner only when its validation figure beats the
+version that holds it: a later, smaller sweep on the same data does not take it away, and a
+sweep on other data (a synthetic smoke run beside a real-data one) registers under a name of
+its own.  Registering is idempotent: a logged model already registered under the name (a
 resumed sweep, a second ``_finish``) is not registered again, its version just gets the
 alias.  ``docs/models.md`` shows how a user loads ``models:/NAME@best``.
 """
@@ -11,6 +14,7 @@ alias.  ``docs/models.md`` shows how a user loads ``models:/NAME@best``.
 from __future__ import annotations
 
 import json
+import re
 
 from mlflow.exceptions import MlflowException
 from mlflow.tracking import MlflowClient
@@ -22,9 +26,11 @@ ALIAS = "best"
 MODEL_TAG = f"{TAG}model_id"
 
 
-def registered_name(space: str, network: str) -> str:
-    """``tactile-tune.glove_grid.resnet10_v1``: one registered model per space and network."""
-    return f"tactile-tune.{space}.{network}"
+def registered_name(space: str, network: str, data: str = "synthetic") -> str:
+    """``tactile-tune.glove_grid.synthetic.resnet10_v1``: one registered model per space, data
+    set (the sweep's data tag: ``synthetic`` or the file's name) and network."""
+    safe = re.sub(r"[^A-Za-z0-9_-]+", "_", data) or "data"
+    return f"tactile-tune.{space}.{safe}.{network}"
 
 
 def best_models(client: MlflowClient, exp_id: str, parent_id: str, metric: str) -> dict[str, object]:
@@ -48,10 +54,11 @@ def register_best(client: MlflowClient, space: str, exp_id: str, parent_id: str,
     """Register each network's best model of the sweep; returns name -> the version aliased ``best``."""
     if not metric.startswith("val_"):  # the registry's pick is a validation figure, or nothing
         return {}
-    sweep = client.get_run(parent_id).data.tags.get(f"{TAG}sweep", parent_id)
+    tags = client.get_run(parent_id).data.tags
+    sweep, data = tags.get(f"{TAG}sweep", parent_id), tags.get(f"{TAG}data", "synthetic")
     out = {}
     for network, run in sorted(best_models(client, exp_id, parent_id, metric).items()):
-        name = registered_name(space, network)
+        name = registered_name(space, network, data)
         model_id = run.data.tags[MODEL_TAG]
         try:
             client.create_registered_model(
@@ -72,9 +79,25 @@ def register_best(client: MlflowClient, space: str, exp_id: str, parent_id: str,
             # URI, not this client's (its own TODO, model_registry/sqlalchemy_store.py).
             with _use_tracking_uri(client.tracking_uri):
                 version = _create_version(client, name, model_id, run, metric, sweep)
-        client.set_registered_model_alias(name, ALIAS, version)
-        out[name] = str(version)
+        if _beats_alias(client, name, metric, run.data.metrics[metric], version):
+            client.set_registered_model_alias(name, ALIAS, version)
+        out[name] = str(client.get_model_version_by_alias(name, ALIAS).version)
     return out
+
+
+def _beats_alias(client: MlflowClient, name: str, metric: str, value: float, version) -> bool:
+    """Whether ``version`` (with ``metric`` = ``value``) should hold the alias: nothing holds
+    it yet, it holds it already, or the holder's recorded figure is lower."""
+    try:
+        held = client.get_model_version_by_alias(name, ALIAS)
+    except MlflowException:
+        return True
+    if str(held.version) == str(version):
+        return True
+    try:
+        return value > float(held.tags.get(metric, "-inf"))
+    except ValueError:
+        return True
 
 
 def _create_version(client: MlflowClient, name: str, model_id: str, run, metric: str, sweep: str) -> str:

@@ -155,7 +155,7 @@ def test_a_ray_client_sweep_records_through_the_server_from_both_nodes(
     exp = client.get_experiment_by_name("glove_grid").experiment_id
     ranked = client.search_logged_models([exp], order_by=[{"field_name": "metrics.test_top1", "ascending": False}])
     assert {k.data.tags["tactile_tune.model_id"] for k in kids} <= {m.model_id for m in ranked}
-    best = client.get_model_version_by_alias("tactile-tune.glove_grid.resnet10_v1", "best")
+    best = client.get_model_version_by_alias("tactile-tune.glove_grid.synthetic.resnet10_v1", "best")
     assert best.run_id in {k.info.run_id for k in kids}
 
 

@@ -84,7 +84,7 @@ def test_arch_sweep_models_datasets_and_registry(cli, ray_address, tmp_path, cap
 
     # One registered model per network, alias best on the best validation top-1.
     for net in NETWORKS:
-        name = f"tactile-tune.glove_grid.{net}"
+        name = f"tactile-tune.glove_grid.synthetic.{net}"
         version = client.get_model_version_by_alias(name, "best")
         mine = [r for r in kids if r.data.params["arch"] == net]
         best = max(mine, key=lambda r: r.data.metrics["val_top1"])
@@ -107,7 +107,11 @@ def test_arch_sweep_models_datasets_and_registry(cli, ray_address, tmp_path, cap
     from tactile_tune.tracking.registry import register_best
 
     parent = next(r for r in client.search_runs([exp]) if r.data.tags.get("tactile_tune.role") == "sweep")
-    before = {net: len(client.search_model_versions(f"name = 'tactile-tune.glove_grid.{net}'")) for net in NETWORKS}
+    before = {
+        net: len(client.search_model_versions(f"name = 'tactile-tune.glove_grid.synthetic.{net}'")) for net in NETWORKS
+    }
     register_best(client, "glove_grid", exp, parent.info.run_id, "val_top1")
-    after = {net: len(client.search_model_versions(f"name = 'tactile-tune.glove_grid.{net}'")) for net in NETWORKS}
+    after = {
+        net: len(client.search_model_versions(f"name = 'tactile-tune.glove_grid.synthetic.{net}'")) for net in NETWORKS
+    }
     assert before == after == dict.fromkeys(NETWORKS, 1)

@@ -39,3 +39,32 @@ def test_finish_marks_a_child_left_running_by_a_stop_killed(tmp_path):
     assert client.get_run(kids["k/0"]).info.status == "FINISHED"
     assert client.get_run(kids["k/1"]).info.status == "KILLED"
     assert client.get_run(parent).info.status == "KILLED"
+
+
+def test_a_registry_failure_is_a_write_error_not_a_lost_sweep(tmp_path, monkeypatch):
+    """The results are recorded before the registry is asked: when it fails, the sweep still
+    publishes its report, ends its parent run FINISHED and reports the failure as a write error."""
+    from types import SimpleNamespace
+
+    from mlflow.tracking import MlflowClient
+
+    import tactile_tune.tracking.registry as registry
+    from tactile_tune.orchestrator.sweep import _finish
+
+    def broken(*args):
+        raise RuntimeError("registry down")
+
+    monkeypatch.setattr(registry, "register_best", broken)
+    client = MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    exp_id = client.create_experiment("x", artifact_location=str(tmp_path / "art"))
+    parent = client.create_run(exp_id).info.run_id
+    tags = {"mlflow.parentRunId": parent, "tactile_tune.role": "trial", "tactile_tune.trial_key": "k/0"}
+    client.set_terminated(client.create_run(exp_id, tags=tags).info.run_id, "FINISHED")
+    plan = SimpleNamespace(trials=[SimpleNamespace(key="k/0")], search=None, total=1, space="glove_grid")
+    prepared = SimpleNamespace(summary_columns=(), summary_caption="", metric="val_top1")
+    logger = SimpleNamespace(failed={}, write_errors=[], interrupted=False)
+    published = []
+    publish = lambda *a: published.append(a) or []  # noqa: E731
+    out = _finish(plan, prepared, "x", client, exp_id, parent, [logger], "u", publish, True)
+    assert out.write_errors == ["register_best: registry down"] and not out.interrupted
+    assert published and client.get_run(parent).info.status == "FINISHED"

@@ -38,12 +38,39 @@ def test_best_by_validation_per_network_once(tmp_path):
 
     out = register_best(client, "glove_grid", exp, parent, "val_top1")
     name = registered_name("glove_grid", "resnet18")
-    assert out == {name: "1", "tactile-tune.glove_grid.resnet10_v1": "1"}
+    assert out == {name: "1", "tactile-tune.glove_grid.synthetic.resnet10_v1": "1"}
     version = client.get_model_version_by_alias(name, "best")
     assert (version.run_id, version.source) == (best18, f"models:/{model18}")
     assert version.tags["val_top1"] == "0.6000" and version.tags["test_top1"] == "0.4000"
-    assert client.get_model_version_by_alias("tactile-tune.glove_grid.resnet10_v1", "best").run_id == best10
+    assert client.get_model_version_by_alias("tactile-tune.glove_grid.synthetic.resnet10_v1", "best").run_id == best10
 
     assert register_best(client, "glove_grid", exp, parent, "val_top1") == out  # a resume's end
     assert len(client.search_model_versions(f"name = '{name}'")) == 1
     assert register_best(client, "nshot", exp, parent, "acc_protonet_1shot") == {}  # not a validation figure
+
+
+def test_the_alias_moves_only_to_a_better_model_and_other_data_has_its_own_name(tmp_path):
+    client = MlflowClient(f"sqlite:///{tmp_path / 'm.db'}")
+    exp = experiment_id(client, "glove_grid")
+    first = client.create_run(exp, tags={"tactile_tune.sweep": "big", "tactile_tune.data": "stag.mat"}).info.run_id
+    good, _ = _trial(client, exp, first, "resnet18", 0.8, 0.7)
+    register_best(client, "glove_grid", exp, first, "val_top1")
+    name = registered_name("glove_grid", "resnet18", "stag.mat")
+    assert name == "tactile-tune.glove_grid.stag_mat.resnet18"
+
+    worse = client.create_run(exp, tags={"tactile_tune.sweep": "small", "tactile_tune.data": "stag.mat"}).info.run_id
+    _trial(client, exp, worse, "resnet18", 0.5, 0.9)
+    assert register_best(client, "glove_grid", exp, worse, "val_top1") == {name: "1"}  # registered, not aliased
+    assert len(client.search_model_versions(f"name = '{name}'")) == 2
+    assert client.get_model_version_by_alias(name, "best").run_id == good
+
+    better = client.create_run(exp, tags={"tactile_tune.sweep": "next", "tactile_tune.data": "stag.mat"}).info.run_id
+    top, _ = _trial(client, exp, better, "resnet18", 0.9, 0.6)
+    assert register_best(client, "glove_grid", exp, better, "val_top1") == {name: "3"}
+    assert client.get_model_version_by_alias(name, "best").run_id == top
+
+    synth = client.create_run(exp, tags={"tactile_tune.sweep": "smoke"}).info.run_id  # no data tag: synthetic
+    _trial(client, exp, synth, "resnet18", 0.99, 0.99)
+    out = register_best(client, "glove_grid", exp, synth, "val_top1")
+    assert out == {"tactile-tune.glove_grid.synthetic.resnet18": "1"}
+    assert client.get_model_version_by_alias(name, "best").run_id == top  # the real data's alias kept
