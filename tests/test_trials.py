@@ -104,12 +104,13 @@ def test_plan_digests_through_without_runtime_are_the_recorded_ones():
             "lr", "smoke", {"repeats": "2", "normalization": "paper", "fail_at_epoch": "2"}, threads=1
         ),
         # nshot re-pinned 2026-12-17: l2 searched on the knowledge set, NK's step floor, `all`
-        # with the efficiency study; an older sweep's --resume gets the "different plan" error.
+        # with the efficiency study (the search: its confirmation runs that protocol); an older
+        # sweep's --resume gets the "different plan" error.
         "841f72f4b9dc6be0": nshot.plan("quick", threads=1),
         "4f1c14f1ed4a2324": nshot.plan("quick", threads=1, study="transfer"),
         "2f6605a473b3bc1b": nshot.plan("smoke", methods="OL-mean,NN", shots="1,3", threads=2),
         "d844bd5d4ba67791": glove_grid.search_plan("smoke", {}, 1, 4, "tpe", "fifo"),
-        "db6fe9e675b2a524": nshot_search.search_plan("smoke", {"method": "OL-mean"}, 1, 3, "tpe", "fifo"),
+        "f47cafa3b9b7d0b3": nshot_search.search_plan("smoke", {"method": "OL-mean"}, 1, 3, "tpe", "fifo"),
     }
     assert {d: _digest(p) for d, p in plans.items()} == {d: d for d in plans}
 

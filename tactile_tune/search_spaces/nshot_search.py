@@ -171,6 +171,12 @@ def _knowledge_settings(prof: NShotProfile, over: dict) -> dict:
             "knowledge_epochs": prof.knowledge_epochs,
             "finetune_steps": prof.finetune_steps,
             "nk_epochs": prof.nk_epochs,
+            # The confirmation's protocol (best_trials): NK's step floor, and OL's default L2
+            # searched on each split's knowledge classes unless --set l2= fixes it.  The search
+            # trials' own inner knowledge net keeps ``l2``.
+            "nk_steps": prof.nk_steps,
+            "l2_grid": [] if "l2" in over else list(prof.l2_grid),
+            "l2_epochs": prof.l2_epochs,
             **over,
         }
     )
@@ -195,6 +201,8 @@ def best_trials(best: dict, repeats: int) -> list[TrialSpec]:
     # Siamese settings: a method with knobs needs no Siamese twin (train_nshot reads them only then).
     own = {"method", *best["knobs"]}
     cfg = {k: v for k, v in TrialConfig(best).settings().items() if k not in own}
+    if cfg.get("l2_grid"):  # the real protocol searches OL's default L2 per split, as a grid sweep does
+        cfg.pop("l2", None)
     cfg.update(
         {"study": "best", "methods": [method], "tuned": {method: {k: best[k] for k in best["knobs"]}}, "s_factors": []}
     )

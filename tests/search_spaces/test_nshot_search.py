@@ -89,22 +89,14 @@ def test_the_confirmation_runs_the_protocol_with_the_defaults_and_the_best_knobs
 
 
 def test_the_search_and_its_confirmation_are_the_recorded_ones():
-    # Digests from the code before search_plan was split and best_trials read TrialConfig.
+    # Re-pinned 2026-12-17: the search's base carries the real protocol's NK step floor and OL's
+    # L2 grid, so that the confirmation trials run the protocol a grid sweep runs (no fixed l2).
     s = _plan({"method": "OL-mean"}).search
-    assert hashlib.sha1(json.dumps(s.base, default=str).encode()).hexdigest()[:16] == "b6daacabc8efc1b3"
+    assert hashlib.sha1(json.dumps(s.base, default=str).encode()).hexdigest()[:16] == "e2899443bf8b2e79"
     best = json.loads(json.dumps(complete_spec({**s.base, "steps": 12, "s": 2.5}, "f00d_1")))  # as a record holds it
     trials = best_trials(best, 2)
     rows = [[t.key, t.study, t.repeat, t.run_name, t.config, list(t.read_at)] for t in trials]
-    assert hashlib.sha1(json.dumps(rows, default=str).encode()).hexdigest()[:16] == "505ec63c4ca8fff2"
-    assert list(trials[0].config)[:10] == [
-        "knowledge_lr",
-        "l2",
-        "feature_dim",
-        "precision",
-        "knowledge_epochs",
-        "finetune_steps",
-        "nk_epochs",
-        "shots",
-        "runs",
-        "threads",
-    ]
+    assert hashlib.sha1(json.dumps(rows, default=str).encode()).hexdigest()[:16] == "2e7cc20f6b9ee7de"
+    assert "l2" not in trials[0].config and trials[0].config["l2_grid"] == list(PROFILES["smoke"].l2_grid)
+    assert trials[0].config["nk_steps"] == PROFILES["smoke"].nk_steps
+    assert "l2" in s.base  # the search's own inner knowledge net keeps a fixed L2
