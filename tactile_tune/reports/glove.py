@@ -449,13 +449,12 @@ def _best_models(rec: SweepRecord) -> Section | None:
     """Each network's best logged model by validation top-1 (what ``--register`` registers as
     ``tactile-tune.glove_grid.<data>.<network>@best``), with its test figure beside it; None where the
     sweep has one network only, or its runs have no logged models (records from before them)."""
-    best: dict[str, object] = {}
-    for run in rec.finished:
-        arch, model_id = run.data.params.get("arch"), run.data.tags.get(f"{TAG}model_id")
-        if arch is None or model_id is None or "val_top1" not in run.data.metrics:
-            continue
-        if arch not in best or run.data.metrics["val_top1"] > best[arch].data.metrics["val_top1"]:
-            best[arch] = run
+    from tactile_tune.tracking.registry import best_models
+
+    try:  # the registry's own pick: completed trials whose logged model holds the network
+        best = best_models(rec.client, rec.exp_id, rec.parent.info.run_id, "val_top1")
+    except Exception:  # a copied store without the logged models' rows
+        return None
     if len(best) < 2:
         return None
     rows, data = [], []
@@ -474,7 +473,8 @@ def _best_models(rec: SweepRecord) -> Section | None:
         [
             "One trial's model per network, chosen by its validation top-1 (its last epoch); the test "
             "top-1 is shown, not used to choose. These are the models `--register` registers, one "
-            "registered model per network with the alias `best` (see the MLflow UI's Models tab, and "
+            "registered model per data set and network, whose alias `best` moves to one only when it "
+            "beats the version holding it (see the MLflow UI's Models tab, and "
             "`mlflow.search_logged_models`). A single trial, not a configuration's mean over repeats."
         ],
         [Table("best_models", ["network", "logged model", "URI", "val top-1 (%)", "test top-1 (%)"], rows, data=data)],
