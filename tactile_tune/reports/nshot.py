@@ -94,6 +94,9 @@ def split_means(splits: dict, method: str, n: int) -> dict[int, tuple[float, flo
 
 BOOTSTRAP = 2000  # resamples of the splits for a factor's interval
 BOOTSTRAP_SEED = 0
+# Fewer splits than this give a bootstrap with a handful of distinct means (2 splits: 3), not an
+# interval: the factor is then shown without one.
+MIN_BOOTSTRAP_SPLITS = 5
 EFFICIENCY_METHODS = ("OL-mean", "NK")
 
 
@@ -174,6 +177,7 @@ class Factor:
     ci_cap: float  # what the interval's ``inf`` bounds it by; NaN where that differs between resamples
     resamples: int
     undefined: int
+    splits: int = 0  # how many splits the curves hold
 
     def text(self) -> str:
         def one(x: float, bound: str = "") -> str:
@@ -183,7 +187,10 @@ class Factor:
                 return "beyond the grid" if math.isnan(self.ci_cap) else f"> {self.ci_cap:.3g}x"
             return f"{bound + ' ' if bound else ''}{x:.3g}x"
 
-        ci = "one split: no interval" if self.resamples == 0 else f"95% CI {one(self.lo)} to {one(self.hi)}"
+        if self.resamples:
+            ci = f"95% CI {one(self.lo)} to {one(self.hi)}"
+        else:
+            ci = f"{self.splits} split{'s' if self.splits != 1 else ''}: too few for an interval"
         if self.undefined:
             ci += f", {self.undefined} of {self.resamples} resamples without a factor"
         return f"{one(self.value, self.bound)} ({ci})"
@@ -206,8 +213,8 @@ def efficiency_factor(
     # level's factor that n is OL-mean's, which varies across resamples, so the interval's bound does.
     ci_cap = ns[-1] / k if k else math.nan
     n_splits = ol.shape[0]
-    if n_splits < 2:
-        return Factor(value, bound, math.nan, math.nan, ci_cap, 0, 0)
+    if n_splits < MIN_BOOTSTRAP_SPLITS:
+        return Factor(value, bound, math.nan, math.nan, ci_cap, 0, 0, n_splits)
     rng = np.random.default_rng(seed)
     vals, undefined = [], 0
     for idx in rng.integers(0, n_splits, size=(resamples, n_splits)):
@@ -217,9 +224,9 @@ def efficiency_factor(
         else:
             vals.append(math.inf if got[1] == ">" else got[0])
     if not vals:
-        return Factor(value, bound, math.nan, math.nan, ci_cap, resamples, undefined)
+        return Factor(value, bound, math.nan, math.nan, ci_cap, resamples, undefined, n_splits)
     lo, hi = np.quantile(np.asarray(vals), [0.025, 0.975], method="inverted_cdf")
-    return Factor(value, bound, float(lo), float(hi), ci_cap, resamples, undefined)
+    return Factor(value, bound, float(lo), float(hi), ci_cap, resamples, undefined, n_splits)
 
 
 def build(rec: SweepRecord, out: Path) -> tuple[Report, list[tuple]]:
@@ -422,7 +429,8 @@ def _efficiency(splits: dict, own: bool, path: Path) -> Section:
         f"From {source}. The paper compares OL-mean and NK for n = 1..{paper.NSHOT_EFFICIENCY_MAX_N}. "
         "Each factor is read off the mean curves over splits, linearly interpolated between the grid's n; "
         f"its 95% interval is the percentile interval of {BOOTSTRAP} bootstrap resamples of the splits "
-        f"(seed {BOOTSTRAP_SEED}), each with its curves and factor recomputed. Where NK does not reach the "
+        f"(seed {BOOTSTRAP_SEED}), each with its curves and factor recomputed; with fewer than "
+        f"{MIN_BOOTSTRAP_SPLITS} splits no interval is given. Where NK does not reach the "
         "target within the grid, the factor is given as a lower bound (> n_max over the reference n)."
     ]
     for name, (what, _, theirs) in FACTORS.items():

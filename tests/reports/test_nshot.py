@@ -117,12 +117,12 @@ def test_crossing_interpolates_and_bounds():
 
 def test_the_one_shot_factor_and_its_bootstrap_interval():
     # NK = 0.20 + 0.01 n reaches 1-shot OL-mean's 0.35 at n = 15
-    ns, curves = _curves(lambda n: 0.345 + 0.005 * n, lambda n: 0.20 + 0.01 * n, offsets=(0.0, 0.0, 0.0))
+    ns, curves = _curves(lambda n: 0.345 + 0.005 * n, lambda n: 0.20 + 0.01 * n, offsets=(0.0,) * 5)
     f = efficiency_factor(ns, curves, "1-shot")
     assert (f.value, f.bound, f.lo, f.hi) == (pytest.approx(15.0), "", pytest.approx(15.0), pytest.approx(15.0))
     # splits that differ: OL-mean and NK shift together, so the factor moves little; NK alone shifting does
-    ns, curves = _curves(lambda n: 0.35, lambda n: 0.20 + 0.01 * n, offsets=(-0.02, 0.0, 0.02))
-    curves["NK"] = curves["NK"] + np.array([[0.03], [0.0], [-0.03]])
+    ns, curves = _curves(lambda n: 0.35, lambda n: 0.20 + 0.01 * n, offsets=(-0.02, -0.01, 0.0, 0.01, 0.02))
+    curves["NK"] = curves["NK"] + np.array([[0.03], [0.015], [0.0], [-0.015], [-0.03]])
     f = efficiency_factor(ns, curves, "1-shot")
     assert f.value == pytest.approx(15.0) and f.lo < 15.0 < f.hi and f.resamples == nshot.BOOTSTRAP
     assert efficiency_factor(ns, curves, "1-shot") == f  # a fixed seed: the same interval each time
@@ -130,7 +130,7 @@ def test_the_one_shot_factor_and_its_bootstrap_interval():
 
 
 def test_a_factor_nk_never_reaches_is_a_lower_bound():
-    ns, curves = _curves(lambda n: 0.60, lambda n: 0.20 + 0.003 * n, offsets=(-0.01, 0.0, 0.01))
+    ns, curves = _curves(lambda n: 0.60, lambda n: 0.20 + 0.003 * n, offsets=(-0.01, -0.005, 0.0, 0.005, 0.01))
     f = efficiency_factor(ns, curves, "1-shot")
     assert (f.value, f.bound) == (80.0, ">") and math.isinf(f.hi)
     assert f.text() == "> 80x (95% CI > 80x to > 80x)"
@@ -140,21 +140,25 @@ def test_a_factor_nk_never_reaches_is_a_lower_bound():
 
 def test_the_ninety_percent_factor_needs_both_curves_there():
     # OL-mean = 0.8 + 0.01 n reaches 0.9 at n = 10; NK = 0.5 + 0.005 n at n = 80: 8x
-    ns, curves = _curves(lambda n: 0.80 + 0.01 * n, lambda n: 0.50 + 0.005 * n, offsets=(0.0, 0.0))
+    ns, curves = _curves(lambda n: 0.80 + 0.01 * n, lambda n: 0.50 + 0.005 * n, offsets=(0.0,) * 5)
     f = efficiency_factor(ns, curves, "90%")
     assert (f.value, f.bound) == (pytest.approx(8.0), "")
     # NK short of 90%: a lower bound; OL-mean short of it: no factor at all
-    ns, curves = _curves(lambda n: 0.80 + 0.01 * n, lambda n: 0.50 + 0.004 * n, offsets=(0.0, 0.0))
+    ns, curves = _curves(lambda n: 0.80 + 0.01 * n, lambda n: 0.50 + 0.004 * n, offsets=(0.0,) * 5)
     f = efficiency_factor(ns, curves, "90%")
     assert (f.value, f.bound) == (pytest.approx(8.0), ">") and f.text().startswith("> 8x (95% CI beyond the grid")
-    ns, curves = _curves(lambda n: 0.80, lambda n: 0.95, offsets=(0.0, 0.0))
+    ns, curves = _curves(lambda n: 0.80, lambda n: 0.95, offsets=(0.0,) * 5)
     assert efficiency_factor(ns, curves, "90%") is None
 
 
-def test_one_split_has_no_interval():
+def test_too_few_splits_have_no_interval():
     ns, curves = _curves(lambda n: 0.35, lambda n: 0.20 + 0.01 * n)
     f = efficiency_factor(ns, curves, "1-shot")
-    assert f.resamples == 0 and f.text() == "15x (one split: no interval)"
+    assert f.resamples == 0 and f.text() == "15x (1 split: too few for an interval)"
+    # two splits resample to three distinct means: no interval either, below MIN_BOOTSTRAP_SPLITS
+    ns, curves = _curves(lambda n: 0.35, lambda n: 0.20 + 0.01 * n, offsets=(-0.01, 0.01))
+    f = efficiency_factor(ns, curves, "1-shot")
+    assert nshot.MIN_BOOTSTRAP_SPLITS > 2 and f.text() == "15x (2 splits: too few for an interval)"
 
 
 def test_split_curves_keep_the_grid_every_split_has():
@@ -212,9 +216,9 @@ def test_no_default_rows_no_marker(tmp_path):
 
 def test_the_efficiency_section_says_its_source_and_the_papers_factors(tmp_path):
     def acc(m, n, i):
-        return {"OL-mean": 0.345 + 0.005 * n, "NK": 0.20 + 0.01 * n}[m] + 0.01 * (i - 1)
+        return {"OL-mean": 0.345 + 0.005 * n, "NK": 0.20 + 0.01 * n}[m] + 0.01 * (i - 2)
 
-    splits = _splits(acc, ["OL-mean", "NK"], GRID)
+    splits = _splits(acc, ["OL-mean", "NK"], GRID, n_splits=5)
     section = nshot._efficiency(splits, False, tmp_path / "curve.png")
     text = section.text
     assert "the transfer runs' OL-mean and NK (no efficiency study in this sweep; n in 1..80 (7 values))" in text[0]
@@ -223,7 +227,7 @@ def test_the_efficiency_section_says_its_source_and_the_papers_factors(tmp_path)
     assert text[3].startswith("NK's n over OL-mean's n, each where it first reaches 90%: not computed")
     assert (tmp_path / "curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     own = nshot._efficiency(splits, True, tmp_path / "curve.png").text[0]
-    assert own.startswith("From the efficiency study (3 class split(s), n in 1..80")
+    assert own.startswith("From the efficiency study (5 class split(s), n in 1..80")
 
 
 def test_the_efficiency_section_without_nk():
