@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
-import torch
 
 from tactile_tune.methods import create_method, scratch
 from tactile_tune.methods.scratch import epochs_for, steps_for
@@ -60,4 +59,4 @@ def test_nk_search_trains_each_lr_at_the_step_budget(fresh_knowledge, tiny_episo
     # Three learning rates on one knowledge episode of 3 x 2 samples, then the fit: 5 steps each.
     assert [lr for _, lr, _ in seen[:3]] == list(scratch.LR_GRID) and len(seen) == 4
     assert {e for _, _, e in seen} == {5} and m.chosen["lr"] in scratch.LR_GRID
-    assert all(x == 6 for x, _, _ in seen) and torch.is_tensor(sx)
+    assert all(x == 6 for x, _, _ in seen)

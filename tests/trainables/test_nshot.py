@@ -50,8 +50,16 @@ def _train_split(monkeypatch, sets=None):
 
 
 def test_the_l2_search_sees_knowledge_classes_only_and_ol_uses_its_choice(monkeypatch):
+    from tactile_tune.trainables import nshot as tr
     from tactile_tune.trials import draw_split
 
+    used, real_evaluate = [], tr.evaluate
+
+    def evaluate(knowledge, *a, **kw):  # the L2 the methods are given: OL's s = N * l2 / 2
+        used.append(knowledge.l2_default)
+        return real_evaluate(knowledge, *a, **kw)
+
+    monkeypatch.setattr(tr, "evaluate", evaluate)
     data, cfg, reports, searched, rows = _train_split(monkeypatch)
     task, know = draw_split(0, len(data.classes))
     (x, y, n_classes, grid), *more = searched
@@ -62,6 +70,7 @@ def test_the_l2_search_sees_knowledge_classes_only_and_ol_uses_its_choice(monkey
     assert set(y.tolist()) == set(range(30))
     chosen = reports[-1]["knowledge_l2"]
     assert chosen in grid and all(r["knowledge_l2"] == chosen for r in reports)
+    assert used == [chosen]  # OL, OL-FCL and NK are given the searched value, not the default 1e-4
     # Fig. 5's marker: OL-mean at s = N * l2 / 2 for n = shots[0], one row a run.
     marks = [r for r in rows if r[0] == "s_default"]
     assert [(r[1], r[2], r[3]) for r in marks] == [("OL-mean", 1, 0), ("OL-mean", 1, 1)]
