@@ -5,7 +5,8 @@
 Run it in the folder holding ``mlflow.db`` (or pass ``--tracking-uri``).  It
 renders the report with ``tactile-tune report --format html``, starts
 ``tactile-tune ui`` on a free loopback port, and saves one PNG of the report,
-one of the experiment's run list, and one of the sweep's parent run.  Needs
+one of the experiment's run list, one of the sweep's parent run, and one of the
+experiment's Models tab (the logged models, ranked by their linked metrics).  Needs
 Debian's ``chromium`` package (``apt-get install chromium``).
 """
 
@@ -21,7 +22,7 @@ from pathlib import Path
 from tactile_tune.reports.record import open_sweep
 
 
-def shoot(url: str, png: Path, height: int = 2400) -> None:
+def shoot(url: str, png: Path, height: int = 2400, width: int = 1400) -> None:
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     if chromium is None:
         sys.exit("error: chromium is not installed (apt-get install chromium)")
@@ -32,7 +33,7 @@ def shoot(url: str, png: Path, height: int = 2400) -> None:
             "--no-sandbox",
             "--disable-gpu",
             "--hide-scrollbars",
-            f"--window-size=1400,{height}",
+            f"--window-size={width},{height}",
             "--virtual-time-budget=20000",
             f"--screenshot={png}",
             url,
@@ -88,6 +89,12 @@ def main() -> None:
             f"{url}#/experiments/{exp}/runs/{parent}?workflowType=machine_learning",
             args.out / "ui_parent.png",
             height=1400,
+        )
+        shoot(
+            f"{url}#/experiments/{exp}/models?workflowType=machine_learning",
+            args.out / "ui_models.png",
+            height=700,
+            width=2600,
         )
     finally:
         ui.send_signal(signal.SIGINT)
