@@ -83,9 +83,9 @@ PROFILES = {
             nk_epochs=10,
             siamese_epochs=2,
             siamese_pairs=1500,
-            # 2.5 minutes before the L2 search, NK's step floor and the efficiency study; about 2x
-            # that estimated (docs/benchmarks.md, 2026-12-17).
-            description="the default; --methods all in about 5 minutes on 2 cores (estimated)",
+            # Measured 2026-12-17 with the L2 search, NK's step floor and the efficiency study
+            # (docs/data_materials.md); fp32 on 2 AVX2 cores, the machine the bf16 figures lack.
+            description="the default; --methods all in about 19 minutes on 2 cores in fp32",
         ),
         NShotProfile(
             "paper",
