@@ -1,6 +1,7 @@
 """Shared fixtures: one loopback Ray instance and telemetry off for the whole session."""
 
 import os
+import sys
 
 # Before anything imports ray or mlflow.
 os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"
@@ -10,6 +11,16 @@ os.environ.pop("MLFLOW_TRACKING_URI", None)
 os.environ.pop("RAY_ADDRESS", None)
 
 import pytest  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def _no_tracking_uri_leaks():
+    """A test that calls ``mlflow.set_tracking_uri`` (which also exports MLFLOW_TRACKING_URI)
+    must not hand its store to the next test: the CLI would read it as the user's choice."""
+    yield
+    if "mlflow" in sys.modules:
+        sys.modules["mlflow"].set_tracking_uri(None)  # unsets the variable too
+    os.environ.pop("MLFLOW_TRACKING_URI", None)
 
 
 @pytest.fixture(scope="session")
