@@ -158,7 +158,7 @@ def postgres_server(user="mlflow", password=None):
     bindir = postgres_bin()
     password = password or "pw-" + os.urandom(6).hex()
     tmp = Path(tempfile.mkdtemp(prefix="tt-pg-", dir="/tmp"))
-    as_user: list[str] = []
+    as_user: dict = {}  # subprocess's own switch of user: no runuser, which may be off PATH (/sbin)
     if os.geteuid() == 0:
         import pwd
 
@@ -168,7 +168,7 @@ def postgres_server(user="mlflow", password=None):
             shutil.rmtree(tmp)
             pytest.fail("running as root and there is no 'postgres' account to run PostgreSQL as")
         os.chown(tmp, account.pw_uid, account.pw_gid)
-        as_user = ["runuser", "-u", "postgres", "--"]
+        as_user = {"user": account.pw_uid, "group": account.pw_gid, "extra_groups": []}
     pwfile = tmp / "pw"
     pwfile.write_text(password + "\n")
     if as_user:
@@ -177,7 +177,7 @@ def postgres_server(user="mlflow", password=None):
 
     def pg(*args, timeout=120):
         return subprocess.run(
-            [*as_user, *args], capture_output=True, text=True, timeout=timeout, env={**os.environ, "LC_ALL": "C"}
+            list(args), capture_output=True, text=True, timeout=timeout, env={**os.environ, "LC_ALL": "C"}, **as_user
         )
 
     r = pg(f"{bindir}/initdb", "-D", str(data), "-U", user, f"--pwfile={pwfile}", "--auth=scram-sha-256", "-E", "UTF8")
