@@ -1,3 +1,5 @@
+import os
+
 import pytest
 import torch
 
@@ -40,7 +42,10 @@ def test_process_usage_reports_this_process_cpu_and_memory():
     from tactile_tune.runtime import ProcessUsage
 
     usage = ProcessUsage(torch.device("cpu"))
-    sum(i * i for i in range(200_000))  # some CPU time to count
+    # Some CPU time to count: os.times() ticks in 10 ms, which a fixed loop may not fill.
+    start = sum(os.times()[:2])
+    while sum(os.times()[:2]) - start < 0.05:
+        sum(i * i for i in range(10_000))
     out = usage.since_last()
     assert set(out) == {"sys_cpu_percent", "sys_rss_mb"}  # no GPU number on a CPU
     assert out["sys_cpu_percent"] > 0 and out["sys_rss_mb"] > 10
