@@ -35,7 +35,9 @@ class Cli(click.Group):
             argv += [] if "--name" in argv else ["--name", e.name]
             click.echo(f"\nInterrupted. Resume with:\n  {resume_hint(argv)}")
             sys.exit(130)
-        except click.exceptions.Abort:
+        except click.exceptions.Abort as e:
+            if isinstance(e.__cause__, EOFError):  # a library's, not a prompt's: a failure to show
+                raise e.__cause__ from None
             _fail("aborted", code=130)
         except click.ClickException as e:  # usage errors: unknown command, bad option
             _fail(e.format_message())

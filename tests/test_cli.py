@@ -237,3 +237,16 @@ def test_register_is_on_unless_no_register(flag, expected, monkeypatch):
     result = CliRunner().invoke(main, GOOD + flag)
     assert result.exit_code == 2 and "stopped before the sweep" in result.output
     assert seen == {"register": expected}
+
+
+def test_an_eof_inside_a_command_is_not_passed_off_as_an_abort(monkeypatch):
+    """Click turns any EOFError into Abort ("aborted", 130): one from a library, not from a
+    prompt, is a failure to show, as a cut-short Ray Tune state once was."""
+    import tactile_tune.orchestrator.sweep as sweep
+
+    def stop(space, plan, opts):
+        raise EOFError("Ran out of input")
+
+    monkeypatch.setattr(sweep, "run_sweep", stop)
+    result = CliRunner().invoke(main, GOOD)
+    assert isinstance(result.exception, EOFError) and "aborted" not in result.output

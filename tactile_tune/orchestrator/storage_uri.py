@@ -9,6 +9,7 @@ to both.  ``pathlib`` would turn ``s3://bucket`` into ``s3:/bucket``.
 from __future__ import annotations
 
 import json
+import pickletools
 import shutil
 from pathlib import Path
 
@@ -30,6 +31,26 @@ def exists(storage: str, *parts: str) -> bool:
         return fs.get_file_info("/".join([path, *parts])).type != pyarrow.fs.FileType.NotFound
     except OSError as e:
         raise InputError(f"storage {storage} cannot be read: {str(e).splitlines()[0]}") from None
+
+
+def whole_pickle(storage: str, *parts: str) -> bool:
+    """Whether the file is a complete pickle stream (its STOP reached), read without unpickling.
+
+    Ray Tune writes ``tuner.pkl`` in place, not by rename: a sweep stopped as its Tuner was
+    created can leave it empty or cut short, and ``Tuner.restore`` then fails.
+    """
+    try:
+        if "://" not in storage:
+            data = Path(storage, *parts).read_bytes()
+        else:
+            fs, path = _filesystem(storage)
+            with fs.open_input_stream("/".join([path, *parts])) as f:
+                data = f.read()
+        for _ in pickletools.genops(data):  # parses opcodes only; raises short of STOP
+            pass
+        return len(data) > 0
+    except (OSError, ValueError, EOFError):
+        return False
 
 
 MARKER = ".tactile-tune-sweep"  # in a sweep's state folder: written by us, naming the sweep

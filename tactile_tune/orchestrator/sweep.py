@@ -147,6 +147,10 @@ def _check_state(plan: SweepPlan, opts: RunOptions, uri: str, storage: str, name
     if opts.data is not None and not opts.data.is_file():
         raise InputError(f"data file {opts.data} does not exist")
     state_exists = storage_uri.exists(storage, name, "tuner.pkl")
+    if state_exists and not storage_uri.whole_pickle(storage, name, "tuner.pkl"):
+        # Stopped as Ray Tune wrote it: resumed as a new Tune experiment under the sweep's run,
+        # like a sweep stopped before it was written (finished trials are skipped in any case).
+        state_exists = False
     if opts.resume and not state_exists and not store.has_sweep(uri, plan.space, name):
         raise InputError(f"no sweep named {name!r} to resume (no Ray Tune state in {storage_uri.join(storage, name)})")
     return state_exists

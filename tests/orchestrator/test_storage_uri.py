@@ -25,3 +25,31 @@ def test_uri_storage_is_read_and_discarded_through_pyarrow(tmp_path):
     _discard(None, None, None, uri, "sweep", tmp_path / "cache")
     assert not (tmp_path / "sweep").exists()
     assert not (tmp_path / "cache" / "optuna" / "sweep.db").exists()  # a search's study goes too
+
+
+@pytest.mark.parametrize("as_uri", [False, True])
+def test_a_cut_short_tuner_state_is_not_taken_for_a_whole_one(tmp_path, as_uri):
+    import pickle
+
+    storage = f"file://{tmp_path}" if as_uri else str(tmp_path)
+    (tmp_path / "sweep").mkdir()
+    state = pickle.dumps({"_trainable": "train_glove", "_param_space": {"lr": [0.1, 0.01]}})
+    assert not storage_uri.whole_pickle(storage, "sweep", "tuner.pkl")  # missing
+    for cut in (b"", state[:1], state[: len(state) // 2], state[:-1]):
+        (tmp_path / "sweep" / "tuner.pkl").write_bytes(cut)
+        assert not storage_uri.whole_pickle(storage, "sweep", "tuner.pkl"), len(cut)
+    (tmp_path / "sweep" / "tuner.pkl").write_bytes(state)
+    assert storage_uri.whole_pickle(storage, "sweep", "tuner.pkl")
+
+
+def test_a_sweep_stopped_as_ray_wrote_its_state_resumes_as_a_new_tune_experiment(tmp_path):
+    import pickle
+
+    from tactile_tune.orchestrator.sweep import RunOptions, _check_state
+
+    (tmp_path / "sweep").mkdir()
+    opts = RunOptions(name="sweep")
+    (tmp_path / "sweep" / "tuner.pkl").write_bytes(pickle.dumps({"state": 1})[:5])
+    assert _check_state(None, opts, "sqlite:///unused.db", str(tmp_path), "sweep") is False
+    (tmp_path / "sweep" / "tuner.pkl").write_bytes(pickle.dumps({"state": 1}))
+    assert _check_state(None, opts, "sqlite:///unused.db", str(tmp_path), "sweep") is True
