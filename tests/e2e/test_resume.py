@@ -65,8 +65,9 @@ def _finished_end_times(tmp_path):
 
 def test_interrupted_at_every_point_the_sweep_resumes_exactly_once(tmp_path, ray_address, data_cache):
     """One sweep, stopped at three points and resumed after each: by Ctrl-C before any trial
-    started, by SIGKILL with trials finished and one mid-way, by Ctrl-C during the last
-    trial. Then every trial has one child run, each epoch once, and nothing finished ran again."""
+    started (its Ray Tune state then cut short), by SIGKILL with trials finished and one
+    mid-way, by Ctrl-C during the last trial. Then every trial has one child run, each epoch
+    once, and nothing finished ran again."""
     (tmp_path / ".tactile_tune").symlink_to(data_cache, target_is_directory=True)
     (tmp_path / "notes.txt").write_text("the user's own")
     db, name = tmp_path / "mlflow.db", "faults"
@@ -89,6 +90,10 @@ def test_interrupted_at_every_point_the_sweep_resumes_exactly_once(tmp_path, ray
             assert parent.info.status == "KILLED", out
             assert parent.data.tags["tactile_tune.state"] == "interrupted"
             assert not [r for r in client.search_runs([exp.experiment_id]) if r.info.status == "RUNNING"]
+        if i == 0:  # as if the Ctrl-C had come while Ray Tune wrote its state: cut short
+            state = tmp_path / "ray_results" / name / "tuner.pkl"
+            state.parent.mkdir(parents=True, exist_ok=True)
+            state.write_bytes(state.read_bytes()[: state.stat().st_size // 2] if state.exists() else b"")
         ended = _finished_end_times(tmp_path)
         assert all(ended.get(run_id) == t for run_id, t in before.items())  # finished stay as they were
         before = ended
