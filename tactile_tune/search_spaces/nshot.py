@@ -38,8 +38,10 @@ class NShotProfile:
     l2_grid: tuple[float, ...] = (1e-5, 1e-4, 1e-3, 1e-2)
     l2_epochs: int = 2
     # NK's optimiser-step floor at every n (methods/scratch.py, steps_for): budgets in epochs gave
-    # n = 1 a step or two per epoch.
-    nk_steps: int = 40
+    # n = 1 a step or two per epoch.  Quick's 160 and paper's 800 are where longer training stopped
+    # gaining beyond the CI on the splits measured (bench/nk_budget.py, docs/benchmarks.md); 40 left
+    # NK 20 points short at n = 10.
+    nk_steps: int = 160
     # The sample-efficiency study (Sec. IV-D): OL-mean against NK over an n grid up to 80.
     efficiency_splits: int = 2
     efficiency_runs: int = 2
@@ -101,7 +103,7 @@ PROFILES = {
             description="the paper's S=100 x R=10, n in {1,5,10}",
             l2_grid=(1e-6, 1e-5, 1e-4, 1e-3, 1e-2),
             l2_epochs=10,
-            nk_steps=200,
+            nk_steps=800,
             efficiency_splits=100,
             efficiency_runs=10,
             efficiency_shots=(1, 2, 3, 4, 5, 6, 8, 10, 12, 15, 20, 25, 30, 40, 50, 60, 70, 80),

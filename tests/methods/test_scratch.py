@@ -33,12 +33,12 @@ def test_nk_explicit_hparams_skip_the_search(fresh_knowledge, tiny_episode):
 
 @pytest.mark.parametrize(
     "n, steps, epochs",
-    # The quick profile (nk_steps 40, nk_epochs 10, batch 16), 6-way: the step floor lifts small n,
+    # The quick profile (nk_steps 160, nk_epochs 10, batch 16), 6-way: the step floor lifts small n,
     # the epoch floor large n.  The old budget gave n = 1 ten steps (5 at the half budget).
-    [(1, 40, 40), (2, 40, 40), (5, 40, 20), (10, 40, 10), (20, 80, 10), (40, 150, 10), (80, 300, 10)],
+    [(1, 160, 160), (2, 160, 160), (5, 160, 80), (10, 160, 40), (20, 160, 20), (40, 160, 11), (80, 300, 10)],
 )
 def test_nk_steps_per_n(n, steps, epochs):
-    assert steps_for(6 * n, 40, 10) == steps
+    assert steps_for(6 * n, 160, 10) == steps
     assert epochs_for(6 * n, steps) == epochs
     assert epochs_for(6 * n, steps) * -(-6 * n // 16) >= steps
 

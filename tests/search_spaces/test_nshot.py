@@ -84,9 +84,10 @@ def test_plans_are_the_ones_recorded_sweeps_were_built_from():
         return hashlib.sha1(json.dumps(rows, default=str).encode()).hexdigest()[:16]
 
     # Re-pinned on 2026-12-17: the transfer trials gained l2_grid, l2_epochs and nk_steps (OL's
-    # default L2 searched on the knowledge set, NK's step floor), and `all` adds the efficiency study.
-    assert digest(plan("quick", threads=1)) == "bcea94c352dfdcf3"
-    assert digest(plan("quick", threads=1, study="transfer")) == "9204cb5ad3dbcac0"
+    # default L2 searched on the knowledge set, NK's step floor), and `all` adds the efficiency study;
+    # again the same day for quick's NK floor, 40 -> 160 steps (bench/nk_budget.py). Smoke's is unchanged.
+    assert digest(plan("quick", threads=1)) == "006aa2666bebdef6"
+    assert digest(plan("quick", threads=1, study="transfer")) == "43913e88cd5d0803"
     assert digest(plan("smoke", methods="OL-mean,NN", shots="1,3", threads=2)) == "8dd52f5b5a10c92d"
 
 
