@@ -513,6 +513,12 @@ def _strength(rec: SweepRecord, splits: dict, path: Path) -> Section | None:
         text.append(
             f"The knowledge-set search chose l2 = {_spread(l2)} over {len(l2)} split(s) (OL's default strength)."
         )
+        judged = [r for r in (l2_pick_resolved(r.data.metrics) for r in protocol_runs(rec)) if r is not None]
+        if judged:
+            text.append(
+                f"The pick beat every other value of the grid beyond the 95% intervals of their held-out "
+                f"accuracies on {sum(judged)} of {len(judged)} split(s); elsewhere it is not resolved."
+            )
     if not curve:
         return Section("Regularisation strength (paper Fig. 5)", text)
     _plot_strength(curve, default, path)
@@ -521,6 +527,21 @@ def _strength(rec: SweepRecord, splits: dict, path: Path) -> Section | None:
         text,
         images=[(path.name, "OL-mean accuracy against the L2 strength")],
     )
+
+
+def l2_pick_resolved(metrics: dict[str, float]) -> bool | None:
+    """Whether a split's L2 search picked its value beyond doubt: its held-out accuracy above every
+    other value's by more than the two 95% binomial half-widths added (a tie is not).  None for a
+    run without the search's record (a fixed l2, or recorded before it was kept)."""
+    accs = sorted((v for k, v in metrics.items() if k.startswith("l2search_acc_")), reverse=True)
+    n = metrics.get("l2search_heldout", 0)
+    if len(accs) < 2 or n <= 0:
+        return None
+
+    def half(p: float) -> float:
+        return 1.96 * math.sqrt(p * (1 - p) / n)
+
+    return all(accs[0] - a > half(accs[0]) + half(a) for a in accs[1:])
 
 
 def _spread(xs: list[float]) -> str:

@@ -41,7 +41,7 @@ from tactile_tune.checkpoints import (
 from tactile_tune.data.materials import MaterialDataset
 from tactile_tune.methods.base import KnowledgeContext, embed_frozen, remember_features, rows_of
 from tactile_tune.methods.concept_learning import ol_prior
-from tactile_tune.methods.knowledge import search_l2, train_knowledge, train_siamese
+from tactile_tune.methods.knowledge import L2_HOLDOUT, holdout_rows, search_l2, train_knowledge, train_siamese
 from tactile_tune.methods.registry import create_method, method_class
 from tactile_tune.runtime import ProcessUsage, device_label, resolve_precision, shared_tensor, trial_device
 from tactile_tune.trials import draw_split
@@ -89,7 +89,7 @@ def train_nshot(config: dict, data: MaterialDataset, done: frozenset = frozenset
     need_siamese = any(method_class(m).needs_siamese for m in cfg["methods"])
     model, siamese, l2 = _restore(cfg, device, need_siamese)
     if model is None:
-        l2 = knowledge_l2(cfg, kx, ky, len(know), device, precision)
+        l2, search = knowledge_l2(cfg, kx, ky, len(know), device, precision)
         where["knowledge_l2"] = l2
         losses: list[float] = []
         model = train_knowledge(
@@ -123,7 +123,7 @@ def train_nshot(config: dict, data: MaterialDataset, done: frozenset = frozenset
             save_knowledge(Path(d), model, siamese)
             (Path(d) / L2_FILE).write_text(json.dumps({"l2": l2}))
             tune.report(
-                {"epoch": E, "train_loss": losses[-1], **where, **usage.since_last()},
+                {"epoch": E, "train_loss": losses[-1], **where, **search, **usage.since_last()},
                 checkpoint=tune.Checkpoint.from_directory(d),
             )
     where["knowledge_l2"] = l2
@@ -163,12 +163,16 @@ def train_nshot(config: dict, data: MaterialDataset, done: frozenset = frozenset
 L2_FILE = "knowledge_l2.json"  # the chosen L2, beside the knowledge model in the checkpoint
 
 
-def knowledge_l2(cfg: dict, kx: torch.Tensor, ky: torch.Tensor, n_classes: int, device, precision: str) -> float:
-    """The config's fixed ``l2``, or the best of ``l2_grid`` on the knowledge set (``kx, ky`` only)."""
+def knowledge_l2(
+    cfg: dict, kx: torch.Tensor, ky: torch.Tensor, n_classes: int, device, precision: str
+) -> tuple[float, dict[str, float]]:
+    """The config's fixed ``l2``, or the best of ``l2_grid`` on the knowledge set (``kx, ky`` only),
+    with the search's record as metrics: ``l2search_heldout`` (the held-out samples) and
+    ``l2search_acc_<value>`` (each value's held-out accuracy), so a report can judge the pick."""
     grid = cfg.get("l2_grid") or []
     if not grid:
-        return float(cfg["l2"])
-    best, _ = search_l2(
+        return float(cfg["l2"]), {}
+    best, scores = search_l2(
         kx,
         ky,
         n_classes,
@@ -180,7 +184,8 @@ def knowledge_l2(cfg: dict, kx: torch.Tensor, ky: torch.Tensor, n_classes: int, 
         feature_dim=cfg["feature_dim"],
         precision=precision,
     )
-    return best
+    held = holdout_rows(ky, L2_HOLDOUT, cfg["seed"])[1].numel()
+    return best, {"l2search_heldout": held, **{f"l2search_acc_{v:g}": a for v, a in scores.items()}}
 
 
 def variants(cfg: dict) -> list[tuple[str, str, dict]]:

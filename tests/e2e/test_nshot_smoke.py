@@ -10,6 +10,7 @@ import torch
 from mlflow.tracking import MlflowClient
 
 from tactile_tune.methods.registry import method_names
+from tactile_tune.reports.nshot import l2_pick_resolved
 
 
 def test_nshot_smoke_all_methods(cli, ray_address, tmp_path):
@@ -31,6 +32,9 @@ def test_nshot_smoke_all_methods(cli, ray_address, tmp_path):
     ]
     for kid in kids:  # OL's default L2, searched on the split's knowledge classes, on every run
         assert kid.data.metrics["knowledge_l2"] in (1e-4, 1e-2)
+        m = kid.data.metrics  # with the search's record, which the report judges the pick by
+        assert {k for k in m if k.startswith("l2search_acc_")} == {"l2search_acc_0.0001", "l2search_acc_0.01"}
+        assert m["knowledge_l2"] == max((1e-4, 1e-2), key=lambda v: (m[f"l2search_acc_{v:g}"], -v))
         # The material set as the run's datasets, and the trial process's own CPU and memory.
         inputs = {(d.dataset.name, d.tags[0].value) for d in kid.inputs.dataset_inputs}
         assert inputs == {("materials-synthetic", "training"), ("materials-synthetic-task", "test")}
@@ -99,6 +103,8 @@ def test_nshot_smoke_all_methods(cli, ray_address, tmp_path):
         assert float(r["ci95"]) == pytest.approx(1.96 * accs.std(ddof=1) / 2)
     md = open(client.download_artifacts(parent.info.run_id, "report/report.md", str(tmp_path))).read()
     assert "Table I" in md and "Table II" in md and "| OL-mean |" in md
+    judged = sum(l2_pick_resolved(k.data.metrics) for k in kids)  # the two transfer splits
+    assert f"held-out accuracies on {judged} of 2 split(s)" in md
     plots = {a.path for a in client.list_artifacts(parent.info.run_id, "report/images")}
     assert plots >= {
         "report/images/accuracy_vs_n.png",

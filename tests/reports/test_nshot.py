@@ -310,3 +310,46 @@ def test_the_report_keeps_the_transfer_and_efficiency_runs_apart(tmp_path):
     only = _record(tmp_path / "only", [("efficiency", i, rows) for i, (_, rows) in eff.items()])
     report, summary = nshot.build(only, tmp_path / "out2")
     assert [s.title for s in report.sections] == ["Sample efficiency (paper section IV-D)"] and summary == []
+
+
+@pytest.mark.parametrize(
+    "accs, held, want",
+    [
+        ({"1e-05": 0.50, "0.0001": 0.80}, 600, True),  # 30 points apart, half-widths about 3.5
+        ({"1e-05": 0.75, "0.0001": 0.758, "0.001": 0.75}, 600, False),  # the paper budget's spread
+        ({"1e-05": 0.80, "0.0001": 0.80}, 600, False),  # a tie
+        ({"1e-05": 0.50, "0.0001": 0.60}, 20, False),  # 10 points, but on 20 samples
+    ],
+)
+def test_an_l2_pick_is_resolved_only_beyond_both_intervals(accs, held, want):
+    metrics = {"knowledge_l2": 1e-4, "l2search_heldout": held, **{f"l2search_acc_{k}": v for k, v in accs.items()}}
+    assert nshot.l2_pick_resolved(metrics) is want
+
+
+def test_no_search_record_no_judgement(tmp_path):
+    assert nshot.l2_pick_resolved({"knowledge_l2": 1e-4}) is None  # a fixed l2, or an older record
+    runs = [
+        _run(
+            "transfer",
+            metrics={
+                "knowledge_l2": 1e-4,
+                "l2search_heldout": 600,
+                "l2search_acc_1e-05": 0.5,
+                "l2search_acc_0.0001": 0.8,
+            },
+        ),
+        _run(
+            "transfer",
+            metrics={
+                "knowledge_l2": 1e-4,
+                "l2search_heldout": 600,
+                "l2search_acc_1e-05": 0.75,
+                "l2search_acc_0.0001": 0.76,
+            },
+        ),
+        _run("transfer", metrics={"knowledge_l2": 3e-3}),
+    ]
+    text = " ".join(nshot._strength(_rec(runs), _strength_rows(), tmp_path / "s.png").text)
+    assert "on 1 of 2 split(s); elsewhere it is not resolved" in text
+    text = " ".join(nshot._strength(_rec(runs[2:]), _strength_rows(), tmp_path / "s.png").text)
+    assert "beat every other value" not in text

@@ -71,6 +71,12 @@ def test_the_l2_search_sees_knowledge_classes_only_and_ol_uses_its_choice(monkey
     chosen = reports[-1]["knowledge_l2"]
     assert chosen in grid and all(r["knowledge_l2"] == chosen for r in reports)
     assert used == [chosen]  # OL, OL-FCL and NK are given the searched value, not the default 1e-4
+    # The search's record, for the report to judge the pick: once, with the knowledge checkpoint.
+    (record,) = [r for r in reports if "l2search_heldout" in r]
+    scores = {float(k[len("l2search_acc_") :]): v for k, v in record.items() if k.startswith("l2search_acc_")}
+    assert sorted(scores) == grid and all(0 <= a <= 1 for a in scores.values())
+    assert max(scores, key=lambda v: (scores[v], -v)) == chosen
+    assert 0 < record["l2search_heldout"] < x.shape[0]
     # Fig. 5's marker: OL-mean at s = N * l2 / 2 for n = shots[0], one row a run.
     marks = [r for r in rows if r[0] == "s_default"]
     assert [(r[1], r[2], r[3]) for r in marks] == [("OL-mean", 1, 0), ("OL-mean", 1, 1)]
