@@ -260,8 +260,13 @@ def build(rec: SweepRecord, out: Path) -> tuple[Report, list[tuple]]:
     report.sections.append(_efficiency(eff or splits, bool(eff), images / "accuracy_vs_n.png"))
     if splits:
         report.sections += _figures(rec, splits, ref, shots[0], hard, easy, images)
-    summary = [(r["method"], str(r["shots"]), fmt_pct(r["mean"]), f"±{fmt_pct(r['ci95'])}") for r in t1]
+    summary = [(r["method"], str(r["shots"]), fmt_pct(r["mean"]), ci_cell(r["ci95"])) for r in t1]
     return report, summary
+
+
+def ci_cell(ci95: float) -> str:
+    """The console summary's ``±2.3``; a single task has no interval (not ``±nan``)."""
+    return f"±{fmt_pct(ci95)}" if math.isfinite(ci95) else "— (1 task)"
 
 
 def _figures(rec: SweepRecord, splits: dict, ref: str, n: int, hard: int, easy: int, images: Path) -> list[Section]:

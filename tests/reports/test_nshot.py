@@ -353,3 +353,8 @@ def test_no_search_record_no_judgement(tmp_path):
     assert "on 1 of 2 split(s); elsewhere it is not resolved" in text
     text = " ".join(nshot._strength(_rec(runs[2:]), _strength_rows(), tmp_path / "s.png").text)
     assert "beat every other value" not in text
+
+
+def test_the_summary_gives_one_task_no_interval():
+    assert nshot.ci_cell(0.0234) == "±2.3"
+    assert nshot.ci_cell(math.nan) == "— (1 task)"  # --splits 1 --runs 1: was printed as ±nan
