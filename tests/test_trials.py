@@ -105,9 +105,10 @@ def test_plan_digests_through_without_runtime_are_the_recorded_ones():
         ),
         # nshot re-pinned 2026-12-17: l2 searched on the knowledge set, NK's step floor, `all`
         # with the efficiency study (the search: its confirmation runs that protocol); an older
-        # sweep's --resume gets the "different plan" error.
-        "841f72f4b9dc6be0": nshot.plan("quick", threads=1),
-        "4f1c14f1ed4a2324": nshot.plan("quick", threads=1, study="transfer"),
+        # sweep's --resume gets the "different plan" error. Quick again the same day: NK's floor
+        # 40 -> 160 steps, and 6 efficiency splits.
+        "2baa0bb3869dc410": nshot.plan("quick", threads=1),
+        "426df2dd53a676e6": nshot.plan("quick", threads=1, study="transfer"),
         "2f6605a473b3bc1b": nshot.plan("smoke", methods="OL-mean,NN", shots="1,3", threads=2),
         "d844bd5d4ba67791": glove_grid.search_plan("smoke", {}, 1, 4, "tpe", "fifo"),
         "f47cafa3b9b7d0b3": nshot_search.search_plan("smoke", {"method": "OL-mean"}, 1, 3, "tpe", "fifo"),

@@ -42,8 +42,10 @@ class NShotProfile:
     # gaining beyond the CI on the splits measured (bench/nk_budget.py, docs/benchmarks.md); 40 left
     # NK 20 points short at n = 10.
     nk_steps: int = 160
-    # The sample-efficiency study (Sec. IV-D): OL-mean against NK over an n grid up to 80.
-    efficiency_splits: int = 2
+    # The sample-efficiency study (Sec. IV-D): OL-mean against NK over an n grid up to 80. Quick's
+    # 6 splits: the report's bootstrap interval needs MIN_BOOTSTRAP_SPLITS = 5, and 6 + 4 transfer
+    # trials pack 2 cores evenly.
+    efficiency_splits: int = 6
     efficiency_runs: int = 2
     efficiency_shots: tuple[int, ...] = (1, 2, 5, 10, 20, 40, 80)
 

@@ -85,8 +85,9 @@ def test_plans_are_the_ones_recorded_sweeps_were_built_from():
 
     # Re-pinned on 2026-12-17: the transfer trials gained l2_grid, l2_epochs and nk_steps (OL's
     # default L2 searched on the knowledge set, NK's step floor), and `all` adds the efficiency study;
-    # again the same day for quick's NK floor, 40 -> 160 steps (bench/nk_budget.py). Smoke's is unchanged.
-    assert digest(plan("quick", threads=1)) == "006aa2666bebdef6"
+    # again the same day for quick's NK floor, 40 -> 160 steps (bench/nk_budget.py), and for quick's
+    # 6 efficiency splits (the bootstrap interval needs 5). Smoke's is unchanged.
+    assert digest(plan("quick", threads=1)) == "d8def9dd92d80195"
     assert digest(plan("quick", threads=1, study="transfer")) == "43913e88cd5d0803"
     assert digest(plan("smoke", methods="OL-mean,NN", shots="1,3", threads=2)) == "8dd52f5b5a10c92d"
 
@@ -105,10 +106,10 @@ def test_the_efficiency_study_is_ol_mean_against_nk_up_to_80_shots():
     assert t.config["shots"][0] == 1 and t.config["shots"][-1] == 80 and len(t.config["shots"]) >= 15
     assert t.config["runs"] == 10 and eff.options["max_shot"] == 80
     quick = plan("quick", study="efficiency")
-    assert [t.config["shots"] for t in quick.trials] == [[1, 2, 5, 10, 20, 40, 80]] * 2
+    assert [t.config["shots"] for t in quick.trials] == [[1, 2, 5, 10, 20, 40, 80]] * 6
     # `all` is both studies, keys apart; the transfer study's options do not shape the efficiency one.
     both = plan("quick", methods="OL,NN", shots="1,3", splits=1, runs=3)
-    assert [t.key for t in both.trials] == ["nshot/split=0", "nshot/efficiency/split=0", "nshot/efficiency/split=1"]
+    assert [t.key for t in both.trials] == ["nshot/split=0"] + [f"nshot/efficiency/split={i}" for i in range(6)]
     assert both.trials[1].config["methods"] == ["OL-mean", "NK"] and both.trials[1].config["runs"] == 2
     assert both.options["max_shot"] == 80
     # m = 100 samples a class leave >= 20 queries at n = 80; fewer samples refuse the plan.
