@@ -87,10 +87,9 @@ PROFILES = {
             nk_epochs=10,
             siamese_epochs=2,
             siamese_pairs=1500,
-            # Measured 2026-12-17 with the L2 search, NK's floor of 160 and the efficiency study
-            # (docs/data_materials.md): 4 min 42 s in bf16 on 2 cores with avx512_bf16. The run
-            # before (floor 40) took 19 minutes in fp32 on 2 AVX2-only cores.
-            description="the default; --methods all in about 5 minutes on 2 cores with bf16 units",
+            # Measured 2026-12-17 with the L2 search, NK's floor of 160 and 6 efficiency splits
+            # (docs/data_materials.md): 7 min 36 s in bf16 on 2 cores with avx512_bf16.
+            description="the default; --methods all in about 8 minutes on 2 cores with bf16 units",
         ),
         NShotProfile(
             "paper",

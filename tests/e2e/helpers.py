@@ -77,39 +77,8 @@ def server_env():
 
 
 def mlflow_server(tmp_path, port):
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "mlflow",
-            "server",
-            "--backend-store-uri",
-            f"sqlite:///{tmp_path / 'server.db'}",
-            "--artifacts-destination",
-            str(tmp_path / "art"),
-            "--host",
-            "127.0.0.1",
-            "--port",
-            str(port),
-            "--workers",
-            "1",
-        ],
-        cwd=tmp_path,
-        env=server_env(),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        start_new_session=True,
-    )
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < 90:
-        try:
-            with urllib.request.urlopen(f"http://127.0.0.1:{port}/health", timeout=2) as r:
-                if r.status == 200:
-                    return proc
-        except OSError:
-            time.sleep(0.5)
-    stop_server(proc)
-    pytest.fail("mlflow server did not come up")
+    """``mlflow server`` on 127.0.0.1:``port`` on a sqlite store under ``tmp_path``."""
+    return mlflow_server_on(tmp_path, port, f"sqlite:///{tmp_path / 'server.db'}")
 
 
 def stop_server(proc):
