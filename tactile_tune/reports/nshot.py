@@ -518,7 +518,8 @@ def _strength(rec: SweepRecord, splits: dict, path: Path) -> Section | None:
         text.append(
             f"The knowledge-set search chose l2 = {_spread(l2)} over {len(l2)} split(s) (OL's default strength)."
         )
-        judged = [r for r in (l2_pick_resolved(r.data.metrics) for r in protocol_runs(rec)) if r is not None]
+        picks = (l2_pick_resolved(run.data.metrics) for run in protocol_runs(rec))
+        judged = [p for p in picks if p is not None]
         if judged:
             text.append(
                 f"The pick beat every other value of the grid beyond the 95% intervals of their held-out "
