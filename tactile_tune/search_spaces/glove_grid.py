@@ -114,6 +114,9 @@ SETTABLE = {  # key -> (type, low, high, low is open)
     "n_frames": (int, 1, 8, False),
     "lr_period": (float, 0.0, None, True),
     "repeats": (int, 1, 1000, False),
+    # The first repeat's seed; repeat r trains with seed + r.  A second run with another base is
+    # an independent replication of the same grid (the verdicts' check of themselves).
+    "seed": (int, 0, 100_000, False),
     "samples_per_epoch": (int, 1, None, False),
     "split": (str, None, None, False),
     "precision": (str, None, None, False),
@@ -186,7 +189,7 @@ def plan(study: str, profile: str, sets: dict[str, str], threads: int = 1) -> Sw
         study,
         profile,
         trials,
-        description=_describe(study, prof, len(trials), over.get("repeats", prof.repeats)),
+        description=_describe(study, prof, len(trials), over.get("repeats", prof.repeats), over.get("seed", 0)),
         options={**data_options(over), "n_values": sorted({t.config["n_frames"] for t in trials})},
     )
 
@@ -264,7 +267,7 @@ def _study_trials(study: Study, prof: GloveProfile, over: dict, threads: int) ->
                         "study": study.name,
                         "value": fmt(value),
                         "repeat": r,
-                        "seed": r,
+                        "seed": over.get("seed", 0) + r,
                         "samples_per_epoch": over.get("samples_per_epoch", prof.samples_per_epoch),
                         **({"fail_at_epoch": over["fail_at_epoch"]} if "fail_at_epoch" in over else {}),
                         "threads": threads,
@@ -276,11 +279,12 @@ def _study_trials(study: Study, prof: GloveProfile, over: dict, threads: int) ->
     return trials
 
 
-def _describe(study: str, prof: GloveProfile, n: int, repeats: int) -> str:
+def _describe(study: str, prof: GloveProfile, n: int, repeats: int, seed: int = 0) -> str:
     what = "every study" if study == "all" else f"the {study} study ({STUDIES[study].summary})"
+    seeds = f", seeds {seed} to {seed + repeats - 1}" if seed else ""
     return (
         f"Glove paper grid: {what} on the {prof.name} profile ({prof.description}), "
-        f"{n} trials, {repeats} repeat(s) per value."
+        f"{n} trials, {repeats} repeat(s) per value{seeds}."
     )
 
 
@@ -313,10 +317,13 @@ def search_plan(
     check_profile(profile, PROFILES)
     prof = PROFILES[profile]
     over = {**(fixed or {}), **parse_overrides(sets)}
+    if "seed" in over:
+        raise InputError("--set seed is for grid studies: a search draws each trial's seed itself")
     dists = dists if dists is not None else search_dists(prof)
     for k, d in dists.items():
         if k not in SETTABLE or k in (
             "repeats",
+            "seed",
             "fail_at_epoch",
             "split",
             "samples_per_epoch",

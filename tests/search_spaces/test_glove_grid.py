@@ -107,3 +107,14 @@ def test_the_best_configuration_repeats_with_fresh_seeds_as_recorded():
     assert _rows_digest(trials) == "eaf6a5f6f391d8f6"
     assert [t.config["seed"] for t in trials] == [BEST_SEED_BASE, BEST_SEED_BASE + 1, BEST_SEED_BASE + 2]
     assert list(trials[0].config)[-2:] == ["repeat", "seed"] and "key" not in trials[0].config
+
+
+def test_a_seed_base_replicates_the_grid_with_other_seeds():
+    base, other = plan("all", "smoke", {}), plan("all", "smoke", {"seed": "100"})
+    assert [t.key for t in other.trials] == [t.key for t in base.trials]
+    assert [t.config["seed"] for t in other.trials] == [t.config["seed"] + 100 for t in base.trials]
+    assert "seeds 100 to" in other.description and "seeds" not in base.description
+    with pytest.raises(InputError, match="seed=-1 is out of range"):
+        plan("all", "smoke", {"seed": "-1"})
+    with pytest.raises(InputError, match="a search draws each trial's seed"):
+        search_plan("smoke", {"seed": "5"}, 1, 4, "tpe", "fifo")
