@@ -22,6 +22,7 @@ from __future__ import annotations
 import hashlib
 import lzma
 import math
+import sys
 import zipfile
 import zlib
 from dataclasses import dataclass
@@ -651,7 +652,7 @@ def synthetic_materials(
 
     Deterministic from ``seed``.  The cache file is written to a temporary file
     and moved into place with ``os.replace``, so concurrent callers never see a
-    half-written file; an unreadable cache is regenerated.
+    half-written file; an unreadable or swapped cache is regenerated, with a warning.
 
     Returns:
         a :class:`MaterialDataset` with X of shape (36 * samples_per_class, length, 4, 4).
@@ -660,13 +661,23 @@ def synthetic_materials(
     name = f"materials_v{GENERATOR_VERSION}_seed{seed}_n{samples_per_class}_len{length}.npz"
     target = cache_dir / name
     if target.is_file():
-        try:
-            ds = _validate(_read_npz(target), source="synthetic", where=name)
-            if ds.classes == MATERIAL_NAMES and ds.X.shape[0] == len(MATERIAL_NAMES) * samples_per_class:
-                return ds
-        except InputError:
-            pass  # a damaged cache: regenerate below
+        ds, why = _cached(target, name, samples_per_class)
+        if ds is not None:
+            return ds
+        # Our cache, damaged or swapped: made again, and said so (README, "What the tool promises").
+        print(f"warning: the material cache {target} {why}; generating it again", file=sys.stderr, flush=True)
     ds = generate_materials(seed=seed, samples_per_class=samples_per_class, length=length)
     make_dir(cache_dir)  # a folder or a disk that refuses: one line naming the path
     atomic_write(target, lambda fh: np.savez(fh, X=ds.X, y=ds.y, classes=np.array(ds.classes)))
     return ds
+
+
+def _cached(target: Path, name: str, samples_per_class: int) -> tuple[MaterialDataset | None, str]:
+    """The cached set, read without pickle as any user file is; or None and why it is unusable."""
+    try:
+        ds = _validate(_read_npz(target), source="synthetic", where=name)
+    except InputError as e:
+        return None, f"is damaged ({str(e).removeprefix(f'materials file {name}: ').split('; ')[0]})"
+    if ds.classes != MATERIAL_NAMES or ds.X.shape[0] != len(MATERIAL_NAMES) * samples_per_class:
+        return None, f"holds another set ({len(ds.classes)} classes, {ds.X.shape[0]} samples)"
+    return ds, ""
