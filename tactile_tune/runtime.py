@@ -69,6 +69,13 @@ def _cpus(cfg: dict) -> int:
 
 PRECISIONS = ("auto", "fp32", "bf16", "fp16")
 
+# Set to 1: every device counts as one without native bf16, so ``auto`` resolves to fp32 and
+# ``bf16`` is refused, as on a CPU without bf16 units. It lets a machine that has them run a
+# sweep, or the whole test suite, the way such a CPU does (docs/testing.md). Read in the trial's
+# own process: a local Ray's workers inherit it from the command; a cluster's nodes need it in
+# their own environment.
+NO_BF16_ENV = "TACTILE_TUNE_NO_BF16"
+
 
 def native_bf16(device: torch.device) -> bool:
     """Whether ``device`` multiplies bf16 matrices in hardware.
@@ -76,8 +83,10 @@ def native_bf16(device: torch.device) -> bool:
     On CUDA, ``torch.cuda.is_bf16_supported()``.  On a CPU, what torch's own CPU
     probe reports: AVX512-BF16 or AMX tiles (``torch.cpu``'s capability checks,
     the ones oneDNN's bf16 kernels depend on).  Without either, bf16 is emulated
-    and slower than fp32.
+    and slower than fp32.  False for every device where ``TACTILE_TUNE_NO_BF16=1``.
     """
+    if os.environ.get(NO_BF16_ENV, "") == "1":
+        return False
     if device.type == "cuda":
         return torch.cuda.is_bf16_supported()
     cpu = torch.cpu

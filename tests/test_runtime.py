@@ -9,7 +9,8 @@ from tactile_tune.runtime import autocast, native_bf16, resolve_precision
 CPU = torch.device("cpu")
 
 
-def test_auto_follows_what_torch_reports_for_this_cpu():
+def test_auto_follows_what_torch_reports_for_this_cpu(monkeypatch):
+    monkeypatch.delenv(runtime.NO_BF16_ENV, raising=False)  # a suite run under it (docs/testing.md)
     probes = (torch.cpu._is_avx512_bf16_supported(), torch.cpu._is_amx_tile_supported())
     assert native_bf16(CPU) == any(probes)
     assert resolve_precision("auto", CPU) == ("bf16" if any(probes) else "fp32")
@@ -22,6 +23,18 @@ def test_a_cpu_without_bf16_units_gets_fp32_from_auto_and_refuses_bf16(monkeypat
     assert resolve_precision("auto", CPU) == "fp32"
     with pytest.raises(RuntimeError, match="no native bf16"):
         resolve_precision("bf16", CPU)
+
+
+def test_the_no_bf16_variable_makes_this_cpu_one_without_bf16_units(monkeypatch):
+    # Whatever this CPU has: with the variable set, auto is fp32 and bf16 is refused.
+    monkeypatch.setattr(runtime.torch.cpu, "_is_avx512_bf16_supported", lambda: True)
+    monkeypatch.setenv(runtime.NO_BF16_ENV, "1")
+    assert not native_bf16(CPU)
+    assert resolve_precision("auto", CPU) == "fp32"
+    with pytest.raises(RuntimeError, match="no native bf16"):
+        resolve_precision("bf16", CPU)
+    monkeypatch.setenv(runtime.NO_BF16_ENV, "0")  # only 1 turns it on
+    assert native_bf16(CPU) and resolve_precision("auto", CPU) == "bf16"
 
 
 def test_fp16_needs_cuda():
