@@ -8,11 +8,14 @@ lock file left by a killed run is not held, so it is stale by construction and t
 next run takes it over without asking.  No pid check is needed, and a reused pid
 cannot fool it.
 
-The lock files live in the system's temp folder (``tactile-tune-locks-<uid>``), not
-in the user's folders: a refused command leaves nothing there.  A temp folder can be
-shared, so that folder is trusted only as a real folder (not a link) owned by this user
-with mode 0700, and the lock file is opened without following a link: a planted one
-cannot make a run write its lock into a file of the user's.  They lock runs on one
+The lock is keyed on the state folder resolved (links followed, ``file://`` read as
+the path it names), so ``--storage file:///abs/r`` and ``--storage /abs/r`` take one
+lock.  The lock files live in one fixed folder per user, ``/tmp/tactile-tune-<uid>``:
+not ``$TMPDIR``, which differs between shells, jobs and schedulers, and not the user's
+folders, so a refused command leaves nothing there.  ``/tmp`` is shared, so that folder
+is trusted only as a real folder (not a link) owned by this user with mode 0700, and
+the lock file is opened without following a link: a planted one cannot make a run
+write its lock into a file of the user's.  The locks order runs of one user on one
 machine: two machines sharing a storage URI do not see each other's locks.
 """
 
@@ -25,20 +28,30 @@ import hashlib
 import json
 import os
 import stat
-import tempfile
 import time
 from pathlib import Path
+from urllib.parse import unquote, urlparse
 
 from tactile_tune.errors import InputError
 from tactile_tune.files import reason
 
+# The folder of the lock files; None: /tmp/tactile-tune-<uid> (tests point it elsewhere).
+ROOT: Path | None = None
+
 
 def lock_root() -> Path:
-    return Path(tempfile.gettempdir()) / f"tactile-tune-locks-{os.getuid()}"
+    return ROOT if ROOT is not None else Path("/tmp") / f"tactile-tune-{os.geteuid()}"
 
 
 def state_key(state_folder: str) -> str:
-    return state_folder
+    """The state folder as one string however it was given: a path or ``file://`` URI
+    resolved, another URI with its scheme in lower case and no trailing slash."""
+    if "://" in state_folder:
+        scheme, rest = state_folder.split("://", 1)
+        if scheme.lower() != "file":
+            return f"{scheme.lower()}://{rest.rstrip('/')}"
+        state_folder = unquote(urlparse(state_folder).path)
+    return os.path.realpath(state_folder)
 
 
 def lock_path(state_folder: str) -> Path:

@@ -74,3 +74,43 @@ def test_a_fresh_lock_folder_is_private_and_its_file_too(tmp_path, lock_folder):
     with sweep_lock(str(tmp_path / "x"), "x"):
         assert lock_folder.stat().st_mode & 0o777 == 0o700
         assert lock_path(str(tmp_path / "x")).stat().st_mode & 0o777 == 0o600
+
+
+HOLD = """
+import sys, time
+from tactile_tune.orchestrator.lock import sweep_lock
+with sweep_lock(sys.argv[1], "x"):
+    print("held", flush=True)
+    time.sleep(60)
+"""
+
+
+def test_one_lock_per_state_folder_however_it_is_named_and_whatever_tmpdir_says(tmp_path, monkeypatch):
+    """Issue 32, finding 8: a run holding ``file:///abs/st/x`` under one $TMPDIR blocks a run
+    of ``/abs/link/x`` (``link`` -> ``st``) under another: both name one folder."""
+    import signal
+    import subprocess
+    import sys
+
+    (tmp_path / "st").mkdir()
+    (tmp_path / "link").symlink_to(tmp_path / "st", target_is_directory=True)
+    for t in ("tmp-a", "tmp-b"):
+        (tmp_path / t).mkdir()
+    env = {**os.environ, "TMPDIR": str(tmp_path / "tmp-a")}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", HOLD, f"file://{tmp_path}/st/x"], stdout=subprocess.PIPE, text=True, env=env
+    )
+    try:
+        assert proc.stdout.readline().strip() == "held"
+        monkeypatch.setenv("TMPDIR", str(tmp_path / "tmp-b"))
+        monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp-b"))
+        for alias in (str(tmp_path / "link" / "x"), f"file://{tmp_path}/st/x/", str(tmp_path / "st" / "x")):
+            with pytest.raises(InputError, match=rf"a run of sweep 'x' is already running \(pid {proc.pid}, "):
+                with sweep_lock(alias, "x"):
+                    pass
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    with sweep_lock(str(tmp_path / "link" / "x"), "x"):  # the killed run's lock is stale
+        pass
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["link", "st", "tmp-a", "tmp-b"]  # nothing left here
