@@ -59,6 +59,11 @@ RING_FORCE_EXPONENT = 1.0 / 6.0
 RING_HZ_SPREAD = 0.1
 RING_DECAY_SPREAD = 0.25
 _MIN_LENGTH = 32
+# The n-shot protocol partitions a set by class (docs/protocol_nshot.md): each split draws its
+# task classes and trains TactNet-II on the rest, its knowledge classes.  There must be at least
+# two of those: a classifier of one class learns nothing, and the Siamese twin, which pairs
+# samples of different classes, fails in its first batch with one.
+MIN_KNOWLEDGE_CLASSES = 2
 
 
 @dataclass(frozen=True, eq=False)

@@ -162,15 +162,54 @@ def partition(ds: GloveDataset, kind: str = "by_recording", seed: int = 0, val_f
         (F,) int8: -1 for frames that are not valid, else TRAIN, VAL or TEST.
 
     Raises:
-        InputError: unknown ``kind`` or ``val_fraction`` outside [0, 1).
+        InputError: unknown ``kind`` or ``val_fraction`` outside [0, 1); or a partition the
+            protocol needs is empty or lacks a class (:func:`check_partitions`).
     """
     if kind not in SPLITS:
         raise InputError(f"unknown split kind '{kind}' (choose from {', '.join(SPLITS)})")
     if not 0.0 <= val_fraction < 1.0:
         raise InputError(f"val_fraction must be in [0, 1), got {val_fraction}")
-    if kind == "by_recording":
-        return _by_recording(ds, val_fraction)
-    return _random_712(ds, seed)
+    part = _by_recording(ds, val_fraction) if kind == "by_recording" else _random_712(ds, seed)
+    check_partitions(ds, part, kind, needs_val=val_fraction > 0 or kind == "random_712")
+    return part
+
+
+def check_partitions(ds: GloveDataset, part: np.ndarray, kind: str, needs_val: bool = True) -> None:
+    """Refuse a file whose partitions cannot carry the glove protocol, before any trial starts.
+
+    Anchors are balanced frames (``docs/protocol_glove.md``), so a trial trains on the
+    balanced TRAIN frames, picks its best epoch or configuration on VAL and scores TEST:
+    TRAIN and TEST must hold balanced frames of every class (a class never trained on cannot
+    be recognised, one never scored is not measured), VAL must hold some.  Without this a file
+    whose recordings are all in the training split loads, and every trial fails in scoring.
+
+    Raises:
+        InputError: one line naming the file, the split and the partition or class.
+    """
+    where = f"data file {ds.source}: split {kind}"
+    anchors = ds.balanced & (part >= 0)
+    for name, which in (("training", TRAIN), ("test", TEST)):
+        present = np.bincount(ds.y[anchors & (part == which)], minlength=ds.n_classes) > 0
+        if not present.any():
+            hint = ""
+            if which == TEST and kind == "by_recording":
+                has_test = (ds.split == 1).any()
+                hint = " (its test recordings hold none)" if has_test else " (no recording has splitId 'test')"
+            raise InputError(f"{where} leaves the {name} partition without a balanced frame{hint}")
+        if not present.all():
+            missing = [ds.classes[c] for c in np.flatnonzero(~present)]
+            more = f" and {len(missing) - 1} more" if len(missing) > 1 else ""
+            raise InputError(
+                f"{where} leaves class {missing[0]!r}{more} without a balanced {name} frame; "
+                f"the glove protocol trains on and scores every class"
+            )
+    if needs_val and not (anchors & (part == VAL)).any():
+        raise InputError(
+            f"{where} leaves the validation partition without a balanced frame "
+            f"(it takes the last part of each training recording's valid frames)"
+            if kind == "by_recording"
+            else f"{where} leaves the validation partition without a balanced frame"
+        )
 
 
 def _by_recording(ds: GloveDataset, val_fraction: float) -> np.ndarray:

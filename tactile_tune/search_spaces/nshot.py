@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from tactile_tune.data.materials import MIN_KNOWLEDGE_CLASSES
 from tactile_tune.errors import InputError
 from tactile_tune.methods.registry import parse_methods
 from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, check_profile, typed
@@ -287,9 +288,14 @@ def _study_trials(study, key, cfg, names, n_values, n_splits, n_runs, threads, f
 
 
 def check_against_data(plan: SweepPlan, n_classes: int, per_class: int) -> None:
-    """The data-dependent limits: enough classes for a split, enough samples for n shots."""
-    if n_classes < TASK_CLASSES + 1:
-        raise InputError(f"the data has {n_classes} classes; n-shot needs at least {TASK_CLASSES + 1}")
+    """The data-dependent limits: enough classes for a split's two partitions (task and
+    knowledge classes), enough samples for n shots and a query."""
+    need = TASK_CLASSES + MIN_KNOWLEDGE_CLASSES
+    if n_classes < need:
+        raise InputError(
+            f"the data has {n_classes} classes; n-shot needs at least {need} "
+            f"({TASK_CLASSES} task and {MIN_KNOWLEDGE_CLASSES} knowledge classes per split)"
+        )
     if plan.options["max_shot"] > per_class - 1:
         raise InputError(
             f"{shots_named(plan)} is too large: the smallest class has "

@@ -1,5 +1,7 @@
 """Fuzzed inputs: corrupt, truncated, mis-shaped, huge-header and pickled ``.npz``, ``.mat``,
-YAML and TOML files, fed to the data loaders and the space-file loader.
+YAML and TOML files, fed to the data loaders and the space-file loader; and well-formed data
+files whose partitions cannot carry a protocol (degenerate: no test recordings, a class missing
+from a partition...), fed to the loaders and then to the protocol's partition checks.
 
 Each case must end in an InputError, never another exception, within 2 s and 200 MB
 (tracemalloc's peak, which counts numpy's buffers, touched or not).  A random byte
@@ -27,9 +29,9 @@ import scipy.io
 import yaml
 
 from tactile_tune.data.materials import load_materials
-from tactile_tune.data.stag import load_stag
+from tactile_tune.data.stag import SPLITS, load_stag, partition
 from tactile_tune.errors import InputError
-from tactile_tune.search_spaces import user
+from tactile_tune.search_spaces import nshot, user
 from tests.data import bombs
 
 SEED = 20261217
@@ -333,6 +335,69 @@ def _text_cases(rng: random.Random):
         yield "text-special", name, b"\xff\xfe\x00garbage\x80" if text is None else text.encode()
 
 
+def glove_protocol(path: Path) -> None:
+    """What a glove sweep does with a file before its first trial: load it, partition it."""
+    ds = load_stag(path)
+    for kind in SPLITS:
+        partition(ds, kind)
+
+
+def nshot_protocol(path: Path) -> None:
+    """What an nshot sweep does with a file before its first trial: load it, check its classes
+    against the smoke profile's splits and shots."""
+    ds = load_materials(path)
+    nshot.check_against_data(nshot.plan("smoke"), ds.n_classes, int(np.bincount(ds.y).min()))
+
+
+def _good_stag() -> dict:
+    """4 recordings of 16 frames (2 objects, one train and one test recording each): every
+    partition of both splits holds balanced frames of both objects."""
+    return _stag(64)
+
+
+def _degenerate_stag():
+    """Well-formed STAG files whose partitions cannot carry the glove protocol."""
+    rec = np.repeat(np.arange(4), 16)
+    frame = np.tile(np.arange(16), 4)
+    names4 = np.array(["empty_hand", "ball", "cup", "pen"], dtype=object)
+    changes = {
+        "all recordings in the training split": {"splitId": np.zeros(64)},
+        "all recordings in the test split": {"splitId": np.ones(64)},
+        "no balanced frame": {"isBalanced": np.zeros(64, bool)},
+        "no valid frame": {"hasValidLabel": np.zeros(64, bool)},
+        "test recordings without a balanced frame": {"isBalanced": rec % 2 == 0},
+        "a class missing from test": {"splitId": (rec == 1).astype(float)},
+        "a class missing from training": {"splitId": (rec != 0).astype(float)},
+        "named classes without frames": {"objects": names4},
+        "one object only": {"objectId": np.zeros(64)},
+        "no balanced validation frame": {"isBalanced": frame < 14},
+        "a class of one balanced frame (random_712)": {"isBalanced": (rec < 2) | ((rec == 2) & (frame == 0))},
+    }
+    for change in changes.values():
+        yield _good_stag() | change
+    yield _stag(8)  # 2 frames a recording: no validation tail at all
+
+
+def _degenerate_materials():
+    """Well-formed material sets whose classes cannot carry the n-shot protocol's splits."""
+    for n_classes, per in ((6, 8), (7, 8), (8, 2), (8, 3)):  # too few classes; too few for smoke's n = 3
+        yield _materials(n_classes, per)
+    one = _materials(8, 4)
+    one["y"] = np.zeros_like(one["y"])  # every sample of the first class
+    yield one
+    empty = _materials(8, 4)
+    empty["classes"] = np.array([f"m{i}" for i in range(9)])  # a named class with no samples
+    yield empty
+
+
+def _degenerate_cases():
+    for i, fields in enumerate(_degenerate_stag()):
+        yield "mat-degenerate", "set.mat", _mat_bytes(fields, do_compression=bool(i % 2)), (glove_protocol,)
+    for i, arrays in enumerate(_degenerate_materials()):
+        yield "npz-degenerate", "set.npz", _npz_bytes(**arrays), (nshot_protocol,)
+        yield "mat-degenerate", "set.mat", _mat_bytes(arrays, do_compression=bool(i % 2)), (nshot_protocol,)
+
+
 def _all_cases(tmp: Path):
     rng = random.Random(SEED)
     for kind, name, data in _npz_cases(rng, tmp):
@@ -341,6 +406,7 @@ def _all_cases(tmp: Path):
         yield kind, name, data, (load_materials, load_stag)
     for kind, name, data in _text_cases(rng):
         yield kind, name, data, (user.load,)
+    yield from _degenerate_cases()
 
 
 def _run(load, path: Path) -> tuple[str, float, int]:
@@ -377,3 +443,11 @@ def test_fuzzed_inputs_end_in_an_input_error_in_bounded_time_and_memory(tmp_path
         path.unlink()
     print(f"fuzz: {sum(tally.values())} loads of {n + 1} files: {dict(tally)}")
     assert tally["refused"] > 0.9 * sum(tally.values())
+
+
+def test_the_undamaged_seeds_of_the_degenerate_cases_pass_the_protocols(tmp_path):
+    """The degenerate files are refused for their one change, not for their base."""
+    (tmp_path / "good.mat").write_bytes(_mat_bytes(_good_stag()))
+    glove_protocol(tmp_path / "good.mat")
+    (tmp_path / "good.npz").write_bytes(_npz_bytes(**_materials(8, 4)))
+    nshot_protocol(tmp_path / "good.npz")

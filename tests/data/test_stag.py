@@ -226,3 +226,84 @@ def test_unknown_split_kind(synth):
         partition(synth, "by_frame")
     with pytest.raises(InputError, match="val_fraction"):
         partition(synth, val_fraction=1.5)
+
+
+# --------------------------------------------------------------------------- degenerate partitions
+# Files that load but cannot carry the protocol.  Before the check, the first one (every
+# recording in the training split) started a sweep whose every trial failed in scoring
+# (``torch.cat(): expected a non-empty list of Tensors``), with a traceback and exit 1.
+
+
+def _degenerate(change) -> dict:
+    """The hand-made file with 16 frames a recording (so each training recording's tail holds a
+    balanced validation frame), changed by ``change(fields)``."""
+    fields = _hand_made_fields(per_rec=16)
+    change(fields)
+    return fields
+
+
+def _set(key, value):
+    return lambda f: f.__setitem__(key, value)
+
+
+def _where(key, mask_of, value):
+    """Set ``fields[key]`` to ``value`` where ``mask_of(fields)`` holds."""
+
+    def change(f):
+        v = np.asarray(f[key]).copy()
+        v[mask_of(f)] = value
+        f[key] = v
+
+    return change
+
+
+def _rec(*ids):
+    return lambda f: np.isin(f["recordingId"], ids)
+
+
+_NO_TEST = "leaves the test partition without a balanced frame"
+_ONE_BALL = lambda f: (f["objectId"] == 1) & ~((f["recordingId"] == 2) & (f["frame"] == 2))  # noqa: E731
+DEGENERATE = [
+    # (change, split, message)
+    (_set("splitId", np.zeros(64)), "by_recording", f"{_NO_TEST} (no recording has splitId 'test')"),
+    (_where("isBalanced", _rec(1, 3), False), "by_recording", f"{_NO_TEST} (its test recordings hold none)"),
+    (_where("splitId", _rec(3), 0.0), "by_recording", "leaves class 'ball' without a balanced test frame"),
+    (_where("splitId", _rec(2), 1.0), "by_recording", "leaves class 'ball' without a balanced training frame"),
+    (
+        _set("objects", np.array(["empty_hand", "ball", "cup", "pen"], dtype=object)),
+        "by_recording",
+        "leaves class 'cup' and 1 more without a balanced training frame",
+    ),
+    (
+        _where("isBalanced", lambda f: f["frame"] >= 14, False),
+        "by_recording",
+        "leaves the validation partition without a balanced frame",
+    ),
+    (_set("isBalanced", np.zeros(64, bool)), "by_recording", "leaves the training partition without a balanced frame"),
+    (_set("hasValidLabel", np.zeros(64, bool)), "random_712", "leaves the training partition without a balanced frame"),
+    # random_712 cuts each class's balanced frames 7:1:2: one frame of 'ball' goes to training only.
+    (_where("isBalanced", _ONE_BALL, False), "random_712", "leaves class 'ball' without a balanced test frame"),
+]
+
+
+@pytest.mark.parametrize("change, split, message", DEGENERATE, ids=[d[2][:50] for d in DEGENERATE])
+def test_a_file_whose_partitions_cannot_carry_the_protocol_is_refused(tmp_path, change, split, message):
+    scipy.io.savemat(tmp_path / "metadata.mat", _degenerate(change))
+    ds = load_stag(tmp_path / "metadata.mat")  # it loads: the file itself is well formed
+    with pytest.raises(InputError) as err:
+        partition(ds, split)
+    assert str(err.value).startswith(f"data file metadata.mat: split {split} {message}"), str(err.value)
+    assert "\n" not in str(err.value)
+
+
+def test_the_hand_made_file_with_validation_frames_passes_both_splits(tmp_path):
+    scipy.io.savemat(tmp_path / "metadata.mat", _degenerate(lambda f: None))
+    ds = load_stag(tmp_path / "metadata.mat")
+    for split in SPLITS:
+        part = partition(ds, split)
+        for which in (TRAIN, VAL, TEST):
+            assert (ds.balanced & (part == which)).any()
+
+
+def test_without_validation_asked_for_an_empty_validation_is_fine(synth):
+    assert not (partition(synth, val_fraction=0.0) == VAL).any()

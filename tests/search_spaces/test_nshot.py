@@ -72,8 +72,11 @@ def test_data_limits():
     p = plan("quick", shots="1,99")
     with pytest.raises(InputError, match="--shots 99 is too large"):
         check_against_data(p, 36, 99)
-    with pytest.raises(InputError, match="at least 7"):
+    with pytest.raises(InputError, match="at least 8"):
         check_against_data(plan("quick"), 6, 100)
+    with pytest.raises(InputError, match=r"at least 8 \(6 task and 2 knowledge classes per split\)"):
+        check_against_data(plan("quick"), 7, 100)  # one knowledge class: the Siamese twin fails on it
+    check_against_data(plan("quick"), 8, 100)
     check_against_data(plan("quick", shots="1,99"), 36, 100)
 
 
