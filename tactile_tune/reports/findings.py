@@ -1,16 +1,24 @@
-"""Which of the glove paper's findings a sweep resolves, and what it would take for the rest.
+"""The glove paper's claims, tested study by study on a sweep's test top-1.
 
-A difference between two configurations is *resolved* when their 95% confidence
-intervals (Student t over repeats) do not overlap: the means differ by more than
-the two half-widths added together.  A paired difference (cluster against random
-frames, scored on the same trained model) is resolved when its own interval
-excludes zero.  Everything else reads "not resolved at this budget", with the
-repeats that would resolve it if the observed means and spreads held
-(:func:`repeats_needed`).  Nothing here decides what is true of the real data:
-on the synthetic default the findings are about the synthetic model.
+Each study states what the paper claims as a family of comparisons fixed before any result is
+seen (``claims``): more frames than one help, and on the paper profile N = 7 beats every other
+N; the paper's lr, batch size and dropout beat each other value; ResNet10-v1 beats ResNet18 and
+ResNet50; "after" beats "before"; the longest training beats each shorter one; cluster frames
+beat random ones at each N.  A study the paper does not know (a user's space file) has no
+claimed winner: its first grid point (each axis's first value in the file) is the reference,
+compared two-sided with every other point.
 
-Configurations are chosen on validation top-1 and compared on test top-1, so the
-choice of "best" does not use the numbers it is judged by.
+Every comparison is tested with ``reports/stats.py``'s rule: paired per seed where the two cells
+share repeats (every configuration of one study trains repeat r with the same seed: the same
+data order and evaluation draws, and the same initial weights where the shapes match; cluster
+and random frames score one trained model), Welch's test where they do not; Holm's correction
+over the study's family.  A verdict reads *supported* (resolved in the paper's direction),
+*contradicted* (resolved the other way) or *not resolved*; on synthetic data a contradiction is
+a finding about the generator and this budget, not about the paper.  For what is not resolved,
+the repeats that would give 80% power, for the paper's own difference where it gives one (Tables
+1 and 2), else for the observed one, each labelled so.
+
+Nothing is chosen on the numbers it is judged by: no comparison is picked on validation.
 """
 
 from __future__ import annotations
@@ -18,167 +26,240 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from scipy import stats
+from tactile_tune.reports import paper
+from tactile_tune.reports.glove_tables import value_order
+from tactile_tune.reports.stats import (
+    MAX_REPEATS,
+    POWER,
+    Test,
+    compare_paired,
+    compare_unpaired,
+    fmt_pct,
+    fmt_short,
+    holm_adjusted,
+    repeats_for_power,
+    summarize,
+)
 
-from tactile_tune.reports.stats import fmt_short, summarize
-
-MAX_REPEATS = 1000  # beyond this the answer is "more than 1000"
 COLUMNS = ("study", "comparison", "test top-1 % (±95% CI)", "verdict")
+SYNTHETIC_NOTE = "on synthetic data: a finding about the generator and this budget"
+# The paper's chosen values (its "after" configuration and its dropout study's best).
+PAPER_BEST = {"lr": "0.001", "batch_size": "64", "dropout": f"{paper.GLOVE_DROPOUT_BEST[0]:g}", "arch": "resnet10_v1"}
+NFRAMES_BEST = "7"  # the paper's best N; only the paper profile has it
+_BUILT_IN = {"lr", "epochs", "batch_size", "dropout", "nframes", "arch", "optimized", "best", "search"}
+
+
+@dataclass(frozen=True)
+class Claim:
+    """A planned comparison of value ``a`` against value ``b`` of ``study`` (``a`` claimed better
+    when ``directed``); ``paper_diff`` is the paper's own a - b (a fraction) where it gives one."""
+
+    study: str
+    comparison: str
+    a: str
+    b: str
+    directed: bool = True
+    paper_diff: float | None = None
+    metric_b: str = "test_top1"  # cluster's claim compares two metrics of the same cell
 
 
 @dataclass(frozen=True)
 class Finding:
     study: str
-    comparison: str  # "N=3 vs N=1"
+    comparison: str
     cells: str  # "62.1 ±3.2 vs 50.4 ±2.1", or a paired difference
-    difference: float  # first minus second, a fraction
-    resolved: bool
-    needed: int | None  # repeats that would resolve it; None when resolved or not computable
+    test: Test
+    p_holm: float  # Holm-adjusted over the study's family: resolved when <= 0.05
+    family: int
+    directed: bool
+    synthetic: bool
+    effect: float | None  # the difference the repeat count is for
+    effect_source: str  # "paper" or "observed"
+    needed: int | None  # repeats for 80% power at ``effect``; None when resolved or undefined
+
+    @property
+    def difference(self) -> float:
+        return self.test.diff
+
+    @property
+    def resolved(self) -> bool:
+        return math.isfinite(self.p_holm) and self.p_holm <= 0.05
+
+    @property
+    def outcome(self) -> str:
+        """``supported``, ``contradicted`` or ``not resolved``; ``differs`` for an undirected one."""
+        if not self.resolved:
+            return "not resolved"
+        if not self.directed:
+            return "differs"
+        return "supported" if self.test.diff > 0 else "contradicted"
 
     @property
     def verdict(self) -> str:
-        sign = f"{100 * self.difference:+.1f}"
-        if self.resolved:
-            return f"resolved ({sign})"
-        if self.needed is None:
-            return f"not resolved at this budget ({sign}); no repeat count follows from the spread"
-        more = f"more than {MAX_REPEATS}" if self.needed > MAX_REPEATS else f"about {self.needed}"
-        return f"not resolved at this budget ({sign}); {more} repeats would resolve it"
+        t = self.test
+        how = "paired" if t.paired else "Welch"
+        ci = f" [{fmt_pct(t.lo, signed=True)}, {fmt_pct(t.hi, signed=True)}]" if math.isfinite(t.lo) else ""
+        p = f", p_Holm {self.p_holm:.3f}" if math.isfinite(self.p_holm) else ", no test (one repeat)"
+        text = f"{self.outcome}: {fmt_pct(t.diff, signed=True)}{ci}, {how}{p}"
+        if self.outcome == "contradicted" and self.synthetic:
+            text += f"; {SYNTHETIC_NOTE}"
+        if not self.resolved and self.needed is not None:
+            more = f"more than {MAX_REPEATS}" if self.needed > MAX_REPEATS else f"about {self.needed}"
+            text += (
+                f"; {more} repeats for {POWER:.0%} power at the {self.effect_source} "
+                f"{fmt_pct(self.effect, signed=True)}"
+            )
+        return text
 
     def row(self) -> tuple[str, str, str, str]:
         return (self.study, self.comparison, self.cells, self.verdict)
 
-
-def repeats_needed(diff: float, spread: float) -> int | None:
-    """The smallest n with ``t(0.975, n-1) * spread / sqrt(n) < |diff|``.
-
-    ``spread`` is the sum of the two standard deviations (two configurations, each
-    with its own interval) or the standard deviation of the paired differences.
-    None when either is undefined; ``MAX_REPEATS + 1`` when no n up to the cap does.
-    """
-    if not (math.isfinite(diff) and math.isfinite(spread)) or diff == 0:
-        return None
-    if spread == 0:
-        return 2
-    for n in range(2, MAX_REPEATS + 1):
-        if stats.t.ppf(0.975, n - 1) * spread / math.sqrt(n) < abs(diff):
-            return n
-    return MAX_REPEATS + 1
-
-
-def separated(a: list[float], b: list[float]) -> tuple[float, bool, int | None]:
-    """(mean a - mean b, whether the two 95% CIs are apart, repeats that would part them)."""
-    return separated_summaries(summarize(a), summarize(b))
-
-
-def separated_summaries(sa: dict, sb: dict) -> tuple[float, bool, int | None]:
-    """:func:`separated` from two ``summarize`` results."""
-    diff = sa["mean"] - sb["mean"]
-    if sa["n"] < 2 or sb["n"] < 2:
-        return diff, False, None
-    resolved = abs(diff) > sa["ci95"] + sb["ci95"]
-    return diff, resolved, None if resolved else repeats_needed(diff, sa["std"] + sb["std"])
+    def data(self) -> dict:
+        """The CSV row: every number behind the verdict."""
+        t = self.test
+        return {
+            "study": self.study,
+            "comparison": self.comparison,
+            "claim": "a > b" if self.directed else "reference, two-sided",
+            "paired": t.paired,
+            "n": t.n,
+            "difference": t.diff,
+            "ci_low": t.lo,
+            "ci_high": t.hi,
+            "p": t.p,
+            "p_holm": self.p_holm,
+            "family": self.family,
+            "resolved": self.resolved,
+            "outcome": self.outcome,
+            "effect_for_power": self.effect,
+            "effect_source": self.effect_source,
+            "repeats_needed": self.needed,
+        }
 
 
-def paired(diffs: list[float]) -> tuple[dict, bool, int | None]:
-    """The summary of paired differences, whether its CI excludes 0, and the repeats needed."""
-    s = summarize(diffs)
-    if s["n"] < 2:
-        return s, False, None
-    resolved = abs(s["mean"]) > s["ci95"]
-    return s, resolved, None if resolved else repeats_needed(s["mean"], s["std"])
-
-
-def glove_findings(groups: dict) -> list[Finding]:
-    """The findings of a glove grid sweep from ``collect``'s (study, value, epoch) groups."""
+def glove_findings(groups: dict, synthetic: bool = False, references: dict[str, str] | None = None) -> list[Finding]:
+    """Every grid study's verdicts from ``collect``'s (study, value, epoch) groups.  ``references``:
+    a user study's reference value (its file's first grid point), by study name."""
     finals = _finals(groups)
     out: list[Finding] = []
-    out += _nframes(finals.get("nframes", {}))
-    out += _lr(finals.get("lr", {}))
-    out += _cluster(finals.get("nframes", {}))
-    epochs = {str(e): g for (st, _, e), g in groups.items() if st == "epochs"}
-    # An epoch read before the end of its trial's training was read off a learning curve.
-    curve = {str(e) for (st, v, e) in groups if st == "epochs" and str(v) != str(e)}
-    for study, cands in (("epochs", epochs), *((s, finals.get(s, {})) for s in ("batch_size", "dropout", "arch"))):
-        out += _best_vs_worst(study, cands, curve if study == "epochs" else set())
+    for family in claims(finals, references or {}).values():
+        out += _judge(family, finals, synthetic)
+    return out
+
+
+def claims(finals: dict, references: dict[str, str]) -> dict[str, list[Claim]]:
+    """Each study's family of planned comparisons, from the values the sweep has."""
+    out: dict[str, list[Claim]] = {}
+    nf = finals.get("nframes", {})
+    if "1" in nf:
+        fam = [Claim("nframes", f"N={v} vs N=1", v, "1") for v in _numeric(nf) if v != "1"]
+        if NFRAMES_BEST in nf:
+            fam += [
+                Claim("nframes", f"N={NFRAMES_BEST} vs N={v}", NFRAMES_BEST, v)
+                for v in _numeric(nf)
+                if v not in ("1", NFRAMES_BEST)
+            ]
+        out["nframes"] = fam
+    for study, best in PAPER_BEST.items():
+        cands = finals.get(study, {})
+        if best in cands and len(cands) > 1:
+            out[study] = [
+                Claim(study, f"{_label(study, best)} vs {_label(study, v)}", best, v, paper_diff=_paper_diff(study, v))
+                for v in _ordered(cands)
+                if v != best
+            ]
+    ep = finals.get("epochs", {})
+    if len(ep) > 1:
+        top = _numeric(ep)[-1]
+        out["epochs"] = [Claim("epochs", f"epoch {top} vs epoch {v}", top, v) for v in _numeric(ep) if v != top]
     opt = finals.get("optimized", {})
     if "after" in opt and "before" in opt:
-        out.append(_versus("optimized", "after vs before", opt["after"], opt["before"]))
+        gain = paper.GLOVE_TABLE_1["after"][0] - paper.GLOVE_TABLE_1["before"][0]
+        out["optimized"] = [Claim("optimized", "after vs before", "after", "before", paper_diff=gain / 100)]
+    cluster = [v for v in _numeric(nf) if int(v) >= 2]
+    if cluster:
+        out["cluster"] = [Claim("cluster", f"N={v}: cluster vs random", v, v, metric_b="test_top1") for v in cluster]
+    for study, cands in finals.items():
+        if study in _BUILT_IN or len(cands) < 2:
+            continue
+        ref = references.get(study)
+        ref = ref if ref in cands else _ordered(cands)[0]
+        others = [v for v in _ordered(cands) if v != ref]
+        out[study] = [Claim(study, f"{v} vs {ref} (reference)", v, ref, directed=False) for v in others]
     return out
+
+
+def _paper_diff(study: str, other: str) -> float | None:
+    """The paper's own top-1 difference where its tables give one: Table 2 for the architectures."""
+    if study == "arch" and other in paper.GLOVE_TABLE_2:
+        return (paper.GLOVE_TABLE_2["resnet10_v1"][0] - paper.GLOVE_TABLE_2[other][0]) / 100
+    return None
+
+
+def _judge(family: list[Claim], finals: dict, synthetic: bool) -> list[Finding]:
+    tests, cells = [], []
+    for c in family:
+        cands = finals[c.study if c.study != "cluster" else "nframes"]
+        ga, gb = cands[c.a], cands[c.b]
+        metric_a = "test_cluster_top1" if c.study == "cluster" else "test_top1"
+        tests.append(_test(ga, gb, metric_a, c.metric_b))
+        if c.study == "cluster":
+            cells.append(fmt_short(summarize(_diffs(ga, metric_a, c.metric_b)), signed=True, mark_single=False))
+        else:
+            cells.append(" vs ".join(fmt_short(summarize(g["test_top1"]), mark_single=False) for g in (ga, gb)))
+    adjusted = holm_adjusted([t.p for t in tests])
+    out = []
+    for c, t, cell, p in zip(family, tests, cells, adjusted):
+        effect, source = (c.paper_diff, "paper's") if c.paper_diff is not None else (t.diff, "observed")
+        f = Finding(c.study, c.comparison, cell, t, float(p), len(family), c.directed, synthetic, None, source, None)
+        if not f.resolved:
+            n = repeats_for_power(effect, t.sd, t.paired, family=len(family)) if math.isfinite(effect) else None
+            f = Finding(c.study, c.comparison, cell, t, float(p), len(family), c.directed, synthetic, effect, source, n)
+        out.append(f)
+    return out
+
+
+def _test(ga: dict, gb: dict, metric_a: str, metric_b: str) -> Test:
+    """Paired by seed where both cells name each repeat's seed (every grid study does), else Welch's."""
+    pa, pb = _by_seed(ga, metric_a), _by_seed(gb, metric_b)
+    if pa is not None and pb is not None and pa.keys() & pb.keys():
+        return compare_paired([(pa[s], pb[s]) for s in sorted(pa.keys() & pb.keys())])
+    return compare_unpaired(ga[metric_a], gb[metric_b])
+
+
+def _by_seed(g: dict, metric: str) -> dict | None:
+    seeds = g.get("seed", [])
+    if len(seeds) != len(g[metric]) or any(s is None for s in seeds) or len(set(seeds)) != len(seeds):
+        return None
+    return {s: v for s, v in zip(seeds, g[metric]) if v is not None}
+
+
+def _diffs(g: dict, a: str, b: str) -> list[float]:
+    return [x - y for x, y in zip(g[a], g[b]) if x is not None and y is not None]
 
 
 def _finals(groups: dict) -> dict[str, dict[str, dict]]:
-    """study -> value -> the metric lists at that value's last epoch read."""
+    """study -> value -> the metric lists at that value's last epoch read; the epochs study, read
+    off one run at several epochs, keyed by the epoch."""
     last: dict[tuple[str, str], int] = {}
-    for study, value, epoch in groups:
-        last[(study, value)] = max(epoch, last.get((study, value), epoch))
     out: dict[str, dict[str, dict]] = {}
+    for study, value, epoch in groups:
+        if study == "epochs":
+            out.setdefault("epochs", {})[str(epoch)] = groups[(study, value, epoch)]
+            continue
+        last[(study, value)] = max(epoch, last.get((study, value), epoch))
     for (study, value), epoch in last.items():
         out.setdefault(study, {})[value] = groups[(study, value, epoch)]
     return out
-
-
-def _mean(g: dict, metric: str) -> float:
-    s = summarize(g[metric])
-    return -math.inf if math.isnan(s["mean"]) else s["mean"]
-
-
-def _versus(study: str, comparison: str, a: dict, b: dict) -> Finding:
-    diff, resolved, needed = separated(a["test_top1"], b["test_top1"])
-    cells = " vs ".join(fmt_short(summarize(g["test_top1"]), mark_single=False) for g in (a, b))
-    return Finding(study, comparison, cells, diff, resolved, needed)
 
 
 def _numeric(values) -> list[str]:
     return sorted(values, key=float)
 
 
-def _nframes(cands: dict) -> list[Finding]:
-    if len(cands) < 2 or "1" not in cands:
-        return []
-    top = _numeric(cands)[-1]
-    return [_versus("nframes", f"N={top} vs N=1", cands[top], cands["1"])]
+def _ordered(values) -> list[str]:
+    return sorted(values, key=value_order)
 
 
-def _lr(cands: dict) -> list[Finding]:
-    if len(cands) < 3:
-        return []
-    order = _numeric(cands)
-    best = max(order, key=lambda v: _mean(cands[v], "val_top1"))
-    ends = [v for v in (order[0], order[-1]) if v != best]
-    what = "best by val" if len(ends) == 2 else "best by val is an end of the range"
-    return [_versus("lr", f"{what}, {best}, vs {end}", cands[best], cands[end]) for end in ends]
-
-
-def _cluster(cands: dict) -> list[Finding]:
-    out = []
-    for n in _numeric(cands):
-        if int(n) < 2:
-            continue
-        g = cands[n]
-        diffs = [c - r for r, c in zip(g["test_top1"], g["test_cluster_top1"]) if r is not None and c is not None]
-        s, resolved, needed = paired(diffs)
-        out.append(
-            Finding(
-                "cluster",
-                f"N={n}: cluster − random, paired",
-                fmt_short(s, signed=True, mark_single=False),
-                s["mean"],
-                resolved,
-                needed,
-            )
-        )
-    return out
-
-
-def _best_vs_worst(study: str, cands: dict, curve: set[str] = frozenset()) -> list[Finding]:
-    """``curve``: the values read off a learning curve (the epochs study), marked so."""
-    if len(cands) < 2:
-        return []
-    by_val = sorted(cands, key=lambda v: _mean(cands[v], "val_top1"))
-    best, worst = by_val[-1], by_val[0]
-
-    def label(v: str) -> str:
-        return (f"epoch {v}" if study == "epochs" else v) + (" (curve)" if v in curve else "")
-
-    return [_versus(study, f"best by val, {label(best)}, vs worst, {label(worst)}", cands[best], cands[worst])]
+def _label(study: str, value: str) -> str:
+    return {"lr": "lr ", "batch_size": "batch ", "dropout": "p "}.get(study, "") + value

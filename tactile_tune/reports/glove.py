@@ -68,7 +68,7 @@ def build(rec: SweepRecord, out: Path, timing: bool = True) -> tuple[Report, lis
     epoch_of = _epoch_map(rec.tag("profile"))
     by = {(r["study"], r["value"], r["epoch"]): r for r in rows}
     split = json.loads(rec.tag("options", "{}")).get("split", "by_recording")
-    findings = glove_findings(groups)
+    findings = glove_findings(groups, rec.synthetic, _references(rec))
     s = report.sections
     if findings:
         s.append(_findings(findings, split))
@@ -113,33 +113,56 @@ def split_note(split: str) -> str:
 
 def _findings(findings, split: str) -> Section:
     return Section(
-        "Findings: what this sweep resolves",
+        "Findings: the paper's claims, study by study",
         [
-            "A difference is resolved when the two 95% confidence intervals (Student t over repeats) "
-            "do not overlap; cluster against random frames is a paired difference (both score the "
-            "same trained model), resolved when its interval excludes zero. 'Best' and 'worst' are "
-            "chosen on validation top-1 and compared on test top-1. Where a difference is not "
-            "resolved, the repeats that would resolve it assume the observed means and spreads.",
+            "Each study tests what the paper claims, as comparisons fixed before the results: more "
+            "frames than one help (and N = 7 beats every other N where the sweep has it); the paper's "
+            "lr (1e-3), batch size (64) and dropout (0.4) beat each other value; ResNet10-v1 beats "
+            "ResNet18 and ResNet50; 'after' beats 'before'; the longest training beats each shorter; "
+            "cluster frames beat random ones at each N. A study of a space file has no claimed winner: "
+            "its first grid point is the reference, compared two-sided with each other point.",
+            "Test top-1, a minus b, with the 95% interval of the difference. Cells that share repeats "
+            "are paired by seed (every configuration of a study trains repeat r with the same seed; "
+            "cluster and random frames score the same model); otherwise Welch's test. A claim is "
+            "resolved when its p-value, Holm-adjusted over the study's comparisons, is at most 0.05: "
+            "supported in the paper's direction, contradicted the other way. Where it is not "
+            "resolved, the repeats for 80% power at the paper's own difference (Tables 1 and 2) or, "
+            "where the paper gives none, at the observed one. Nothing is picked on validation.",
             split_note(split),
         ],
-        [
-            Table(
-                "findings",
-                list(FINDING_COLUMNS),
-                [list(f.row()) for f in findings],
-                data=[
-                    {
-                        "study": f.study,
-                        "comparison": f.comparison,
-                        "difference": f.difference,
-                        "resolved": f.resolved,
-                        "repeats_needed": f.needed,
-                    }
-                    for f in findings
-                ],
-            )
-        ],
+        [Table("findings", list(FINDING_COLUMNS), [list(f.row()) for f in findings], data=_finding_data(findings))],
     )
+
+
+def _finding_data(findings) -> list[dict]:
+    return [f.data() for f in findings]
+
+
+def _references(rec: SweepRecord) -> dict[str, str]:
+    """A space file's study -> its first grid point (each axis's first value), the reference its
+    verdicts compare against; empty where the record has no space file (the findings then take
+    the first point in the table's order)."""
+    import tomllib
+
+    import yaml
+
+    from tactile_tune.errors import InputError
+    from tactile_tune.search_spaces.base import fmt
+    from tactile_tune.search_spaces.glove_grid import parse_overrides
+
+    try:
+        text = rec.artifact(rec.parent, "space.yaml").read_text()  # the file's text, YAML or TOML
+        try:
+            spec = yaml.safe_load(text)
+        except yaml.YAMLError:
+            spec = None
+        if not isinstance(spec, dict):  # TOML text reads as YAML's plain string, or not at all
+            spec = tomllib.loads(text)
+        grid = spec["grid"]
+        point = ",".join(f"{k}={fmt(parse_overrides({k: str(v[0])})[k])}" for k, v in grid.items())
+    except (InputError, OSError, yaml.YAMLError, tomllib.TOMLDecodeError, KeyError, TypeError, IndexError):
+        return {}
+    return {rec.tag("study"): point}
 
 
 def _epoch_map(profile: str) -> dict[int, int]:

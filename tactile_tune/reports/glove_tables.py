@@ -42,6 +42,8 @@ def collect(client: MlflowClient, runs: list) -> dict[tuple[str, str, int], dict
                 for m in METRICS:
                     row[m].append(values[m].get(e))
                 row["n_frames"].append(int(p.get("n_frames", 0)))
+                # Repeat r of every configuration of a study trains with one seed: the pairs.
+                row["seed"].append(p.get("seed", p.get("repeat")))
     return groups
 
 

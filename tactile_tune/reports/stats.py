@@ -191,6 +191,25 @@ def holm(pvalues, alpha: float = ALPHA) -> np.ndarray:
     return out
 
 
+def holm_adjusted(pvalues) -> np.ndarray:
+    """Holm's adjusted p-values along the last axis: the i-th smallest becomes the running maximum
+    of ``(m - j) p_(j)`` over j <= i, capped at 1.  A comparison is resolved by :func:`holm` exactly
+    when its adjusted p is at most alpha, so a table can print the one number that decides.  NaN
+    stays NaN (and counts in m)."""
+    p = np.asarray(pvalues, dtype=float)
+    m = p.shape[-1]
+    if m == 0:
+        return p.copy()
+    order = np.argsort(np.where(np.isnan(p), np.inf, p), axis=-1)
+    ps = np.take_along_axis(p, order, axis=-1)
+    scaled = np.minimum(1.0, (m - np.arange(m)) * np.where(np.isnan(ps), np.inf, ps))
+    adj = np.maximum.accumulate(scaled, axis=-1)
+    adj = np.where(np.isnan(ps), np.nan, adj)
+    out = np.empty_like(adj)
+    np.put_along_axis(out, order, adj, axis=-1)
+    return out
+
+
 def power(n: int, effect: float, sd: float, paired: bool, alpha: float = ALPHA) -> float:
     """The power of the two-sided test at level ``alpha`` with n repeats per side (or n pairs) for
     a true difference ``effect``; ``sd`` the sd of the paired differences, or of one side (both

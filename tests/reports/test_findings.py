@@ -1,81 +1,156 @@
-import math
+"""The findings test the paper's claims: planned comparisons, paired by seed, Holm within a study."""
+
 from collections import defaultdict
 
+import numpy as np
 import pytest
 from scipy import stats
 
-from tactile_tune.reports.findings import MAX_REPEATS, glove_findings, paired, repeats_needed, separated
+from tactile_tune.reports import paper
+from tactile_tune.reports.findings import SYNTHETIC_NOTE, glove_findings
+from tactile_tune.reports.stats import holm_adjusted, repeats_for_power
 
-
-def test_intervals_apart_are_resolved_and_overlapping_ones_are_not():
-    diff, resolved, needed = separated([0.60, 0.62, 0.61], [0.40, 0.42, 0.41])
-    assert resolved and needed is None and diff == pytest.approx(0.20)
-    diff, resolved, needed = separated([0.50, 0.60, 0.55], [0.45, 0.55, 0.50])
-    assert not resolved and diff == pytest.approx(0.05)
-    # the count it names does resolve the observed difference, and one fewer does not
-    spread = 2 * 0.05  # both samples have std 0.05
-    assert stats.t.ppf(0.975, needed - 1) * spread / math.sqrt(needed) < 0.05
-    assert stats.t.ppf(0.975, needed - 2) * spread / math.sqrt(needed - 1) >= 0.05
-
-
-def test_one_repeat_resolves_nothing():
-    assert separated([0.9], [0.1]) == pytest.approx((0.8, False, None))
-
-
-def test_repeats_needed_edges():
-    assert repeats_needed(0.0, 0.1) is None
-    assert repeats_needed(0.1, math.nan) is None
-    assert repeats_needed(1e-6, 1.0) == MAX_REPEATS + 1
-
-
-def test_paired_differences():
-    s, resolved, needed = paired([0.03, 0.04, 0.05])
-    assert resolved and s["mean"] == pytest.approx(0.04)
-    s, resolved, needed = paired([0.05, -0.04, 0.02])
-    assert not resolved and needed > 3
+SEEDS = [0, 1, 2]
+SWING = [0.00, 0.08, -0.06]  # what each seed adds to every configuration of a study
 
 
 def _groups(rows):
+    """(study, value, epoch) -> metric -> per-repeat values, as ``collect`` gives them."""
     g = defaultdict(lambda: defaultdict(list))
     for (study, value, epoch), metrics in rows.items():
         for m, vals in metrics.items():
             g[(study, value, epoch)][m].extend(vals)
+        g[(study, value, epoch)].setdefault("seed", list(SEEDS))
     return g
 
 
-def test_glove_findings_read_the_papers_comparisons():
-    ok = {"val_top1": [0.8, 0.8, 0.8]}
+def cell(mean, jitter=None, val=0.5, **more):
+    """Three repeats: mean + the seed's swing + a little noise of the cell's own (sd 1 point)."""
+    if jitter is None:
+        jitter = np.random.default_rng(round(mean * 1000)).normal(0, 0.01, 3)
+    test = [mean + s + j for s, j in zip(SWING, jitter)]
+    return {"test_top1": test, "val_top1": [val] * 3, **more}
+
+
+def _found(rows, **kw):
+    return {(f.study, f.comparison): f for f in glove_findings(_groups(rows), **kw)}
+
+
+def test_each_study_states_the_papers_claim():
     rows = {
-        ("nframes", "1", 3): {"test_top1": [0.40, 0.41, 0.42], "test_cluster_top1": [0.40, 0.41, 0.42], **ok},
-        ("nframes", "3", 3): {"test_top1": [0.55, 0.56, 0.57], "test_cluster_top1": [0.58, 0.60, 0.61], **ok},
-        ("lr", "0.1", 1): {"test_top1": [0.10, 0.12, 0.11], "val_top1": [0.1, 0.1, 0.1]},
-        ("lr", "0.001", 1): {"test_top1": [0.30, 0.32, 0.31], "val_top1": [0.5, 0.5, 0.5]},
-        ("lr", "1e-06", 1): {"test_top1": [0.04, 0.03, 0.05], "val_top1": [0.04, 0.04, 0.04]},
-        ("dropout", "0.1", 3): {"test_top1": [0.40, 0.50, 0.45], "val_top1": [0.7, 0.7, 0.7]},
-        ("dropout", "0.4", 3): {"test_top1": [0.42, 0.52, 0.47], "val_top1": [0.8, 0.8, 0.8]},
-        ("optimized", "before", 3): {"test_top1": [0.5, 0.5, 0.51], "val_top1": [0.7, 0.7, 0.7]},
-        ("optimized", "after", 6): {"test_top1": [0.6, 0.61, 0.6], "val_top1": [0.8, 0.8, 0.8]},
-        # the epochs study: one 6-epoch run per repeat, read at epochs 1 and 6
-        ("epochs", "6", 1): {"test_top1": [0.2, 0.21, 0.2], "val_top1": [0.3, 0.3, 0.3]},
-        ("epochs", "6", 6): {"test_top1": [0.5, 0.51, 0.5], "val_top1": [0.7, 0.7, 0.7]},
+        ("nframes", "1", 3): cell(0.40, test_cluster_top1=[0.40, 0.48, 0.34]),
+        ("nframes", "2", 3): cell(0.50, test_cluster_top1=[0.55, 0.64, 0.49]),
+        ("nframes", "3", 3): cell(0.55, test_cluster_top1=[0.58, 0.66, 0.52]),
+        ("lr", "0.1", 1): cell(0.10, val=0.9),  # best by validation: not what the claim compares
+        ("lr", "0.001", 1): cell(0.30, val=0.1),
+        ("lr", "1e-06", 1): cell(0.04),
+        ("dropout", "0.1", 3): cell(0.50),
+        ("dropout", "0.4", 3): cell(0.40),
+        ("batch_size", "16", 3): cell(0.45),
+        ("batch_size", "64", 3): cell(0.44, jitter=(0.02, -0.02, 0.0)),
+        ("arch", "resnet18", 6): cell(0.50),
+        ("arch", "resnet10_v1", 6): cell(0.49, jitter=(0.03, -0.03, 0.0)),
+        ("optimized", "before", 3): cell(0.50),
+        ("optimized", "after", 6): cell(0.60),
+        # the epochs study: one 5-epoch run per repeat, read at epochs 1 and 5
+        ("epochs", "5", 1): cell(0.20),
+        ("epochs", "5", 5): cell(0.50),
     }
-    found = {(f.study, f.comparison): f for f in glove_findings(_groups(rows))}
-    assert found[("epochs", "best by val, epoch 6, vs worst, epoch 1 (curve)")].resolved
-    assert found[("nframes", "N=3 vs N=1")].resolved
-    assert found[("lr", "best by val, 0.001, vs 0.1")].resolved
-    assert found[("lr", "best by val, 0.001, vs 1e-06")].resolved
-    cluster = found[("cluster", "N=3: cluster − random, paired")]
-    assert cluster.resolved and cluster.difference == pytest.approx(0.0367, abs=1e-3)
-    drop = found[("dropout", "best by val, 0.4, vs worst, 0.1")]
-    assert not drop.resolved and drop.needed > 3 and "not resolved at this budget" in drop.verdict
-    assert found[("optimized", "after vs before")].resolved
+    found = _found(rows, synthetic=True)
+    assert set(found) == {
+        ("nframes", "N=2 vs N=1"),
+        ("nframes", "N=3 vs N=1"),
+        ("lr", "lr 0.001 vs lr 1e-06"),
+        ("lr", "lr 0.001 vs lr 0.1"),
+        ("dropout", "p 0.4 vs p 0.1"),
+        ("batch_size", "batch 64 vs batch 16"),
+        ("arch", "resnet10_v1 vs resnet18"),
+        ("optimized", "after vs before"),
+        ("epochs", "epoch 5 vs epoch 1"),
+        ("cluster", "N=2: cluster vs random"),
+        ("cluster", "N=3: cluster vs random"),
+    }
+    assert all(f.test.paired for f in found.values())  # every study's cells share their seeds
+    assert found[("nframes", "N=3 vs N=1")].outcome == "supported"
+    assert found[("lr", "lr 0.001 vs lr 0.1")].outcome == "supported"  # not the val pick, 0.1
+    assert found[("epochs", "epoch 5 vs epoch 1")].outcome == "supported"
+    assert found[("cluster", "N=2: cluster vs random")].outcome == "supported"
+    drop = found[("dropout", "p 0.4 vs p 0.1")]
+    want = np.mean(rows[("dropout", "0.4", 3)]["test_top1"]) - np.mean(rows[("dropout", "0.1", 3)]["test_top1"])
+    assert drop.outcome == "contradicted" and drop.difference == pytest.approx(want)
+    assert drop.verdict.startswith(f"contradicted: {100 * want:+.1f} [") and SYNTHETIC_NOTE in drop.verdict
+    assert SYNTHETIC_NOTE not in _found(rows)[("dropout", "p 0.4 vs p 0.1")].verdict  # real data
+    batch = found[("batch_size", "batch 64 vs batch 16")]
+    assert batch.outcome == "not resolved" and batch.effect_source == "observed"
+    assert batch.needed == repeats_for_power(batch.difference, batch.test.sd, True, family=1)
+    assert f"repeats for 80% power at the observed {100 * batch.difference:+.1f}" in batch.verdict
+    arch = found[("arch", "resnet10_v1 vs resnet18")]  # Table 2's own difference sizes the repeats
+    table2 = (paper.GLOVE_TABLE_2["resnet10_v1"][0] - paper.GLOVE_TABLE_2["resnet18"][0]) / 100
+    assert arch.outcome == "not resolved" and arch.effect == pytest.approx(table2)
+    assert arch.needed == repeats_for_power(table2, arch.test.sd, True) and "the paper's +2.4" in arch.verdict
     assert all(len(f.row()) == 4 for f in found.values())
 
 
-def test_an_lr_best_at_an_end_of_the_range_says_so():
-    rows = {
-        ("lr", v, 1): {"test_top1": [t] * 3, "val_top1": [t] * 3}
-        for v, t in (("0.1", 0.3), ("0.001", 0.2), ("1e-06", 0.1))
-    }
+def test_pairs_are_matched_by_seed_not_by_position():
+    # the same seeds in another order: each value must meet its own seed's partner
+    rows = {("nframes", "1", 3): cell(0.40), ("nframes", "3", 3): cell(0.50)}
+    g = _groups(rows)
+    order = [2, 0, 1]
+    g[("nframes", "3", 3)]["test_top1"] = [g[("nframes", "3", 3)]["test_top1"][i] for i in order]
+    g[("nframes", "3", 3)]["seed"] = [SEEDS[i] for i in order]
+    f = glove_findings(g)[0]
+    a, b = (rows[("nframes", v, 3)]["test_top1"] for v in ("3", "1"))
+    assert f.test.p == pytest.approx(stats.ttest_rel(a, b).pvalue)
+    # the seed's swing is shared: pairing resolves what Welch's test would not
+    assert f.resolved and stats.ttest_ind(a, b, equal_var=False).pvalue > 0.05
+
+
+def test_without_seeds_the_test_is_welchs():
+    g = _groups({("nframes", "1", 3): cell(0.40), ("nframes", "3", 3): cell(0.45)})
+    for k in g:
+        g[k]["seed"] = [None] * 3  # a record from before the seed was a param
+    f = glove_findings(g)[0]
+    a, b = g[("nframes", "3", 3)]["test_top1"], g[("nframes", "1", 3)]["test_top1"]
+    assert not f.test.paired and f.test.p == pytest.approx(stats.ttest_ind(a, b, equal_var=False).pvalue)
+
+
+def test_holm_runs_over_the_studys_family():
+    rows = {("nframes", str(n), 3): cell(0.40 + 0.004 * n * n) for n in range(1, 9)}
     found = glove_findings(_groups(rows))
-    assert [f.comparison for f in found] == ["best by val is an end of the range, 0.1, vs 1e-06"]
+    nf = [f for f in found if f.study == "nframes"]
+    # paper profile: N vs 1 for N = 2..8, and N = 7 against each of 2..6 and 8
+    assert len(nf) == 13 and all(f.family == 13 for f in nf)
+    assert [f.p_holm for f in nf] == pytest.approx(list(holm_adjusted([f.test.p for f in nf])))
+    assert any(f.test.p <= 0.05 and not f.resolved for f in nf)  # resolved alone, not in the family
+    assert [f.comparison for f in nf if f.comparison.startswith("N=7 vs")] == [
+        f"N=7 vs N={n}" for n in (1, 2, 3, 4, 5, 6, 8)
+    ]
+
+
+def test_a_space_files_study_compares_each_point_with_its_first():
+    rows = {
+        ("mine", "lr=0.01,batch_size=32", 3): cell(0.30),
+        ("mine", "lr=0.001,batch_size=32", 3): cell(0.50),
+        ("mine", "lr=0.001,batch_size=64", 3): cell(0.30, jitter=(0.02, -0.02, 0.0)),
+    }
+    found = _found(rows, references={"mine": "lr=0.01,batch_size=32"})
+    assert set(found) == {
+        ("mine", "lr=0.001,batch_size=32 vs lr=0.01,batch_size=32 (reference)"),
+        ("mine", "lr=0.001,batch_size=64 vs lr=0.01,batch_size=32 (reference)"),
+    }
+    better = found[("mine", "lr=0.001,batch_size=32 vs lr=0.01,batch_size=32 (reference)")]
+    assert better.outcome == "differs" and not better.directed and better.test.paired
+    assert found[("mine", "lr=0.001,batch_size=64 vs lr=0.01,batch_size=32 (reference)")].outcome == "not resolved"
+    # without the file's first point (no space.yaml): the first in the table's order
+    assert {f.comparison.split(" vs ")[1] for f in glove_findings(_groups(rows))} == {
+        "lr=0.001,batch_size=32 (reference)"
+    }
+
+
+def test_one_repeat_resolves_nothing():
+    g = _groups({("nframes", "1", 3): {"test_top1": [0.1]}, ("nframes", "2", 3): {"test_top1": [0.9]}})
+    for k in g:
+        g[k]["seed"] = [0]
+    f = glove_findings(g)[0]
+    assert not f.resolved and f.needed is None and "no test (one repeat)" in f.verdict
+    assert np.isnan(f.p_holm)

@@ -13,6 +13,7 @@ from tactile_tune.reports.stats import (
     fmt_pct,
     fmt_short,
     holm,
+    holm_adjusted,
     power,
     repeats_for_power,
     summarize,
@@ -107,3 +108,13 @@ def test_power_matches_the_textbook_tables():
     assert repeats_for_power(1.0, 1.0, paired=True, family=3) > 10
     assert repeats_for_power(0.0, 1.0, paired=True) is None
     assert repeats_for_power(1e-6, 1.0, paired=True) == MAX_REPEATS + 1
+
+
+def test_holm_adjusted_p_decides_as_holm_does():
+    p = [0.040, 0.010, 0.030, math.nan]
+    adj = holm_adjusted(p)
+    # sorted 0.010, 0.030, 0.040 (NaN last, m = 4): 4 x 0.010, max(0.04, 3 x 0.03), max(0.09, 2 x 0.04)
+    assert adj[:3] == pytest.approx([0.09, 0.04, 0.09]) and math.isnan(adj[3])
+    rng = np.random.default_rng(0)
+    many = rng.uniform(0, 0.1, (500, 5))
+    assert ((holm_adjusted(many) <= 0.05) == holm(many)).all()
