@@ -407,7 +407,7 @@ def compare(sweep_a, sweep_b, tracking_uri):
     from rich.console import Console
     from rich.table import Table
 
-    from tactile_tune.reports.compare import cell, label, verdict
+    from tactile_tune.reports.compare import cell, label
     from tactile_tune.reports.compare import compare as compare_records
     from tactile_tune.reports.record import open_sweep
 
@@ -416,11 +416,9 @@ def compare(sweep_a, sweep_b, tracking_uri):
     table = Table(title=f"{sweep_a} (A) vs {sweep_b} (B): accuracy %, mean [95% CI]")
     for col in ("configuration", "metric", "A", "B", "B − A", "resolved?"):
         table.add_column(col)
-    for key, metric, sa, sb in cmp.rows:
+    for (key, metric, sa, sb), verdict in zip(cmp.rows, cmp.verdicts):
         diff = "—" if sa["n"] == 0 or sb["n"] == 0 else f"{100 * (sb['mean'] - sa['mean']):+.1f}"
-        table.add_row(
-            label(cmp.key_names, key), metric.removeprefix("test_"), cell(sa), cell(sb), diff, verdict(sa, sb)
-        )
+        table.add_row(label(cmp.key_names, key), metric.removeprefix("test_"), cell(sa), cell(sb), diff, verdict)
     Console().print(table)
     for what, keys in (("only in A", cmp.only_a), ("only in B", cmp.only_b)):
         if keys:

@@ -1,17 +1,21 @@
-"""Two sweeps side by side: per configuration, each mean with its 95% CI, the
-difference, and whether it is resolved (the two intervals apart), with the
-repeats that would resolve it otherwise (``reports/findings.py``)."""
+"""Two sweeps side by side: per configuration, each mean with its 95% CI, the difference, and
+whether it is resolved, with the repeats 80% power would need otherwise.
+
+The rule is ``reports/stats.py``'s: Welch's test of B against A per configuration and metric (two
+sweeps need not share seeds, so nothing is paired), Holm's correction over the rows that share a
+study (glove) or a method (nshot) and a metric.  An nshot cell's repeats are its class splits: the
+runs within a split share one knowledge network and one set of task classes."""
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from tactile_tune.errors import InputError
 from tactile_tune.reports.document import status_line
 from tactile_tune.reports.glove_tables import value_order
 from tactile_tune.reports.record import SweepRecord
-from tactile_tune.reports.stats import fmt_cell
+from tactile_tune.reports.stats import MAX_REPEATS, compare_summaries, fmt_cell, holm_adjusted, repeats_for_power
 
 
 @dataclass
@@ -21,6 +25,7 @@ class Comparison:
     only_a: list[tuple]
     only_b: list[tuple]
     notes: list[str]
+    verdicts: list[str] = field(default_factory=list)  # one per row: see :func:`verdicts`
 
 
 def cells(rec: SweepRecord) -> tuple[tuple[str, ...], dict[tuple, dict[str, dict]]]:
@@ -50,22 +55,34 @@ def compare(a: SweepRecord, b: SweepRecord) -> Comparison:
         status = status_line(rec)
         if status:
             notes.append(status)
-    return Comparison(
-        names, rows, sorted(ca.keys() - cb.keys(), key=_order), sorted(cb.keys() - ca.keys(), key=_order), notes
-    )
+    only_a, only_b = sorted(ca.keys() - cb.keys(), key=_order), sorted(cb.keys() - ca.keys(), key=_order)
+    return Comparison(names, rows, only_a, only_b, notes, verdicts(rows))
 
 
-def verdict(sa: dict, sb: dict) -> str:
-    """``yes`` (resolved) when the two 95% CIs are apart; else ``no`` with how many repeats each
-    side would need, from the observed spreads; ``n/a`` when a side has no interval (one repeat).
-    Short, so the cell fits an 80-column terminal."""
-    from tactile_tune.reports.findings import MAX_REPEATS, separated_summaries
+def verdicts(rows: list[tuple[tuple, str, dict, dict]]) -> list[str]:
+    """Each row's verdict: Welch's test of B - A, Holm-adjusted over the rows of its family (the
+    same first key part, a study or a method, and the same metric)."""
+    tests = [compare_summaries(sb, sa) for _, _, sa, sb in rows]
+    families: dict[tuple, list[int]] = {}
+    for i, (key, metric, _, _) in enumerate(rows):
+        families.setdefault((key[0], metric), []).append(i)
+    out = [""] * len(rows)
+    for members in families.values():
+        adjusted = holm_adjusted([tests[i].p for i in members])
+        for i, p in zip(members, adjusted):
+            out[i] = verdict(tests[i], float(p), len(members))
+    return out
 
-    if any(math.isnan(s["ci95"]) for s in (sa, sb)):
+
+def verdict(test, p_holm: float, family: int = 1) -> str:
+    """``yes`` (resolved: Holm-adjusted p at most 0.05); else ``no`` with the repeats per side that
+    would give 80% power for the observed difference at the observed spread (``no (~5 repeats)``);
+    ``n/a`` when a side has one repeat.  Short, so the cell fits an 80-column terminal."""
+    if not math.isfinite(p_holm):
         return "n/a"
-    _, resolved, needed = separated_summaries(sb, sa)
-    if resolved:
+    if p_holm <= 0.05:
         return "yes"
+    needed = repeats_for_power(test.diff, test.sd, paired=False, family=family)
     if needed is None:
         return "no"
     return f"no (~{'>' + str(MAX_REPEATS) if needed > MAX_REPEATS else needed} repeats)"
