@@ -38,6 +38,7 @@ class SweepRecord:
     parent: object  # mlflow Run of the sweep
     runs: list = field(default_factory=list)  # its child runs, one per trial
     _tmp: Path | None = None
+    _planned: int = field(default=0, init=False, repr=False)
 
     # -- what the sweep is ---------------------------------------------------
     @property
@@ -57,7 +58,16 @@ class SweepRecord:
 
     @property
     def total(self) -> int:
-        return int(self.tag("trials", str(len(self.runs))))
+        """The trials the sweep planned (``trials`` tag; a record without one: the runs it has)."""
+        return self._planned
+
+    def __post_init__(self):
+        # Checked as the record is opened, before a report writes anything: a hand-edited or
+        # damaged count is named, not a ValueError from deep in a table.
+        raw = self.tag("trials", str(len(self.runs)))
+        if not (raw.isascii() and raw.isdigit()):
+            raise InputError(f"sweep {self.name}'s record is damaged: its tag {TAG}trials is {raw!r}, not a count")
+        self._planned = int(raw)
 
     @property
     def finished(self) -> list:
