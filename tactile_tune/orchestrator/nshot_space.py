@@ -141,13 +141,14 @@ def report(rec: SweepRecord, out: Path) -> tuple[Report, list[tuple]]:
 
 
 def compare_cells(rec: SweepRecord) -> tuple[tuple[str, ...], dict[tuple, dict[str, dict]]]:
-    """An nshot sweep's configurations (method, shots), on Table I's accuracy over tasks."""
+    """An nshot sweep's configurations (method, shots), on Table I's accuracy: its repeats are the
+    class splits (a split's runs share one knowledge network), so n is the number of splits."""
     from tactile_tune.reports.nshot import load_rows, table_one
 
     out = {}
     for r in table_one(load_rows(rec)):
         out[(r["method"], r["shots"])] = {
-            "accuracy": {"n": r["tasks"], "mean": r["mean"], "std": r["std"], "ci95": r["ci95"]}
+            "accuracy": {"n": r["splits"], "mean": r["mean"], "std": r["std"], "ci95": r["ci95"]}
         }
     return ("method", "shots"), out
 

@@ -20,7 +20,15 @@ import numpy as np  # noqa: E402
 from tactile_tune.reports import paper  # noqa: E402
 from tactile_tune.reports.document import Report, Section, Table, banner  # noqa: E402
 from tactile_tune.reports.record import SweepRecord  # noqa: E402
-from tactile_tune.reports.stats import fmt_cell, fmt_pct  # noqa: E402
+from tactile_tune.reports.stats import (  # noqa: E402
+    Test,
+    compare_paired,
+    fmt_cell,
+    fmt_pct,
+    holm_adjusted,
+    repeats_for_power,
+    summarize,
+)
 from tactile_tune.tracking.store import TAG  # noqa: E402
 
 
@@ -52,33 +60,126 @@ def load_rows(rec: SweepRecord, study: str = "transfer") -> dict[int, tuple[str,
 
 
 def table_one(splits: dict) -> list[dict]:
-    """Mean over every split and run; CI = 1.96 std / sqrt(tasks) (the few-shot convention)."""
-    per = defaultdict(list)
-    sig = defaultdict(list)
-    for _, rows in splits.values():
-        by_split = defaultdict(list)
+    """Per (method, n): the mean, std and 95% CI (Student t) over the S class splits' means.
+
+    The splits are the independent draws: the R runs of one split share its knowledge network and
+    its task classes, so ``1.96 std / sqrt(S R)`` over every task (the few-shot convention) would
+    treat correlated runs as independent (at S = 100 about 2.5x too narrow).  ``tasks`` is S x R;
+    ``sigmaR`` the std over a split's runs, averaged over splits."""
+    per = defaultdict(lambda: defaultdict(list))
+    for i, (_, rows) in splits.items():
         for kind, m, n, _, _, a in rows:
             if kind == "method":
-                per[(m, n)].append(a)
-                by_split[(m, n)].append(a)
-        for key, accs in by_split.items():
-            if len(accs) > 1:  # one run has no sigma_R
-                sig[key].append(float(np.std(accs, ddof=1)))
+                per[(m, n)][i].append(a)
     out = []
-    for (m, n), accs in per.items():
-        a = np.asarray(accs)
+    for (m, n), by_split in per.items():
+        s = summarize([float(np.mean(accs)) for accs in by_split.values()])
+        sig = [float(np.std(accs, ddof=1)) for accs in by_split.values() if len(accs) > 1]  # one run: none
         out.append(
             {
                 "method": m,
                 "shots": n,
-                "tasks": len(a),
-                "mean": float(a.mean()),
-                "std": float(a.std(ddof=1)) if len(a) > 1 else math.nan,
-                "ci95": 1.96 * float(a.std(ddof=1)) / math.sqrt(len(a)) if len(a) > 1 else math.nan,
-                "sigmaR": float(np.mean(sig[(m, n)])) if sig[(m, n)] else math.nan,
+                "splits": s["n"],
+                "tasks": sum(len(accs) for accs in by_split.values()),
+                "mean": s["mean"],
+                "std": s["std"],
+                "ci95": s["ci95"],
+                "sigmaR": float(np.mean(sig)) if sig else math.nan,
             }
         )
     return out
+
+
+# -- Table I's method comparisons: the paper's best against each other method, paired per split ----
+
+REFERENCE = "OL-mean"  # the paper's best method in Table I
+
+
+@dataclass(frozen=True)
+class MethodComparison:
+    shots: int
+    a: str
+    b: str
+    test: Test
+    p_holm: float
+    family: int
+    directed: bool  # a is the paper's best: a claim; else a two-sided comparison with a reference
+    needed: int | None  # splits for 80% power at the observed difference; None when resolved
+
+    @property
+    def resolved(self) -> bool:
+        return math.isfinite(self.p_holm) and self.p_holm <= 0.05
+
+    @property
+    def outcome(self) -> str:
+        if not self.resolved:
+            return "not resolved"
+        if not self.directed:
+            return "differs"
+        return "supported" if self.test.diff > 0 else "contradicted"
+
+
+def method_comparisons(splits: dict, methods: list[str], shots: list[int]) -> list[MethodComparison]:
+    """OL-mean (or, without it, the first method) against each other method at each n: the paired
+    test of the per-split means (every method sees the same draws of a split), Holm over the whole
+    table (one family: the transfer study's)."""
+    ref = REFERENCE if REFERENCE in methods else methods[0]
+    planned = [(n, m) for n in shots for m in methods if m != ref]
+    tests = []
+    for n, m in planned:
+        ra, rb = split_means(splits, ref, n), split_means(splits, m, n)
+        tests.append(compare_paired([(ra[i][0], rb[i][0]) for i in sorted(ra.keys() & rb.keys())]))
+    out = []
+    for (n, m), t, p in zip(planned, tests, holm_adjusted([t.p for t in tests])):
+        resolved = math.isfinite(p) and p <= 0.05
+        needed = None if resolved else repeats_for_power(t.diff, t.sd, True, family=len(planned))
+        out.append(MethodComparison(n, ref, m, t, float(p), len(planned), ref == REFERENCE, needed))
+    return out
+
+
+def _comparisons_section(found: list[MethodComparison]) -> Section:
+    rows, data = [], []
+    for c in found:
+        t = c.test
+        ci = f" [{fmt_pct(t.lo, signed=True)}, {fmt_pct(t.hi, signed=True)}]" if math.isfinite(t.lo) else ""
+        p = f"{c.p_holm:.3f}" if math.isfinite(c.p_holm) else "—"
+        more = ""
+        if c.needed is not None:
+            more = f"; about {c.needed} splits for 80% power at the observed difference"
+        rows.append([str(c.shots), f"{c.a} vs {c.b}", f"{fmt_pct(t.diff, signed=True)}{ci}", p, c.outcome + more])
+        data.append(
+            {
+                "shots": c.shots,
+                "a": c.a,
+                "b": c.b,
+                "splits": t.n,
+                "difference": t.diff,
+                "ci_low": t.lo,
+                "ci_high": t.hi,
+                "p": t.p,
+                "p_holm": c.p_holm,
+                "family": c.family,
+                "resolved": c.resolved,
+                "outcome": c.outcome,
+                "splits_needed": c.needed,
+            }
+        )
+    ref = found[0].a
+    claim = (
+        "the paper's claim that OL-mean beats each other method"
+        if found[0].directed
+        else f"each method against {ref} (no OL-mean in this sweep), two-sided"
+    )
+    return Section(
+        "Table I: which method differences are resolved",
+        [
+            f"Tested: {claim}, at each n. Each split gives one pair (the two methods' means over its "
+            f"runs; every method sees the same draws of a split), and the difference is the paired t-test "
+            f"over the splits, Holm-adjusted over all {found[0].family} comparisons of the table. Supported: "
+            f"resolved in the paper's direction (p_Holm <= 0.05); contradicted: resolved the other way."
+        ],
+        [Table("table1_tests", ["n", "comparison", "difference, % [95% CI]", "p_Holm", "verdict"], rows, data=data)],
+    )
 
 
 def split_means(splits: dict, method: str, n: int) -> dict[int, tuple[float, float]]:
@@ -237,8 +338,9 @@ def build(rec: SweepRecord, out: Path) -> tuple[Report, list[tuple]]:
         f"n-shot transfer: sweep {rec.name} ({rec.tag('profile')} profile)",
         banner(
             rec,
-            "Each cell: mean ± std [95% CI = 1.96 std/sqrt(tasks), the few-shot convention] over every "
-            "split and run, in %.",
+            "Each cell: mean ± std [95% CI, Student t] over the class splits' means (each split's "
+            "mean over its runs), in %. The runs of one split share its knowledge network and task "
+            "classes, so the splits, not the tasks, are the independent repeats.",
         ),
     )
     searched = _search_sections(rec, images)
@@ -256,7 +358,10 @@ def build(rec: SweepRecord, out: Path) -> tuple[Report, list[tuple]]:
         if searched:
             report.sections.append(_tuned(rec, cell, shots))
         table_ii, hard, easy = _table_ii(splits, cell, ref, shots)
-        report.sections += [_table_i(cell, methods, shots), table_ii]
+        report.sections.append(_table_i(cell, methods, shots))
+        if len(methods) > 1:
+            report.sections.append(_comparisons_section(method_comparisons(splits, methods, shots)))
+        report.sections.append(table_ii)
     report.sections.append(_efficiency(eff or splits, bool(eff), images / "accuracy_vs_n.png"))
     if splits:
         report.sections += _figures(rec, splits, ref, shots[0], hard, easy, images)
@@ -265,8 +370,8 @@ def build(rec: SweepRecord, out: Path) -> tuple[Report, list[tuple]]:
 
 
 def ci_cell(ci95: float) -> str:
-    """The console summary's ``±2.3``; a single task has no interval (not ``±nan``)."""
-    return f"±{fmt_pct(ci95)}" if math.isfinite(ci95) else "— (1 task)"
+    """The console summary's ``±2.3``; a single split has no interval (not ``±nan``)."""
+    return f"±{fmt_pct(ci95)}" if math.isfinite(ci95) else "— (1 split)"
 
 
 def _figures(rec: SweepRecord, splits: dict, ref: str, n: int, hard: int, easy: int, images: Path) -> list[Section]:
@@ -331,8 +436,8 @@ def _tuned(rec: SweepRecord, cell: dict, shots: list[int]) -> Section:
 
 
 def _cell(r: dict) -> str:
-    """A ``table_one`` row as a cell: its tasks are the summary's n."""
-    return fmt_cell({**r, "n": r["tasks"]})
+    """A ``table_one`` row as a cell: its splits are the summary's n."""
+    return fmt_cell({**r, "n": r["splits"]})
 
 
 def _table_i(cell: dict, methods: list[str], shots: list[int]) -> Section:
@@ -343,7 +448,10 @@ def _table_i(cell: dict, methods: list[str], shots: list[int]) -> Section:
         rows.append([m, *cells, "/".join(map(str, ref)) if ref else "—"])
     return Section(
         "Table I: 6-way n-shot accuracy",
-        [f"Tasks per cell: {next(iter(cell.values()))['tasks']} (splits x runs)."],
+        [
+            f"Splits per cell: {next(iter(cell.values()))['splits']}, "
+            f"tasks {next(iter(cell.values()))['tasks']} (splits x runs). Mean ± std [95% CI] over the splits' means."
+        ],
         [
             Table(
                 "table1",

@@ -6,6 +6,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from scipy import stats
 
 from tactile_tune.reports import nshot
 from tactile_tune.reports.nshot import (
@@ -19,6 +20,7 @@ from tactile_tune.reports.nshot import (
     table_two_header,
 )
 from tactile_tune.reports.record import SweepRecord
+from tactile_tune.reports.stats import holm_adjusted
 from tactile_tune.tracking.store import TAG
 
 
@@ -294,8 +296,9 @@ def test_the_report_keeps_the_transfer_and_efficiency_runs_apart(tmp_path):
     )
     report, summary = nshot.build(rec, tmp_path / "out")
     titles = [s.title for s in report.sections]
-    assert titles[:3] == [
+    assert titles[:4] == [
         "Table I: 6-way n-shot accuracy",
+        "Table I: which method differences are resolved",
         "Table II: the hardest and the easiest split by OL-mean at n=1, OL-mean and NK",
         "Sample efficiency (paper section IV-D)",
     ]
@@ -304,8 +307,8 @@ def test_the_report_keeps_the_transfer_and_efficiency_runs_apart(tmp_path):
     assert {(d["method"], d["shots"], d["tasks"]) for d in table1.data} == {
         (m, n, 4) for m in ("OL-mean", "NK") for n in (1, 5)
     }
-    assert report.sections[2].text[0].startswith("From the efficiency study (2 class split(s), n in 1..80")
-    assert "15x" in report.sections[2].text[1]
+    assert report.sections[3].text[0].startswith("From the efficiency study (2 class split(s), n in 1..80")
+    assert "15x" in report.sections[3].text[1]
     # an efficiency study alone still gives its section
     only = _record(tmp_path / "only", [("efficiency", i, rows) for i, (_, rows) in eff.items()])
     report, summary = nshot.build(only, tmp_path / "out2")
@@ -357,4 +360,43 @@ def test_no_search_record_no_judgement(tmp_path):
 
 def test_the_summary_gives_one_task_no_interval():
     assert nshot.ci_cell(0.0234) == "±2.3"
-    assert nshot.ci_cell(math.nan) == "— (1 task)"  # --splits 1 --runs 1: was printed as ±nan
+    assert nshot.ci_cell(math.nan) == "— (1 split)"  # --splits 1: was printed as ±nan
+
+
+def test_table_one_intervals_are_over_the_split_means():
+    splits = _splits(_flat, ["OL-mean", "NK"], [1], runs=4, n_splits=3)
+    r = _cells(splits)[("OL-mean", 1)]
+    means = [0.70 + 0.01 + 0.1 * (i - 1) for i in range(3)]  # each split's mean over its 4 runs
+    assert (r["splits"], r["tasks"]) == (3, 12)
+    assert r["mean"] == pytest.approx(np.mean(means)) and r["std"] == pytest.approx(np.std(means, ddof=1))
+    assert r["ci95"] == pytest.approx(stats.t.ppf(0.975, 2) * np.std(means, ddof=1) / math.sqrt(3))
+    # the old interval over tasks, 1.96 std / sqrt(12), is several times narrower here
+    accs = [a for _, rows in splits.values() for k, m, n, _, _, a in rows if m == "OL-mean"]
+    assert r["ci95"] > 3 * 1.96 * np.std(accs, ddof=1) / math.sqrt(12)
+
+
+def test_method_comparisons_are_paired_per_split_with_holm():
+    # OL-mean beats NN by about 4 points on every split, while the splits themselves move by 10:
+    # only the pairs resolve it.  OL-mean against OL swings from -2 to +4 points: not resolved.
+    wiggle = {"OL": [0.03, -0.03, 0.02, -0.02], "NN": [0.002, -0.002, 0.001, -0.001], "OL-mean": [0.0] * 4}
+
+    def acc(m, n, i):
+        return {"OL-mean": 0.70, "OL": 0.69, "NN": 0.66}[m] + 0.1 * i + wiggle[m][i]
+
+    splits = _splits(acc, ["OL-mean", "OL", "NN"], [1, 5], n_splits=4, spread=0.0)
+    found = nshot.method_comparisons(splits, ["NN", "OL", "OL-mean"], [1, 5])
+    assert [(c.shots, c.a, c.b) for c in found] == [(n, "OL-mean", m) for n in (1, 5) for m in ("NN", "OL")]
+    nn = found[0]
+    a = [np.mean([x for k, m, s, _, _, x in rows if m == "OL-mean" and s == 1]) for _, rows in splits.values()]
+    b = [np.mean([x for k, m, s, _, _, x in rows if m == "NN" and s == 1]) for _, rows in splits.values()]
+    assert nn.test.paired and nn.test.p == pytest.approx(stats.ttest_rel(a, b).pvalue)
+    assert stats.ttest_ind(a, b, equal_var=False).pvalue > 0.05  # unpaired, the splits' spread hides it
+    assert nn.outcome == "supported" and nn.family == 4
+    assert [c.p_holm for c in found] == pytest.approx(list(holm_adjusted([c.test.p for c in found])))
+    ol = found[1]
+    assert ol.outcome == "not resolved" and ol.needed is not None
+    section = nshot._comparisons_section(found)
+    assert section.tables[0].rows[0][4] == "supported"
+    # without OL-mean: the first method is the reference, two-sided
+    other = nshot.method_comparisons(splits, ["NN", "OL"], [1])
+    assert [(c.a, c.b, c.directed) for c in other] == [("NN", "OL", False)]
