@@ -17,8 +17,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from tactile_tune.errors import InputError
+from tactile_tune.methods.registry import parse_methods
 from tactile_tune.orchestrator.spaces import Space, all_spaces, get_space
-from tactile_tune.search_spaces.base import SweepPlan, TrialSpec
+from tactile_tune.search_spaces import nshot
+from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, check_profile, shown, typed
+from tactile_tune.search_spaces.nshot_search import searchable_methods
 from tactile_tune.tracking.store import TAG, open_store, redact
 
 
@@ -57,11 +60,13 @@ def rerun(run_id: str, tracking_uri: str | None, data: Path | None, tolerance: f
     except ValueError:
         raise InputError(f"the sweep of run {run_id} has a damaged options tag ({TAG}options)") from None
     space = get_space(space_name)
+    profile = parent.get(f"{TAG}profile", "quick")
+    options = _check_options(run_id, options, space, profile, spec)
     options = space.rerun_options(options, spec)
     plan = SweepPlan(
         space.name,
         spec["study"],
-        parent.get(f"{TAG}profile", "quick"),
+        profile,
         [TrialSpec(spec["key"], spec["study"], spec["repeat"], spec["run_name"], spec)],
         description=f"rerun of {run_id}",
         options=options,
@@ -117,6 +122,81 @@ def _check_config(spec, space: Space | None) -> None:
             raise InputError(f"{key}={spec[key]!r} is not {kind.__name__}")
     if space is not None:
         space.check_settings({k: str(spec[k]) for k in settable if k in spec})  # the same checks as --set
+        for key, check in FLAG_KEYS.get(space.name, {}).items():
+            if key in spec:
+                check(key, spec[key])
+
+
+# The trial keys a sweep's own flags set, not --set: each checked as its flag is. nshot's
+# --splits makes splits 0..n-1, --runs, --shots and --methods (or a search's --set method=).
+def _count(low: int, high: int):
+    def check(key, value):
+        if not _is(value, int):
+            raise InputError(f"{key}={value!r} is not int")
+        typed(key, str(value), int, low, high)
+
+    return check
+
+
+def _shots(key, value):
+    if not (isinstance(value, list) and value and all(_is(v, int) for v in value)):
+        raise InputError(f"{key}={shown(value)} is not a list of integers")
+    if len(value) > nshot.MAX_SHOT_VALUES:
+        raise InputError(f"{key}={shown(value)} has more than {nshot.MAX_SHOT_VALUES} values")
+    if min(value) < 1:
+        raise InputError(f"{key}={shown(value)} is out of range: every n must be >= 1")
+
+
+def _methods(key, value):
+    if not (isinstance(value, list) and value and all(isinstance(v, str) for v in value)):
+        raise InputError(f"{key}={shown(value)} is not a list of method names")
+    parse_methods(",".join(value))
+
+
+def _search_method(key, value):
+    names = searchable_methods()
+    if value not in names:
+        raise InputError(f"{key}={shown(value)} is not one of the methods with knobs: {', '.join(names)}")
+
+
+FLAG_KEYS = {
+    "nshot": {
+        "split": _count(0, nshot.MAX_SPLITS_OR_RUNS - 1),
+        "runs": _count(1, nshot.MAX_SPLITS_OR_RUNS),
+        "shots": _shots,
+        "methods": _methods,
+        "method": _search_method,
+    }
+}
+
+
+def _check_options(run_id: str, options, space: Space, profile: str, spec: dict) -> dict:
+    """The sweep's recorded data options and profile, checked before they shape the data: a JSON
+    object, a profile the space has, ``--set`` keys as ``--set`` checks them, and what the profile
+    fixes (nshot's samples per class) equal to the profile's."""
+
+    def damaged(tag: str, why: str) -> InputError:
+        return InputError(f"the sweep of run {run_id} has a damaged {tag} tag ({TAG}{tag}): {why}")
+
+    profiles = space.profiles()
+    try:
+        check_profile(profile, profiles)
+    except InputError as e:
+        raise damaged("profile", str(e)) from None
+    if not isinstance(options, dict):
+        raise damaged("options", "it is not a JSON object")
+    try:
+        space.check_settings({k: str(v) for k, v in options.items() if k in space.settable})
+    except InputError as e:
+        raise damaged("options", str(e)) from None
+    fixed = profiles[profile]
+    for key, value in options.items():
+        if hasattr(fixed, key) and not isinstance(getattr(fixed, key), (dict, list, tuple)):
+            if value != getattr(fixed, key) or type(value) is not type(getattr(fixed, key)):
+                raise damaged("options", f"{key}={shown(value)}, but its profile {profile} has {getattr(fixed, key)}")
+    if "max_shot" in options and "shots" in spec:  # nshot's data check reads it: the trial's own largest n
+        options = {**options, "max_shot": max(spec["shots"])}
+    return options
 
 
 def _is(value, kind: type) -> bool:
