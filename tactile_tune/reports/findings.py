@@ -178,7 +178,7 @@ def claims(finals: dict, references: dict[str, str]) -> dict[str, list[Claim]]:
         out["optimized"] = [Claim("optimized", "after vs before", "after", "before", paper_diff=gain / 100)]
     cluster = [v for v in _numeric(nf) if int(v) >= 2]
     if cluster:
-        out["cluster"] = [Claim("cluster", f"N={v}: cluster vs random", v, v, metric_b="test_top1") for v in cluster]
+        out["cluster"] = [Claim("cluster", f"N={v}: cluster − random, paired", v, v) for v in cluster]
     for study, cands in finals.items():
         if study in _BUILT_IN or len(cands) < 2:
             continue

@@ -113,7 +113,7 @@ def split_note(split: str) -> str:
 
 def _findings(findings, split: str) -> Section:
     return Section(
-        "Findings: the paper's claims, study by study",
+        "Findings: what this sweep resolves",
         [
             "Each study tests what the paper claims, as comparisons fixed before the results: more "
             "frames than one help (and N = 7 beats every other N where the sweep has it); the paper's "

@@ -67,14 +67,14 @@ def test_each_study_states_the_papers_claim():
         ("arch", "resnet10_v1 vs resnet18"),
         ("optimized", "after vs before"),
         ("epochs", "epoch 5 vs epoch 1"),
-        ("cluster", "N=2: cluster vs random"),
-        ("cluster", "N=3: cluster vs random"),
+        ("cluster", "N=2: cluster − random, paired"),
+        ("cluster", "N=3: cluster − random, paired"),
     }
     assert all(f.test.paired for f in found.values())  # every study's cells share their seeds
     assert found[("nframes", "N=3 vs N=1")].outcome == "supported"
     assert found[("lr", "lr 0.001 vs lr 0.1")].outcome == "supported"  # not the val pick, 0.1
     assert found[("epochs", "epoch 5 vs epoch 1")].outcome == "supported"
-    assert found[("cluster", "N=2: cluster vs random")].outcome == "supported"
+    assert found[("cluster", "N=2: cluster − random, paired")].outcome == "supported"
     drop = found[("dropout", "p 0.4 vs p 0.1")]
     want = np.mean(rows[("dropout", "0.4", 3)]["test_top1"]) - np.mean(rows[("dropout", "0.1", 3)]["test_top1"])
     assert drop.outcome == "contradicted" and drop.difference == pytest.approx(want)
