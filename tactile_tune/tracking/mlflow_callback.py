@@ -34,13 +34,13 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from mlflow.entities import Metric, Param, RunTag
+from mlflow.entities import LoggedModelStatus, Metric, Param, RunTag
 from mlflow.tracking import MlflowClient
 from ray.tune import Callback
 
 from tactile_tune.files import is_disk_full
 from tactile_tune.tracking import datasets as data_inputs
-from tactile_tune.tracking.store import FAILED, FINISHED, TAG, children
+from tactile_tune.tracking.store import FAILED, FINISHED, TAG, children, linked
 from tactile_tune.trials import TrialConfig, complete_spec, trial_spec
 
 # What Ray Tune adds to every result; the rest is the trainable's own metrics.
@@ -265,12 +265,22 @@ class MlflowSweepLogger(Callback):
         else:  # a resumed trial: same child run, marked running again
             self.client.update_run(run_id, status="RUNNING")
             self.client.set_tag(run_id, f"{TAG}trial_id", trial_id)
+            if run_id not in self.model_of and self.hook is not None:
+                self._adopt_model(run_id)
         if run_id not in self.model_of and self.hook is not None:
             try:
                 self._create_model(run_id, spec)
             except Exception as e:  # the trial's metrics are recorded all the same, unlinked
                 self._write_failed("create_logged_model", e)
         return run_id
+
+    def _adopt_model(self, run_id: str) -> None:
+        """A stop between creating the run's logged model and tagging the run with it leaves
+        the model without the tag: find it by its source run rather than create a second."""
+        found = self.client.search_logged_models([self.exp_id], filter_string=f"source_run_id = '{run_id}'")
+        if found:
+            self.client.set_tag(run_id, MODEL_TAG, found[0].model_id)
+            self.model_of[run_id] = found[0].model_id
 
     def _create_model(self, run_id: str, spec: dict) -> None:
         """The run's logged model, PENDING until the hook logs the trained network into it."""
@@ -384,10 +394,8 @@ class MlflowSweepLogger(Callback):
         # Artifacts are logged once, even when this is retried or a resume repeats it: a run
         # created by this session has none until we log them; an older one says so in a tag.
         done_tag = f"{TAG}artifacts"
-        logged = run_id in self._logged or (
-            run_id not in self._created and self.client.get_run(run_id).data.tags.get(done_tag) == "logged"
-        )
         model_id = self.model_of.get(run_id)
+        logged = run_id in self._logged or (run_id not in self._created and self._artifacts_logged(run_id, model_id))
         if self.hook is not None and ckpt is not None and not logged:
             with ckpt.as_directory() as d:
                 self.hook(self.client, run_id, spec, Path(d), model_id)
@@ -398,6 +406,16 @@ class MlflowSweepLogger(Callback):
         tags = [RunTag(f"{TAG}outcome", self._outcome(run_id, spec))]
         self.client.log_batch(run_id, tags=tags + [RunTag(done_tag, "logged")] * logged)
         self.client.set_terminated(run_id, FINISHED)
+
+    def _artifacts_logged(self, run_id: str, model_id: str | None) -> bool:
+        """Whether an earlier session logged this run's artifacts: it says so in a tag, or,
+        stopped between the model and that tag, its model is READY and linked to the run
+        (the hooks log the model last, so everything before it is in)."""
+        if self.client.get_run(run_id).data.tags.get(f"{TAG}artifacts") == "logged":
+            return True
+        if model_id is None or self.client.get_logged_model(model_id).status != LoggedModelStatus.READY:
+            return False
+        return linked(self.client, run_id, model_id)
 
     def _outcome(self, run_id: str, spec: dict) -> str:
         """``completed``; ``diverged``; or ``stopped``: ended early by the scheduler (ASHA)

@@ -223,6 +223,12 @@ def children(client: MlflowClient, exp_id: str, parent_id: str) -> list:
             return out
 
 
+def linked(client: MlflowClient, run_id: str, model_id: str) -> bool:
+    """Whether the run already names ``model_id`` among its outputs (``log_model`` linked it)."""
+    outputs = client.get_run(run_id).outputs
+    return any(o.model_id == model_id for o in (outputs.model_outputs if outputs else []))
+
+
 FINISHED = RunStatus.to_string(RunStatus.FINISHED)
 FAILED = RunStatus.to_string(RunStatus.FAILED)
 KILLED = RunStatus.to_string(RunStatus.KILLED)
