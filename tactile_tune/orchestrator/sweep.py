@@ -8,6 +8,7 @@ created, so a refused command leaves nothing behind and damages nothing.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import hashlib
 import json
@@ -21,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from tactile_tune.errors import InputError, Interrupted, SweepFailure
-from tactile_tune.orchestrator import disk_full, storage_uri
+from tactile_tune.orchestrator import disk_full, state_folder, storage_uri
 from tactile_tune.orchestrator.interrupt import sigint_watch
 from tactile_tune.orchestrator.lock import sweep_lock
 from tactile_tune.orchestrator.spaces import Prepared, Space
@@ -146,6 +147,14 @@ def _check_state(plan: SweepPlan, opts: RunOptions, uri: str, storage: str, name
     """The data file, and a --resume's sweep, checked under the lock; whether Ray Tune's state exists."""
     if opts.data is not None and not opts.data.is_file():
         raise InputError(f"data file {opts.data} does not exist")
+    # The folders this run would write: one of someone else's (a user's files, a sweep of
+    # another space or name) is refused, so our marker never claims it.
+    folders = _folders_of(storage, name, plan.space)
+    if plan.search is not None:
+        state_folder.check_claim(storage, f"{name}-best", name, plan.space, "best")
+    if opts.overwrite:  # what it would delete, vetted before Ray starts (and again before deleting)
+        for folder in folders:
+            state_folder.owned_entries(storage, folder)
     state_exists = storage_uri.exists(storage, name, "tuner.pkl")
     if state_exists and not storage_uri.whole_pickle(storage, name, "tuner.pkl"):
         # Stopped as Ray Tune wrote it: resumed as a new Tune experiment under the sweep's run,
@@ -183,12 +192,15 @@ def _open_record(plan: SweepPlan, opts: RunOptions, uri: str, storage: str, name
     parent = store.find_parent(client, exp_id, name)
     if opts.resume and parent is None:
         raise InputError(f"no sweep named {name!r} to resume in {store.redact(uri)}")
-    if not opts.resume and (state_exists or parent):
+    folders = _folders_of(storage, name, plan.space)
+    if opts.resume:
+        _check_parents(client, folders, parent, storage, name, uri)
+    elif state_exists or parent or any(state_folder.read(storage, f) is not None for f in folders):
         if not opts.overwrite:
             raise InputError(
                 f"a sweep named {name!r} already exists; add --resume to continue it or --overwrite to start it again"
             )
-        _discard(client, exp_id, parent, storage, name, opts.cache_dir, opts.confirm_overwrite)
+        _discard(client, exp_id, parent, storage, name, plan.space, uri, opts.cache_dir, opts.confirm_overwrite)
         parent = None
     return client, exp_id, parent
 
@@ -240,7 +252,9 @@ def _phases(space, plan, prepared, opts, name, storage, uri, client, exp_id, par
     from tactile_tune.orchestrator.cluster import fit_on_head
 
     fit = functools.partial(fit_on_head, _fit) if via_client else _fit
-    loggers = [fit(plan, prepared, opts, name, storage, uri, exp_id, parent_id, resume=tune_resume)]
+    # What the state folders' markers say: whose they are (see state_folder).
+    owner = state_folder.Owner(name, name, plan.space, parent_id, store.redact(uri))
+    loggers = [fit(plan, prepared, opts, name, storage, uri, exp_id, parent_id, resume=tune_resume, owner=owner)]
     if plan.search is not None and not getattr(loggers[0], "interrupted", False):
         confirm = _confirmation(space, plan, client, exp_id, parent_id)
         if confirm is not None:
@@ -259,6 +273,7 @@ def _phases(space, plan, prepared, opts, name, storage, uri, client, exp_id, par
                     exp_id,
                     parent_id,
                     resume=storage_uri.exists(storage, f"{name}-best", "tuner.pkl"),
+                    owner=dataclasses.replace(owner, folder=f"{name}-best", phase="best"),
                 )
             )
     try:
@@ -373,7 +388,7 @@ def _finish(
     )
 
 
-def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id, resume: bool):
+def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id, resume: bool, owner=None):
     from ray import tune
 
     from tactile_tune.orchestrator.progress import ProgressLine, expected_cost
@@ -417,7 +432,7 @@ def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id
         # Rebind the callbacks: the pickled ones would write with the old session's settings.
         tuner._local_tuner.get_run_config().callbacks = callbacks
     else:
-        storage_uri.mark(storage, name)  # proves the folder ours to a later --overwrite
+        state_folder.mark(storage, owner)  # what proves the folder ours to a later --overwrite
         tuner = tune.Tuner(
             trainable,
             param_space=param_space,
@@ -580,33 +595,80 @@ def _storage_path(storage: str | None, client: bool = False) -> str:
     return str(path)
 
 
-def _discard(
-    client, exp_id, parent, storage: str, name: str, cache_dir: Path, confirm: Callable[[str], None] | None = None
-) -> None:
-    """``--overwrite``: delete the old sweep's runs (recoverable from MLflow's trash) and state.
+def _folders_of(storage: str, name: str, space: str) -> list[str]:
+    """The state folders of sweep ``name`` there are, which ``--overwrite`` would delete: its
+    own (refused here where it is someone else's), and ``<name>-best``, a search's
+    confirmation trials, unless its marker says it is another sweep's: that one is left
+    alone.  (An unmarked ``<name>-best`` holding files is listed, for owned_entries to
+    refuse: it may be anyone's.)"""
+    out = [name] if state_folder.check_claim(storage, name, name, space) is not None else []
+    best = f"{name}-best"
+    owner = state_folder.read(storage, best)
+    if owner is None and storage_uri.exists(storage, best) and not state_folder.is_empty(storage, best):
+        out.append(best)
+    elif owner is not None and (owner.folder, owner.sweep, owner.phase, owner.space) == (best, name, "best", space):
+        out.append(best)
+    return out
 
-    A state folder is deleted only where our marker proves it is this sweep's; all are
-    checked, and ``confirm`` asked, before anything is deleted, so a refusal leaves
-    everything as it was."""
-    folders = [n for n in (name, f"{name}-best") if storage_uri.exists(storage, n)]
-    for n in folders:
-        if not storage_uri.ours(storage, n):
+
+def _check_parents(client, folders: list[str], parent, storage: str, name: str, uri: str) -> None:
+    """Each folder's marker must name this store's parent run of the sweep: a folder of the
+    same name that another store's sweep wrote is not this one's to restore or delete.
+    Without a parent run (discarded, or never made), the marker's run must be in this store."""
+    from mlflow.exceptions import MlflowException
+
+    for folder in folders:
+        owner = state_folder.read(storage, folder)
+        if owner is None or not owner.parent:  # an older marker: owned_entries refuses to delete it
+            continue
+        where = storage_uri.join(storage, folder)
+        elsewhere = f"run {owner.parent} in {owner.store or 'another store'}"
+        if parent is not None and owner.parent != parent.info.run_id:
             raise InputError(
-                f"--overwrite would delete {storage_uri.join(storage, n)}, which holds no "
-                f"marker of this sweep ({storage_uri.MARKER}); move it away yourself, or "
-                f"pick another --name"
+                f"{where} holds the state of another record of sweep {name!r} ({elsewhere}), not of "
+                f"run {parent.info.run_id} in {store.redact(uri)}; pick another --name or --storage"
             )
+        if parent is None:
+            try:
+                client.get_run(owner.parent)
+            except MlflowException:
+                raise InputError(
+                    f"{where} belongs to a sweep recorded in another store ({elsewhere}), not in "
+                    f"{store.redact(uri)}; give that --tracking-uri, or move the folder away yourself"
+                ) from None
+
+
+def _discard(
+    client,
+    exp_id,
+    parent,
+    storage: str,
+    name: str,
+    space: str,
+    uri: str,
+    cache_dir: Path,
+    confirm: Callable[[str], None] | None = None,
+) -> None:
+    """``--overwrite``: delete the old sweep's state and runs (recoverable from MLflow's trash).
+
+    A state folder is deleted only where its marker names this sweep, its space and its
+    parent run, and then only the entries of Ray Tune's layout (state_folder.owned_entries).
+    Everything that could refuse is checked, and ``confirm`` asked, before anything is
+    deleted, so a refusal leaves everything as it was."""
+    folders = _folders_of(storage, name, space)
+    _check_parents(client, folders, parent, storage, name, uri)
+    vetted = {folder: state_folder.owned_entries(storage, folder) for folder in folders}
     runs = store.children(client, exp_id, parent.info.run_id) if parent is not None else []
     if confirm is not None:
         what = [f"{len(runs)} trial run(s) and the sweep's run, to MLflow's trash"] if parent else []
         what += [f"{storage_uri.join(storage, n)}" for n in folders]
         confirm(f"--overwrite discards sweep {name!r}: {'; '.join(what)}")
+    for folder, entries in vetted.items():  # the sweep's state, and a search's confirmation phase
+        state_folder.remove(storage, folder, entries)
     if parent is not None:
         for run in runs:
             client.delete_run(run.info.run_id)
         client.delete_run(parent.info.run_id)
-    for n in folders:  # the sweep's state, and a search's confirmation phase
-        storage_uri.delete(storage, n)
     (cache_dir / "optuna" / f"{name}.db").unlink(missing_ok=True)
 
 
