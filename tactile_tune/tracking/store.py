@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import http.client
 import os
 import re
 import socket
@@ -28,16 +29,56 @@ def resolve_uri(uri: str | None) -> str:
         return f"sqlite:///{Path.cwd() / 'mlflow.db'}"
     if "://" not in uri:  # a bare path: a file store is deprecated in MLflow 3, use sqlite
         raise InputError(f"tracking URI {redact(uri)!r} has no scheme; use sqlite:///path.db or http://host:port")
+    user = _user_part(uri)
+    if user is not None and ("/" in user[1] or "@" in user[1]):
+        # Read as they are, the host becomes part of the password (urllib's "nonnumeric port").
+        env = ", or leave them out and set MLFLOW_TRACKING_USERNAME and MLFLOW_TRACKING_PASSWORD"
+        env = env if uri.startswith("http") else ""
+        raise InputError(
+            f"tracking URI {redact(uri)} has a '/' or '@' in its user part: write them as %2F and %40{env}"
+        )
     return uri
 
 
 def redact(uri: str) -> str:
-    """``uri`` with the password of its user part hidden: ``http://user:***@host:9``."""
-    # A pattern, not urlsplit: that raises on a malformed URI, which is what gets reported.
-    return _PASSWORD.sub(r"\1:***@", uri, count=1)
+    """``uri`` with its user part hidden: ``http://user:***@host:9``; a user part without a
+    password may be a token, so all of it: ``http://***@host:9``."""
+    user = _user_part(uri)
+    if user is None:
+        return uri
+    start, text = user
+    shown = text.split(":", 1)[0] + ":***" if ":" in text else "***"
+    return uri[:start] + shown + uri[start + len(text) :]
 
 
-_PASSWORD = re.compile(r"^([A-Za-z][A-Za-z0-9+.-]*://[^/@:]*):[^/@]*@")
+def without_credentials(uri: str) -> str:
+    """``uri`` without its user part, for what is written to disk: ``http://host:9``. The
+    credentials then come from the command line of each run, or MLflow's environment
+    (``MLFLOW_TRACKING_USERNAME``/``MLFLOW_TRACKING_PASSWORD``)."""
+    user = _user_part(uri)
+    return uri if user is None else uri[: user[0]] + uri[user[0] + len(user[1]) + 1 :]
+
+
+def _user_part(uri: str) -> tuple[int, str] | None:
+    """Where the user part of ``scheme://user:password@host...`` starts, and its text; None
+    without one.  A hand-written parse, not urlsplit: a password holding '/' or '@' (not
+    written as %2F, %40) is what must be found, and urlsplit reads the host into it."""
+    m = _SCHEME.match(uri)
+    if m is None:
+        return None
+    rest = uri[m.end() :]
+    authority = rest.split("/", 1)[0]
+    if "@" in authority:  # the host follows the last '@': a password may hold one
+        return m.end(), authority[: authority.rindex("@")]
+    host, colon, port = authority.rpartition(":")
+    # An '@' after a '/': a password holding '/' (its text before the '/' is not a port), or
+    # a path with an '@' in it (http://host:5000/a@b), which has no user part.
+    if "@" in rest and colon and host and not port.isdigit():
+        return m.end(), rest[: rest.rindex("@")]
+    return None
+
+
+_SCHEME = re.compile(r"^[A-Za-z][A-Za-z0-9+.-]*://")
 
 
 def check_reachable(uri: str, timeout: float = 3.0, read_only: bool = False) -> None:
@@ -112,7 +153,7 @@ def _check_server(uri: str, timeout: float) -> None:
         with urllib.request.urlopen(urlunsplit(health), timeout=timeout) as r:
             if r.status == 200:
                 return
-    except (urllib.error.URLError, OSError, ValueError) as e:
+    except (urllib.error.URLError, OSError, ValueError, http.client.HTTPException) as e:
         raise InputError(f"tracking server {redact(uri)} is unreachable: {getattr(e, 'reason', e)}") from None
     raise InputError(f"tracking server {redact(uri)} did not answer /health with 200")
 

@@ -10,7 +10,7 @@ from http.server import BaseHTTPRequestHandler, HTTPServer
 import pytest
 
 from tactile_tune.errors import InputError
-from tactile_tune.tracking.store import check_reachable, open_store, redact
+from tactile_tune.tracking.store import check_reachable, open_store, redact, resolve_uri, without_credentials
 
 
 def _sqlite(path, *tables):
@@ -126,7 +126,12 @@ def test_a_port_that_is_not_postgresql_is_one_line_naming_the_store():
 def test_passwords_are_redacted():
     assert redact("http://user:secret@127.0.0.1:9") == "http://user:***@127.0.0.1:9"
     assert redact("postgresql+psycopg2://u:p%40ss@h:5/db") == "postgresql+psycopg2://u:***@h:5/db"
-    for kept in ("http://user@h:9", "http://h:9/a:b@c", "sqlite:////tmp/a:b@c.db"):
+    # A user part with no password may be a token: hidden whole.
+    assert redact("https://ghp_t0ken@h:9/x") == "https://***@h:9/x"
+    # A password with '@' or '/' in it, as typed: hidden whole, the host left readable.
+    assert redact("http://user:p@ss@127.0.0.1:9") == "http://user:***@127.0.0.1:9"
+    assert redact("http://user:pa/ss@127.0.0.1:9") == "http://user:***@127.0.0.1:9"
+    for kept in ("http://h:9", "http://h:9/a:b@c", "sqlite:////tmp/a:b@c.db"):
         assert redact(kept) == kept
     with pytest.raises(InputError) as e:
         check_reachable("http://user:secret@127.0.0.1:1", timeout=2)
@@ -162,3 +167,30 @@ def test_a_port_that_accepts_and_never_answers_is_given_up_on():
         listener.close()
     assert str(e.value).startswith(f"tracking store postgresql://u:***@127.0.0.1:{port}/db cannot be opened: ")
     assert "timeout" in str(e.value)
+
+
+@pytest.mark.parametrize(
+    "uri", ["http://user:pa/ss@127.0.0.1:1", "http://user:p@ss@127.0.0.1:1", "postgresql://u:a/b@127.0.0.1:1/db"]
+)
+def test_a_password_with_a_slash_or_an_at_is_one_line_without_the_password(uri):
+    """urllib read such a URI's host into the password: a traceback (http.client.InvalidURL)
+    that showed part of it, or a message with the rest of it."""
+    with pytest.raises(InputError) as e:
+        check_reachable(resolve_uri(uri), timeout=2)
+    msg = str(e.value)
+    assert "\n" not in msg and "pa/ss" not in msg and "ss@" not in msg and "a/b" not in msg, msg
+    assert "has a '/' or '@' in its user part: write them as %2F and %40" in msg, msg
+    assert msg.startswith(f"tracking URI {uri.split(':')[0]}://u"), msg
+
+
+def test_a_token_as_the_user_part_is_not_shown():
+    with pytest.raises(InputError) as e:
+        check_reachable(resolve_uri("http://s3cr3t-t0ken@127.0.0.1:1"), timeout=2)
+    assert "s3cr3t" not in str(e.value) and "http://***@127.0.0.1:1 is unreachable" in str(e.value)
+
+
+def test_credentials_are_left_out_of_what_is_written():
+    assert without_credentials("http://user:secret@h:9/x") == "http://h:9/x"
+    assert without_credentials("https://t0ken@h") == "https://h"
+    assert without_credentials("http://user:pa/ss@h:9") == "http://h:9"
+    assert without_credentials("sqlite:////tmp/a:b@c.db") == "sqlite:////tmp/a:b@c.db"
