@@ -154,3 +154,22 @@ def test_one_repeat_resolves_nothing():
     f = glove_findings(g)[0]
     assert not f.resolved and f.needed is None and "no test (one repeat)" in f.verdict
     assert np.isnan(f.p_holm)
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "trainable: glove\nname: mine\ngrid: {lr: [1.0e-2, 0.001], batch_size: [32, 64]}\n",
+        'trainable = "glove"\nname = "mine"\n[grid]\nlr = [1e-2, 0.001]\nbatch_size = [32, 64]\n',
+    ],
+)
+def test_a_space_files_reference_is_its_first_grid_point(tmp_path, text):
+    from types import SimpleNamespace
+
+    from tactile_tune.reports.glove import _references
+
+    (tmp_path / "space.yaml").write_text(text)  # the file's text, logged under this name
+    rec = SimpleNamespace(parent=None, artifact=lambda run, path: tmp_path / path, tag=lambda key: "mine")
+    assert _references(rec) == {"mine": "lr=0.01,batch_size=32"}  # spelled as the trial's value
+    (tmp_path / "space.yaml").unlink()
+    assert _references(rec) == {}  # a built-in sweep has no space file
