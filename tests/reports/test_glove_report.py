@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from tactile_tune.reports import glove
-from tactile_tune.reports.document import to_markdown
+from tactile_tune.reports.document import banner, to_markdown
 from tactile_tune.reports.record import open_sweep
 from tactile_tune.reports.stats import summarize
 from tests.recorded_store import copy_of, glove_store, metric_values
@@ -115,3 +115,15 @@ def test_a_sweep_with_nothing_finished_says_so(store, tmp_path):
     with open_sweep(copy.uri, "lr") as rec:
         report, rows = glove.build(rec, tmp_path / "out", timing=False)
     assert [s.title for s in report.sections] == ["No results yet"] and rows == []
+
+
+def test_a_real_data_file_is_named_where_synthetic_data_is_flagged(store, tmp_path):
+    shutil.copytree(store.path, tmp_path / "copy")
+    copy = copy_of(store, tmp_path / "copy")
+    copy.client.set_tag(copy.parents["lr"], "tactile_tune.data", "metadata.mat")  # as --data metadata.mat tags it
+    with open_sweep(copy.uri, "lr") as rec:
+        lines = banner(rec, "Each cell: ...")
+    assert lines[0] == "Data: metadata.mat (the real data file this sweep was run on)."
+    assert not any("SYNTHETIC" in line for line in lines)
+    with open_sweep(store.uri, "lr") as rec:
+        assert banner(rec, "")[0].startswith("Data: SYNTHETIC")
