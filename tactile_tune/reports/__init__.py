@@ -121,8 +121,10 @@ def publish(rec: SweepRecord) -> list[tuple]:
 
 
 def publish_sweep(uri: str, client, parent_id: str) -> list[tuple]:
-    """``publish`` of a live sweep's record: the hook the CLI hands the sweep (``RunOptions.publish``)."""
-    return publish(record_of(uri, client, parent_id))
+    """``publish`` of a live sweep's record: the hook the CLI hands the sweep (``RunOptions.publish``).
+    The record is closed however the report ends: on an HTTP store it downloaded artifacts."""
+    with record_of(uri, client, parent_id) as rec:
+        return publish(rec)
 
 
 def log_report(rec: SweepRecord, out: Path) -> str | None:

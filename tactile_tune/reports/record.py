@@ -182,12 +182,12 @@ def _sweep_names(client, exp_ids, space) -> list[str]:
 
 def sweep_status(uri: str | None, name: str) -> dict:
     """Counts of a sweep's trials by state, with the errors of failed ones."""
-    rec = open_sweep(uri, name)
-    errors = {
-        k.data.tags.get(f"{TAG}trial_key", k.info.run_id): k.data.tags.get(f"{TAG}error", "")
-        for k in rec.runs
-        if k.info.status == FAILED
-    }
+    with open_sweep(uri, name) as rec:
+        errors = {
+            k.data.tags.get(f"{TAG}trial_key", k.info.run_id): k.data.tags.get(f"{TAG}error", "")
+            for k in rec.runs
+            if k.info.status == FAILED
+        }
     return {
         **rec.counts(),
         "errors": errors,
