@@ -25,6 +25,7 @@ memory) become MLflow's ``system/*`` metrics, linked to neither.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import queue
@@ -40,7 +41,7 @@ from ray.tune import Callback
 
 from tactile_tune.files import is_disk_full
 from tactile_tune.tracking import datasets as data_inputs
-from tactile_tune.tracking.store import FAILED, FINISHED, TAG, children, linked
+from tactile_tune.tracking.store import FAILED, FINISHED, KILLED, TAG, children, linked, without_credentials
 from tactile_tune.trials import TrialConfig, complete_spec, trial_spec
 
 # What Ray Tune adds to every result; the rest is the trainable's own metrics.
@@ -100,11 +101,15 @@ class MlflowSweepLogger(Callback):
         self._completed: set[str] = set()
         self._writer: threading.Thread | None = None
         self._created: set[str] = set()  # child runs this session created
+        self._open: dict[str, str] = {}  # Ray trial id -> the run this session created or reopened
         self._logged: set[str] = set()  # child runs whose artifacts this session logged
 
     def __getstate__(self):
-        # Ray Tune pickles its callbacks into the experiment state: keep only the settings.
-        return {k: getattr(self, k) for k in ("uri", "exp_id", "parent_id", "run_tags", "hook")}
+        # Ray Tune pickles its callbacks into the experiment state (tuner.pkl): keep only the
+        # settings, and no credentials. That copy never writes: a resume binds a new logger
+        # with the store as its own command gives it (sweep.py, _fit).
+        state = {k: getattr(self, k) for k in ("exp_id", "parent_id", "run_tags", "hook")}
+        return {**state, "uri": without_credentials(self.uri)}
 
     def __setstate__(self, state):
         self.__init__(state["uri"], state["exp_id"], state["parent_id"], state["run_tags"], state["hook"])
@@ -197,6 +202,12 @@ class MlflowSweepLogger(Callback):
     def on_experiment_end(self, trials, **info) -> None:
         cut = self._started - self._completed
         self.terminated = {trial_spec(t)["key"] for t in trials if t.status == "TERMINATED" and t.trial_id not in cut}
+        # The runs this session opened for trials the experiment's end stopped (Ctrl-C, SIGTERM,
+        # a full disk) are closed by the writer that opened them, after their queued epochs:
+        # none is left RUNNING, whatever the driver does next.
+        for run_id in self._open.values():
+            self._submit(self.client.set_terminated, run_id, KILLED)
+        self._open.clear()
         self.flush()
 
     def _last_step(self, run_id: str) -> int:
@@ -230,6 +241,7 @@ class MlflowSweepLogger(Callback):
             self.run_of[trial.trial_id] = None
             self._write_failed("create_run", e)
             return
+        self._open[trial.trial_id] = run_id
         if resumed:
             # The driver may have died with this trial's last epochs reported to Ray but
             # still queued for MLflow; Ray restores the trial past them, so they never
@@ -368,12 +380,17 @@ class MlflowSweepLogger(Callback):
             if rows is None or rows.empty:
                 continue
             run_id = self._ensure_run(spec, str(res.metrics.get("trial_id", "")))
-            self.last_step[run_id] = self._last_step(run_id)
-            for row in rows.to_dict("records"):
-                batch = self._batch(run_id, spec, row)
-                if batch is not None:
-                    self.client.log_batch(*batch)
-            self._complete(run_id, spec, res.checkpoint)
+            try:
+                self.last_step[run_id] = self._last_step(run_id)
+                for row in rows.to_dict("records"):
+                    batch = self._batch(run_id, spec, row)
+                    if batch is not None:
+                        self.client.log_batch(*batch)
+                self._complete(run_id, spec, res.checkpoint)
+            except BaseException:  # the store failed, or a Ctrl-C came: not left RUNNING
+                with contextlib.suppress(Exception):
+                    self.client.set_terminated(run_id, KILLED)
+                raise
             fixed.append(key)
         return fixed
 
@@ -382,6 +399,7 @@ class MlflowSweepLogger(Callback):
 
     def on_trial_complete(self, iteration, trials, trial, **info) -> None:
         self._completed.add(trial.trial_id)
+        self._open.pop(trial.trial_id, None)  # closed by _complete
         spec = trial_spec(trial)
         if spec["key"] in self.finished:
             return
@@ -430,6 +448,7 @@ class MlflowSweepLogger(Callback):
         return "completed"
 
     def on_trial_error(self, iteration, trials, trial, **info) -> None:
+        self._open.pop(trial.trial_id, None)  # closed as FAILED below
         run_id = self.run_of.get(trial.trial_id)
         message = _error_line(trial)
         if self.disk is not None:

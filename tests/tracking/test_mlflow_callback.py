@@ -317,3 +317,77 @@ def test_metrics_link_to_the_logged_model_and_their_dataset(tmp_path):
     again = MlflowSweepLogger(uri, exp, parent, {}, hook)
     again.setup()
     assert again.model_of[run.info.run_id] == model_id
+
+
+def test_the_runs_a_stop_cut_short_are_closed_by_the_writer_that_opened_them(tmp_path):
+    """Ctrl-C or SIGTERM during the trials: Ray Tune ends the experiment with trials mid-way and
+    calls none of their ends. The writer closes each run it opened (KILLED), after its queued
+    epochs; a completed, a failed and an earlier session's finished run keep their status."""
+    log, client, exp, parent = _logger(tmp_path)
+    earlier = _trial("e", "k/earlier", tmp_path)
+    log.on_trial_start(0, [], earlier)
+    log.on_trial_complete(0, [], earlier)
+    log.flush()
+    again = MlflowSweepLogger(log.uri, exp, parent, {})
+    again.setup()
+    done, cut, bad, skipped = (
+        _trial("a", "k/a", tmp_path),
+        _trial("b", "k/b", tmp_path),
+        _trial("c", "k/c", tmp_path, error="RuntimeError: boom"),
+        _trial("f", "k/earlier", tmp_path),
+    )
+    for t in (done, cut, bad, skipped):
+        again.on_trial_start(0, [], t)
+    again.on_trial_complete(0, [], done)
+    again.on_trial_error(0, [], bad)
+    again.on_trial_result(0, [], cut, {"epoch": 1, "train_loss": 1.0})
+    for t in (done, cut, bad, skipped):
+        t.status = "TERMINATED"
+    again.on_experiment_end([done, cut, bad, skipped])
+    status = {k: client.get_run(r).info.status for k, r in again.by_key.items()}
+    assert status == {"k/earlier": "FINISHED", "k/a": "FINISHED", "k/b": "KILLED", "k/c": "FAILED"}
+    assert [m.step for m in client.get_metric_history(again.by_key["k/b"], "train_loss")] == [1]
+
+
+def test_a_reconcile_cut_short_leaves_its_run_closed(tmp_path):
+    """Reconcile reopens a run Ray finished and MLflow missed; a failure or a Ctrl-C while it
+    records it leaves the run KILLED for the next resume, not RUNNING."""
+    import pandas as pd
+    import pytest
+
+    log, client, exp, parent = _logger(tmp_path)
+    t = _trial("a", "k/a", tmp_path)
+    log.on_trial_start(0, [], t)
+    log.flush()
+    client.set_terminated(log.by_key["k/a"], "KILLED")
+    again = MlflowSweepLogger(log.uri, exp, parent, {})
+    again.setup()
+    again.terminated = {"k/a"}
+    res = SimpleNamespace(
+        config=t.config,
+        metrics={"trial_id": "a"},
+        error=None,
+        metrics_dataframe=pd.DataFrame([{"epoch": 1, "train_loss": 1.0}]),
+        checkpoint=None,
+    )
+
+    def stop(*args):
+        raise KeyboardInterrupt
+
+    again._complete = stop
+    with pytest.raises(KeyboardInterrupt):
+        again.reconcile([res])
+    assert client.get_run(again.by_key["k/a"]).info.status == "KILLED"
+
+
+def test_no_credentials_in_the_pickled_logger(tmp_path):
+    """Ray Tune pickles its callbacks into tuner.pkl, a file anyone who can read the storage
+    folder reads: the store's password and token stay out of it."""
+    import pickle
+
+    log, client, exp, parent = _logger(tmp_path)
+    for uri in ("http://alice:s3cret-pw@127.0.0.1:5000", "https://s3cret-t0ken@mlflow.example:443/x"):
+        log.uri = uri
+        data = pickle.dumps(log)
+        assert b"s3cret" not in data
+        assert pickle.loads(data).uri.split("://")[1] in ("127.0.0.1:5000", "mlflow.example:443/x")
