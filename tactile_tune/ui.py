@@ -3,7 +3,8 @@
 The server runs under ``tactile_tune._ui_guard``, whose stdin is a pipe only this process
 writes to. Closing our end stops the server and all its workers; so does our death in any
 way, SIGKILL included, since the kernel closes the pipe then. Stopping takes at most about
-3.5 s (SIGTERM to the server's process group, 3 s, SIGKILL: the guard's docstring).
+3.5 s (SIGTERM to the server's process group, 3 s, SIGKILL: the guard's docstring). Should
+the guard be killed instead, we stop that group ourselves, by the id the guard gave us.
 
 Ctrl-C (SIGINT) and SIGTERM both stop the UI, even when SIGINT was inherited ignored, as a
 script's ``tactile-tune ui &`` inherits it: the UI prints "stopping the MLflow UI" and exits
@@ -26,6 +27,7 @@ from pathlib import Path
 
 import click
 
+from tactile_tune._ui_guard import stop_group
 from tactile_tune.errors import InputError
 from tactile_tune.tracking.store import open_store, redact
 
@@ -93,7 +95,9 @@ def serve(uri: str | None, host: str, port: int) -> None:
         if host not in ("127.0.0.1", "localhost", "::1"):
             click.echo(f"warning: listening on {host}, reachable from the network, with no authentication", err=True)
         click.echo("Ctrl-C to stop.")
-        proc.wait()  # returns only if the server ended by itself
+        proc.wait()  # returns only if the server ended by itself, or the guard was killed
+        if proc.returncode < 0:
+            raise InputError(_killed(proc))
         if proc.returncode not in (0, 128 + signal.SIGINT, 128 + signal.SIGTERM):
             raise InputError(f"mlflow server exited with code {proc.returncode}: {_last_line(proc)}")
     except KeyboardInterrupt:
@@ -103,41 +107,48 @@ def serve(uri: str | None, host: str, port: int) -> None:
 
 
 def _start_guarded(cmd: list[str], env: dict, log: Path) -> subprocess.Popen:
-    """The guard running ``cmd``, with ``proc.stop_fd``, our end of its stdin, and ``proc.log``."""
+    """The guard running ``cmd``, with ``proc.stop_fd``, our end of its stdin, ``proc.log``, and
+    ``proc.server_group``, the server's process group (None if the guard died before it said)."""
     read_end, write_end = os.pipe()  # not inherited: the guard gets read_end as its stdin only
+    pid_read, pid_write = os.pipe()  # the guard writes the server's group id here, once
     try:
         with log.open("w") as fh:
             # A session of its own: a Ctrl-C or a kill sent to our group does not reach it.
             proc = subprocess.Popen(
-                [sys.executable, "-m", "tactile_tune._ui_guard", *cmd],
+                [sys.executable, "-m", "tactile_tune._ui_guard", "--pid-fd", str(pid_write), *cmd],
                 env=env,
                 stdin=read_end,
                 stdout=fh,
                 stderr=subprocess.STDOUT,
                 start_new_session=True,
+                pass_fds=(pid_write,),
             )
     except BaseException:
         os.close(write_end)
+        os.close(pid_read)
         log.unlink(missing_ok=True)
         raise
     finally:
         os.close(read_end)
-    proc.stop_fd, proc.log = write_end, log
+        os.close(pid_write)
+    with os.fdopen(pid_read) as said:  # end of file at once should the guard die first
+        line = said.readline().strip()
+    proc.stop_fd, proc.log, proc.server_group = write_end, log, int(line) if line.isdigit() else None
     return proc
 
 
 def _stop(proc: subprocess.Popen) -> None:
-    """Close the guard's stdin, which stops the server group, and wait for the guard."""
+    """Close the guard's stdin, which stops the server group, and wait for the guard. A guard
+    that was killed could not stop the group: it is stopped here, by the id the guard gave."""
     os.close(proc.stop_fd)
     try:
         proc.wait(timeout=GUARD_STOP_S)
-    except subprocess.TimeoutExpired:  # a hung guard: the server may be left, say so
+    except subprocess.TimeoutExpired:  # a hung guard: killed, and its group stopped below
         proc.kill()
         proc.wait()
-        click.echo(
-            "warning: the MLflow server's guard did not stop; check for a leftover 'mlflow server' on the port",
-            err=True,
-        )
+        click.echo("warning: the MLflow server's guard did not stop; stopping the server directly", err=True)
+    if proc.returncode < 0 and proc.server_group is not None:
+        stop_group(proc.server_group)
     proc.log.unlink(missing_ok=True)
 
 
@@ -145,7 +156,9 @@ def _wait_healthy(proc, url: str) -> None:
     deadline = time.monotonic() + START_TIMEOUT_S
     while time.monotonic() < deadline:
         if proc.poll() is not None:
-            raise InputError(f"mlflow server did not start: {_last_line(proc)}")
+            raise InputError(
+                _killed(proc) if proc.returncode < 0 else f"mlflow server did not start: {_last_line(proc)}"
+            )
         try:
             with urllib.request.urlopen(f"{url}/health", timeout=2) as r:
                 if r.status == 200:
@@ -154,6 +167,11 @@ def _wait_healthy(proc, url: str) -> None:
             pass
         time.sleep(0.3)
     raise InputError(f"mlflow server did not answer on {url} within {START_TIMEOUT_S} s")
+
+
+def _killed(proc) -> str:
+    """A guard that was killed: ``_stop``, which runs before this is shown, stops the server."""
+    return f"the MLflow UI's guard process was killed by signal {-proc.returncode}; the server is stopped with it"
 
 
 def _last_line(proc) -> str:
