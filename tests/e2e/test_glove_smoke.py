@@ -13,20 +13,22 @@ from tactile_tune.glove_bundle import prepare_bundle
 from tactile_tune.reports.glove_tables import METRICS
 
 
-def test_glove_smoke_sweep_records_everything(cli, ray_address, tmp_path):
-    result = cli("run", "glove_grid", "--profile", "smoke", "--study", "nframes")
-    assert result.exit_code == 0, result.output
-    assert "2 of 2 trials finished" in result.output
-    assert "Browse the runs: tactile-tune ui" in result.output
-    assert "Report: tactile-tune report glove_grid --sweep glove_grid-nframes-smoke" in result.output
+def test_glove_smoke_sweep_records_everything(glove_record, tmp_path):
+    # The session's record (tests/e2e/conftest.py): the smoke nframes study, 2 repeats, named
+    # nframes (the default name, glove_grid-<study>-smoke, is checked by the real-format test below).
+    output = glove_record.outputs["nframes"]
+    assert "4 of 4 trials finished" in output
+    assert "Browse the runs: tactile-tune ui" in output
+    assert "Report: tactile-tune report glove_grid --sweep nframes" in output
 
-    client = MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    client = MlflowClient(glove_record.uri)
+    mlflow.set_tracking_uri(glove_record.uri)  # models:/ URIs resolve in the global store
     exp = client.get_experiment_by_name("glove_grid")
-    runs = client.search_runs([exp.experiment_id])
+    runs = client.search_runs([exp.experiment_id], "tags.`tactile_tune.sweep` = 'nframes'")
     parents = [r for r in runs if r.data.tags.get("tactile_tune.role") == "sweep"]
     kids = [r for r in runs if r.data.tags.get("tactile_tune.role") == "trial"]
-    assert len(parents) == 1 and len(kids) == 2
-    cache = tmp_path / ".tactile_tune"  # the sweep's own data and partitions, rebuilt
+    assert len(parents) == 1 and len(kids) == 4
+    cache = glove_record.path / ".tactile_tune"  # the sweep's own data and partitions, rebuilt
     bundle = prepare_bundle(
         synthetic_dataset(cache / "data", profile="smoke"),
         "by_recording",
@@ -36,22 +38,22 @@ def test_glove_smoke_sweep_records_everything(cli, ray_address, tmp_path):
         cache,
     )
     parent = parents[0]
-    assert parent.info.run_name == "glove_grid-nframes-smoke"
+    assert parent.info.run_name == "nframes"
     assert parent.info.status == "FINISHED"
     tags = parent.data.tags
     assert (tags["tactile_tune.sweep"], tags["tactile_tune.data"], tags["tactile_tune.profile"]) == (
-        "glove_grid-nframes-smoke",
+        "nframes",
         "synthetic",
         "smoke",
     )
-    assert tags["tactile_tune.coverage"] == "2 of 2 trials"
+    assert tags["tactile_tune.coverage"] == "4 of 4 trials"
 
     keys = set()
     for kid in kids:
         t, p = kid.data.tags, kid.data.params
         assert kid.info.status == "FINISHED"
         assert t["mlflow.parentRunId"] == parent.info.run_id
-        assert t["tactile_tune.study"] == "nframes" and t["tactile_tune.repeat"] == "0"
+        assert t["tactile_tune.study"] == "nframes" and t["tactile_tune.repeat"] in ("0", "1")
         assert t["tactile_tune.trial_id"] and t["tactile_tune.node"]
         keys.add(t["tactile_tune.trial_key"])
         assert p["arch"] == "resnet10_v1" and p["n_frames"] in ("1", "2")
@@ -88,7 +90,7 @@ def test_glove_smoke_sweep_records_everything(cli, ray_address, tmp_path):
             pred = net(torch.from_numpy(bundle.x[idx])).argmax(1).numpy()
         acc = float((pred == bundle.y[idx[:, 0]]).mean())
         assert abs(acc - kid.data.metrics["test_top1"]) <= 2 / len(idx) + 1e-9
-    assert keys == {"glove_grid/nframes/n_frames=1/repeat=0", "glove_grid/nframes/n_frames=2/repeat=0"}
+    assert keys == {f"glove_grid/nframes/n_frames={n}/repeat={r}" for n in (1, 2) for r in (0, 1)}
 
     parent_art = {a.path for a in client.list_artifacts(parent.info.run_id, "report")}
     assert parent_art == {"report/report.md", "report/report.html", "report/tables", "report/images"}
@@ -149,6 +151,9 @@ def test_a_real_format_file_is_tagged_with_its_name(cli, ray_address, tmp_path):
     runs = client.search_runs([exp.experiment_id])
     assert {r.data.tags["tactile_tune.data"] for r in runs} == {"metadata.mat"}
     parent = next(r for r in runs if r.data.tags["tactile_tune.role"] == "sweep")
+    # No --name: the default, glove_grid-<study>-<profile> (the shared record's sweeps are named).
+    assert parent.info.run_name == parent.data.tags["tactile_tune.sweep"] == "glove_grid-lr-smoke"
+    assert "Report: tactile-tune report glove_grid --sweep glove_grid-lr-smoke" in result.output
     md = open(client.download_artifacts(parent.info.run_id, "report/report.md", str(tmp_path))).read()
     assert "Data: metadata.mat" in md and "SYNTHETIC" not in md
 

@@ -1,7 +1,9 @@
-"""``tactile-tune run nshot --profile smoke --methods all`` end to end, with the record checked."""
+"""``tactile-tune run nshot --profile smoke --methods all`` end to end, with the record checked: the
+session's shared nshot record (tests/e2e/conftest.py)."""
 
 import csv
 
+import mlflow
 import mlflow.models
 import mlflow.pytorch
 import numpy as np
@@ -13,13 +15,13 @@ from tactile_tune.methods.registry import method_names
 from tactile_tune.reports.nshot import l2_pick_resolved
 
 
-def test_nshot_smoke_all_methods(cli, ray_address, tmp_path):
-    # The default study `all`: the transfer study's 2 splits and the efficiency study's 1.
-    result = cli("run", "nshot", "--profile", "smoke", "--methods", "all")
-    assert result.exit_code == 0, result.output
-    assert "3 of 3 trials finished" in result.output
+def test_nshot_smoke_all_methods(nshot_record, tmp_path):
+    # The session's record (tests/e2e/conftest.py): the default study `all`, the transfer
+    # study's 2 splits and the efficiency study's 1; the run's exit code is checked there.
+    assert "3 of 3 trials finished" in nshot_record.outputs["nshot"]
 
-    client = MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    client = MlflowClient(nshot_record.uri)
+    mlflow.set_tracking_uri(nshot_record.uri)  # models:/ URIs resolve in the global store
     exp = client.get_experiment_by_name("nshot")
     runs = client.search_runs([exp.experiment_id])
     parent = next(r for r in runs if r.data.tags["tactile_tune.role"] == "sweep")

@@ -1,4 +1,5 @@
-"""Reports, compare and the UI, from the record of real smoke sweeps (sqlite store, local Ray)."""
+"""Reports, compare and the UI, from the record of real smoke sweeps (sqlite store, local Ray): the
+session's shared glove record."""
 
 import csv
 import json
@@ -22,17 +23,13 @@ from tactile_tune.reports.stats import summarize
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
-@pytest.fixture(scope="module")
-def store(tmp_path_factory, ray_address, data_cache):
-    """One store holding two finished glove sweeps of two repeats each."""
-    d = tmp_path_factory.mktemp("reports")
-    (d / ".tactile_tune").symlink_to(data_cache, target_is_directory=True)
-    with pytest.MonkeyPatch.context() as mp:
-        mp.chdir(d)
-        for study in ("nframes", "optimized"):
-            r = _cli("run", "glove_grid", "--profile", "smoke", "--study", study, "--set", "repeats=2", "--name", study)
-            assert r.exit_code == 0, r.output
-    return d
+@pytest.fixture
+def store(glove_record):
+    """The session's glove record (tests/e2e/conftest.py): two finished glove sweeps,
+    ``nframes`` and ``optimized``, of two repeats each. A test that edits its runs works on
+    :func:`_copy`. Logging a report adds to the parent run's ``report/`` only (a copy's runs
+    still point at this store's artifacts, so logging from a copy would write here anyway)."""
+    return glove_record.path
 
 
 def _cli(*args):
