@@ -71,6 +71,7 @@ def cluster(cluster_env):
     )
     info = json.loads(_read_line(proc, timeout=180))
     info.update(proc=proc, client=f"ray://127.0.0.1:{client_port}")
+    _wait_for_ray_client(info["client"], cluster_env)
     yield info
     try:
         proc.stdin.write("stop\n")
@@ -224,6 +225,44 @@ def _quiet_port() -> int:
             except OSError:
                 continue
     raise RuntimeError("no free port")
+
+
+# A whole Ray Client session: what a ray:// sweep needs of the head before its first task.
+_CLIENT_PROBE = """
+import sys, ray
+ray.init(sys.argv[1], log_to_driver=False)
+print(ray.cluster_resources().get("CPU", 0))
+ray.shutdown()
+"""
+
+
+def _wait_for_ray_client(address, env, deadline_s=300):
+    """Return once a Ray Client session on ``address`` sees both nodes' CPUs.
+
+    The nodes being up (``wait_for_nodes``) says nothing of the head's Ray Client server:
+    it starts after them, and on a loaded machine its first client, whose server process
+    starts cold, was refused ("Initialization failure from server"). So the module waits
+    on a real session, retried until one works, not on a fixed time; a later client
+    (the CLI's) finds the server up and its imports warm. The deadline only bounds a
+    server that never comes up.
+    """
+    t0, tries = time.monotonic(), []
+    while time.monotonic() - t0 < deadline_s:
+        try:
+            probe = subprocess.run(
+                [sys.executable, "-c", _CLIENT_PROBE, address],
+                env=env,
+                capture_output=True,
+                text=True,
+                timeout=max(1, deadline_s - (time.monotonic() - t0)),
+            )
+        except subprocess.TimeoutExpired:
+            break
+        if probe.returncode == 0 and probe.stdout.split()[-1:] == ["2.0"]:
+            return
+        tries.append((probe.stdout + probe.stderr).strip().splitlines()[-1:] or ["?"])
+        time.sleep(1)
+    pytest.fail(f"the Ray Client server at {address} never served a session: {tries}")
 
 
 def _tactile(env, cwd, *args, wait=True):
