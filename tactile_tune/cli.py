@@ -34,11 +34,11 @@ class Cli(click.Group):
             argv = sys.argv[1:]
             argv += [] if "--name" in argv else ["--name", e.name]
             click.echo(f"\nInterrupted. Resume with:\n  {resume_hint(argv)}")
-            sys.exit(130)
+            sys.exit(_stop_code())
         except click.exceptions.Abort as e:
             if isinstance(e.__cause__, EOFError):  # a library's, not a prompt's: a failure to show
                 raise e.__cause__ from None
-            _fail("aborted", code=130)
+            _fail("aborted", code=_stop_code())
         except click.ClickException as e:  # usage errors: unknown command, bad option
             _fail(e.format_message())
         except Exception as e:
@@ -51,6 +51,13 @@ class Cli(click.Group):
                 f"then run the command again",
                 code=1,
             )
+
+
+def _stop_code() -> int:
+    """130 for Ctrl-C, 143 for a SIGTERM that ``run`` took as one (orchestrator/interrupt.py)."""
+    from tactile_tune.orchestrator.interrupt import exit_code
+
+    return exit_code()
 
 
 def _fail(msg: str, code: int = 2):
@@ -190,6 +197,9 @@ def run(
     register,
 ):
     """Run a sweep of SPACE (glove_grid or nshot), or of a space file (my_space.yaml)."""
+    from tactile_tune.orchestrator.interrupt import exit_code, sigterm_as_ctrl_c
+
+    sigterm_as_ctrl_c()  # a scheduler's SIGTERM stops the sweep as Ctrl-C does: exit 143
     from tactile_tune.orchestrator.sweep import RunOptions, resume_hint, run_sweep
     from tactile_tune.reports import publish_sweep
     from tactile_tune.search_spaces.base import parse_sets
@@ -260,7 +270,7 @@ def run(
             f"\nInterrupted: {out.finished} of {out.total} trials finished. Resume with:\n"
             f"  {resume_hint(sys.argv[1:] + (['--name', out.name] if not name else []))}"
         )
-        sys.exit(130)
+        sys.exit(exit_code())
     if out.failed or out.write_errors:
         sys.exit(1)
 

@@ -9,6 +9,7 @@ import tempfile
 from contextlib import contextmanager
 
 from tactile_tune.errors import InputError
+from tactile_tune.orchestrator.interrupt import retake_sigterm
 
 AUTH_HINT = (
     "set RAY_AUTH_MODE=token and give the cluster's token in RAY_AUTH_TOKEN "
@@ -54,6 +55,7 @@ def connect(address: str | None, num_cpus: int | None = None) -> str:
                 if attempt < attempts and _CLIENT_START_FAILED in str(e):
                     continue
                 raise InputError(_connect_error(address, e)) from None
+        retake_sigterm()  # ray.init installed its own, which exits at once (interrupt.py)
         return ray.get_runtime_context().gcs_address
     # Ray 2.60 turns its token authentication on for a local instance and says so in a
     # warning on every start; it is the safe default, not a problem to report.
@@ -65,6 +67,7 @@ def connect(address: str | None, num_cpus: int | None = None) -> str:
         log_to_driver=False,
         configure_logging=False,
     )
+    retake_sigterm()
     gcs = ray.get_runtime_context().gcs_address
     if not gcs.startswith("127.0.0.1:"):
         ray.shutdown()

@@ -46,3 +46,73 @@ def test_without_ray_s_handler_nothing_is_claimed(monkeypatch):
     with sigint_watch() as w:
         pass
     assert not w.interrupted
+
+
+@pytest.fixture
+def sigterm_taken(monkeypatch):
+    """SIGTERM taken as Ctrl-C, as the run command does; this process's handlers put back after."""
+    from tactile_tune.orchestrator import interrupt
+
+    saved = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
+    monkeypatch.setattr(interrupt, "received", [])
+    monkeypatch.setattr(interrupt, "_taken", False)
+    interrupt.sigterm_as_ctrl_c()
+    yield interrupt
+    signal.signal(signal.SIGTERM, saved[0])
+    signal.signal(signal.SIGINT, saved[1])
+
+
+def test_a_sigterm_during_the_trials_is_ray_tunes_stop(sigterm_taken):
+    with sigint_watch() as w:
+        _ray_like_handler()
+        os.kill(os.getpid(), signal.SIGTERM)
+    assert w.interrupted and sigterm_taken.exit_code() == 143
+
+
+def test_a_sigterm_outside_the_trials_is_a_keyboard_interrupt(sigterm_taken):
+    assert sigterm_taken.exit_code() == 130  # nothing received yet: a Ctrl-C's code
+    with pytest.raises(KeyboardInterrupt):
+        os.kill(os.getpid(), signal.SIGTERM)
+    assert sigterm_taken.exit_code() == 143
+
+
+def test_sigterm_is_taken_back_from_ray_init():
+    """ray.init installs a SIGTERM handler that exits at once (for a local instance, after
+    killing its processes); connect() puts ours back. A real process with its own local Ray."""
+    import subprocess
+    import sys
+    import textwrap
+
+    script = textwrap.dedent(
+        """
+        import sys, time
+        from tactile_tune.orchestrator.interrupt import exit_code, sigterm_as_ctrl_c
+        from tactile_tune.orchestrator.ray_session import connect
+        sigterm_as_ctrl_c()
+        connect(None, num_cpus=1)
+        print("ready", flush=True)
+        try:
+            time.sleep(120)
+        except KeyboardInterrupt:
+            print("stopped as by Ctrl-C", flush=True)
+            sys.exit(exit_code())
+        """
+    )
+    env = {**os.environ, "RAY_ADDRESS": "", "RAY_USAGE_STATS_ENABLED": "0", "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", script], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
+    try:
+        lines = []
+        for line in proc.stdout:
+            lines.append(line)
+            if line.strip() == "ready":
+                break
+        assert lines and lines[-1].strip() == "ready", "".join(lines)
+        proc.send_signal(signal.SIGTERM)
+        out = proc.communicate(timeout=120)[0]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 143, "".join(lines) + out
+    assert "stopped as by Ctrl-C" in out
