@@ -140,7 +140,7 @@ class Finding:
 def glove_findings(groups: dict, synthetic: bool = False, references: dict[str, str] | None = None) -> list[Finding]:
     """Every grid study's verdicts from ``collect``'s (study, value, epoch) groups.  ``references``:
     a user study's reference value (its file's first grid point), by study name."""
-    finals = _finals(groups)
+    finals = finals_of(groups)
     out: list[Finding] = []
     for family in claims(finals, references or {}).values():
         out += _judge(family, finals, synthetic)
@@ -238,7 +238,7 @@ def _diffs(g: dict, a: str, b: str) -> list[float]:
     return [x - y for x, y in zip(g[a], g[b]) if x is not None and y is not None]
 
 
-def _finals(groups: dict) -> dict[str, dict[str, dict]]:
+def finals_of(groups: dict) -> dict[str, dict[str, dict]]:
     """study -> value -> the metric lists at that value's last epoch read; the epochs study, read
     off one run at several epochs, keyed by the epoch."""
     last: dict[tuple[str, str], int] = {}
