@@ -386,6 +386,7 @@ def report(space, sweep, fmt, out, tracking_uri, log):
     """The paper's tables and figures for a sweep of SPACE, from its MLflow record."""
     from tactile_tune.orchestrator.spaces import get_space
     from tactile_tune.reports import log_report, render
+    from tactile_tune.reports.console import print_summary
     from tactile_tune.reports.document import status_line
     from tactile_tune.reports.record import open_sweep
 
@@ -393,10 +394,11 @@ def report(space, sweep, fmt, out, tracking_uri, log):
     with open_sweep(tracking_uri, sweep, space) as rec:
         # The sweep's name comes from the store: made safe before it names a folder.
         out = out or Path("reports") / (re.sub(r"[^A-Za-z0-9._-]", "_", rec.name).lstrip(".") or "sweep")
-        paths, _ = render(rec, out, (fmt,))
+        paths, summary = render(rec, out, (fmt,))
         status = status_line(rec)
         if status:
             click.echo(status)
+        print_summary(rec.space, f"sweep {rec.name}: mean ±95% CI half-width", summary)
         for path in paths:
             click.echo(f"report: {path}" + (f" ({len(list(path.glob('*.csv')))} tables)" if path.is_dir() else ""))
         if log:
