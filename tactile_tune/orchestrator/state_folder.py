@@ -1,4 +1,5 @@
-"""A sweep's Ray Tune state folder: whose it is, and what ``--overwrite`` may delete.
+"""A sweep's Ray Tune state folder: whose it is, what ``--overwrite`` may delete, and
+whether ``--resume`` may restore from it.
 
 The marker (``.tactile-tune-sweep``) is written only into a folder the sweep creates, or
 one that is empty: a folder already holding files is refused, so the marker can never
@@ -8,13 +9,20 @@ a search's confirmation trials).  ``--overwrite`` deletes a folder only when all
 matches the sweep it discards, and even then only the entries of Ray Tune's layout
 (:func:`owned_entries`): a file of anyone else's in the folder, or a link, refuses the
 deletion before anything is deleted.
+
+``Tuner.restore`` unpickles ``tuner.pkl`` (and Ray reads more pickles from the folder):
+whoever can write the folder can run code in the next ``--resume``.  So a local folder is
+restored only when it and everything in it belong to this user and no one else can
+write them (:func:`check_trusted`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import grp
 import json
 import os
+import pwd
 import re
 import stat
 from dataclasses import dataclass
@@ -236,6 +244,53 @@ def remove(storage: str, folder: str, entries: list[str]) -> None:
                 fs.delete_dir(target)
     except OSError as e:
         raise InputError(f"cannot delete {where}: {reason(e)}") from None
+
+
+def check_trusted(storage: str, folder: str) -> None:
+    """Before ``Tuner.restore``: a local state folder, and everything in it, must belong to
+    this user and be writable by no one else (a group of the user's own alone excepted),
+    with no links inside; InputError, one line, otherwise.
+
+    A folder on an object store (s3://, gs://) is not checked here: who may write it is
+    the bucket's access control."""
+    local = _local(storage)
+    if local is None:
+        return
+    top = Path(os.path.realpath(local / folder))
+    where = storage_uri.join(storage, folder)
+    me = os.geteuid()
+    own_group = _private_group(me)
+    for path in [top, *sorted(top.rglob("*"))]:
+        try:
+            st = os.lstat(path)
+        except OSError as e:
+            raise InputError(f"cannot resume from {where}: {path}: {reason(e)}") from None
+        rel = path.relative_to(top).as_posix() if path != top else "the folder"
+        if stat.S_ISLNK(st.st_mode):
+            problem = f"{rel} is a symbolic link"
+        elif st.st_uid != me:
+            problem = f"{rel} belongs to uid {st.st_uid}, not to this user (uid {me})"
+        elif st.st_mode & 0o002 or (st.st_mode & 0o020 and st.st_gid != own_group):
+            problem = f"{rel} can be written by others (mode {stat.S_IMODE(st.st_mode):04o})"
+        else:
+            continue
+        raise InputError(
+            f"cannot resume from {where}: {problem}; Ray Tune's restore runs code from the "
+            f"state folder, so it must be this user's alone (chown, chmod go-w, or move it away)"
+        )
+
+
+def _private_group(uid: int) -> int | None:
+    """The user's own group (named after the user, no other members), where there is one:
+    a umask of 002 makes files group-writable, and that group is the user alone."""
+    try:
+        user = pwd.getpwuid(uid)
+        group = grp.getgrgid(user.pw_gid)
+    except KeyError:
+        return None
+    if group.gr_name == user.pw_name and set(group.gr_mem) <= {user.pw_name}:
+        return group.gr_gid
+    return None
 
 
 def is_empty(storage: str, folder: str) -> bool:

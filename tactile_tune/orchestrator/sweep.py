@@ -162,6 +162,10 @@ def _check_state(plan: SweepPlan, opts: RunOptions, uri: str, storage: str, name
         state_exists = False
     if opts.resume and not state_exists and not store.has_sweep(uri, plan.space, name):
         raise InputError(f"no sweep named {name!r} to resume (no Ray Tune state in {storage_uri.join(storage, name)})")
+    if opts.resume:  # Tuner.restore unpickles the folder's state: only from one that is this user's alone
+        for folder in (name, f"{name}-best") if plan.search is not None else (name,):
+            if storage_uri.exists(storage, folder, "tuner.pkl"):
+                state_folder.check_trusted(storage, folder)
     return state_exists
 
 
@@ -422,6 +426,7 @@ def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id
     )
     param_space, search_kwargs = _space(plan, opts, name, prepared.metric)
     if resume:
+        state_folder.check_trusted(storage, name)  # again, as late as can be: restore runs its pickles
         tuner = tune.Tuner.restore(
             storage_uri.join(storage, name),
             trainable,
