@@ -678,5 +678,6 @@ def _discard(
 
 
 def resume_hint(argv: list[str]) -> str:
-    args = [a for a in argv if a not in ("--resume", "--overwrite", "--yes")]
+    # A store's password or token is not printed (put it back, or give it in the environment).
+    args = [store.redact(a) for a in argv if a not in ("--resume", "--overwrite", "--yes")]
     return " ".join(["tactile-tune", *args, "--resume"])
