@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from mlflow.tracking import MlflowClient
+from scipy import stats
 
 from tactile_tune.cli import main
 from tactile_tune.reports.stats import summarize
@@ -72,6 +73,7 @@ def _final_metrics(store, sweep):
     for k in kids:
         for m, v in k.data.metrics.items():
             out.setdefault(k.data.params["value"], {}).setdefault(m, []).append(v)
+        out[k.data.params["value"]].setdefault("seed", []).append(k.data.params["seed"])  # the pairs
     return out
 
 
@@ -101,8 +103,13 @@ def test_glove_report_tables_equal_a_recomputation_from_mlflow(store, tmp_path):
     t1, t2 = truth["1"]["test_top1"], truth["2"]["test_top1"]
     n2 = found["N=2 vs N=1"]
     assert float(n2["difference"]) == pytest.approx(np.mean(t2) - np.mean(t1))
-    apart = abs(np.mean(t2) - np.mean(t1)) > summarize(t1)["ci95"] + summarize(t2)["ci95"]
-    assert n2["resolved"] == str(apart)
+    # paired by seed (every configuration of a study trains repeat r with one seed); the smoke
+    # nframes family is this one comparison, so Holm's p is the test's own
+    by_seed = {v: dict(zip(truth[v]["seed"], truth[v]["test_top1"])) for v in ("1", "2")}
+    seeds = sorted(by_seed["1"])
+    p = stats.ttest_rel([by_seed["2"][s] for s in seeds], [by_seed["1"][s] for s in seeds]).pvalue
+    assert n2["paired"] == "True" and float(n2["p"]) == pytest.approx(p) and float(n2["p_holm"]) == pytest.approx(p)
+    assert n2["resolved"] == str(bool(p <= 0.05))
     paired = found["N=2: cluster − random, paired"]
     assert float(paired["difference"]) == pytest.approx(np.mean(truth["2"]["test_cluster_top1"]) - np.mean(t2))
     per_class = _rows(tmp_path / "csv" / "tables" / "best_per_class.csv")
