@@ -53,7 +53,6 @@ def test_a_cut_short_tuner_state_is_not_taken_for_a_whole_one(tmp_path, as_uri):
 
 def test_a_sweep_stopped_as_ray_wrote_its_state_resumes_as_a_new_tune_experiment(tmp_path):
     import pickle
-
     from types import SimpleNamespace
 
     from tactile_tune.orchestrator.sweep import RunOptions, _check_state
