@@ -2,15 +2,14 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
-import shutil
+import os
 import tempfile
 from pathlib import Path
 
 from tactile_tune.errors import InputError
-from tactile_tune.files import atomic_write
 from tactile_tune.reports.document import FORMATS
+from tactile_tune.reports.folder import ReportFolder
 from tactile_tune.reports.record import SweepRecord, record_of
 
 
@@ -33,20 +32,16 @@ def render(rec: SweepRecord, out: Path, formats=FORMATS) -> tuple[list[Path], li
 
     ``out`` must be new, empty, or a folder an earlier report of ours wrote (its marker
     lists the files it wrote).  Only those files are replaced; anything else in it is left
-    alone.  The report is built in a temporary folder and moved in at the end, so a failure
-    leaves ``out`` as it was.
+    alone.  Nothing is written, deleted or read through a symbolic link inside ``out``
+    (``reports/folder.py``).  The report is built in a temporary folder and moved in at the
+    end, so a failure leaves ``out`` as it was.
     """
     previous = owned_files(out)
     with tempfile.TemporaryDirectory(prefix="tactile-tune-report-") as d:
         tmp = Path(d)
         report, summary = builder(rec.space)(rec, tmp)
         names = [report.write(tmp, f).name for f in formats]
-        files = sorted(str(p.relative_to(tmp)) for p in tmp.rglob("*") if p.is_file())
-        clash = [f for f in files if (out / f).exists() and f not in previous]
-        if clash:
-            raise InputError(
-                f"--out {out} already holds {clash[0]}, which tactile-tune did not write; give a new or empty folder"
-            )
+        files = sorted(p.relative_to(tmp).as_posix() for p in tmp.rglob("*") if p.is_file())
         # Of our earlier report, the files this one rewrites and those in the folders it
         # writes (images/, tables/) go; another format's document (report.md beside a new
         # report.html) stays.
@@ -55,16 +50,22 @@ def render(rec: SweepRecord, out: Path, formats=FORMATS) -> tuple[list[Path], li
         kept = [f for f in previous if f not in stale]
         try:
             out.mkdir(parents=True, exist_ok=True)
-            for rel in stale:
-                (out / rel).unlink(missing_ok=True)
-            _prune(out, stale)
-            for rel in files:
-                (out / rel).parent.mkdir(parents=True, exist_ok=True)
-                shutil.move(str(tmp / rel), str(out / rel))
-            text = json.dumps(
-                {"sweep": rec.name, "parent_run": rec.parent.info.run_id, "files": sorted({*kept, *files})}, indent=1
-            ).encode()
-            atomic_write(out / MARKER, lambda f: f.write(text))
+            with ReportFolder(out) as folder:
+                # Every path of ours and every one touched, checked before any is changed: a
+                # link among them (kept ones too, which a rewrite logs again) refuses the folder.
+                for rel in dict.fromkeys((*previous, *files, MARKER)):
+                    if folder.kind(rel) != "missing" and rel not in previous and rel != MARKER:
+                        raise InputError(
+                            f"--out {out} already holds {rel}, which tactile-tune did not write; "
+                            "give a new or empty folder"
+                        )
+                for rel in stale:
+                    folder.unlink(rel)
+                _prune(folder, stale)
+                for rel in files:
+                    folder.write(rel, (tmp / rel).read_bytes())
+                record = {"sweep": rec.name, "parent_run": rec.parent.info.run_id, "files": sorted({*kept, *files})}
+                folder.write(MARKER, json.dumps(record, indent=1).encode())
         except OSError as e:
             raise InputError(f"cannot write the report to {out}: {e.strerror or e}") from None
     return [out / n for n in names], summary
@@ -73,23 +74,23 @@ def render(rec: SweepRecord, out: Path, formats=FORMATS) -> tuple[list[Path], li
 def owned_files(out: Path) -> list[str]:
     """The files an earlier report of ours wrote in ``out``: [] for a new or empty folder.
 
-    Raises InputError for a folder that holds anything else, or whose marker is unreadable:
-    the tool never replaces or uploads what it cannot prove it wrote.
+    Raises InputError for a folder that holds anything else, or whose marker is unreadable
+    or a link: the tool never replaces or uploads what it cannot prove it wrote.
     """
-    if not out.exists():
+    if not os.path.lexists(out):
         return []
-    if not out.is_dir():
-        raise InputError(f"--out {out} exists and is not a folder")
-    try:
-        if not any(out.iterdir()):
-            return []
-        text = (out / MARKER).read_text()
-    except FileNotFoundError:
-        raise InputError(
-            f"--out {out} is not empty and holds no report of tactile-tune's (no {MARKER}); give a new or empty folder"
-        ) from None
-    except OSError as e:
-        raise InputError(f"cannot read --out {out}: {e.strerror or e}") from None
+    with ReportFolder(out) as folder:
+        try:
+            if not folder.names():
+                return []
+            if folder.kind(MARKER) == "missing":
+                raise InputError(
+                    f"--out {out} is not empty and holds no report of tactile-tune's (no {MARKER}); "
+                    "give a new or empty folder"
+                )
+            text = folder.read(MARKER)
+        except OSError as e:
+            raise InputError(f"cannot read --out {out}: {e.strerror or e}") from None
     try:
         files = json.loads(text)["files"]
         ok = isinstance(files, list) and all(
@@ -102,12 +103,11 @@ def owned_files(out: Path) -> list[str]:
     return files
 
 
-def _prune(out: Path, files: list[str]) -> None:
+def _prune(folder: ReportFolder, files: list[str]) -> None:
     """Remove the folders our earlier files left empty (never ``out`` itself)."""
     dirs = {parent for f in files for parent in Path(f).parents if parent != Path(".")}
     for rel in sorted(dirs, key=lambda p: -len(p.parts)):
-        with contextlib.suppress(OSError):  # not empty: something else is in it, keep it
-            (out / rel).rmdir()
+        folder.remove_empty_dir(rel.as_posix())  # not empty: something else is in it, kept
 
 
 def publish(rec: SweepRecord) -> list[tuple]:
@@ -140,6 +140,14 @@ def log_report(rec: SweepRecord, out: Path) -> str | None:
 
 
 def _upload(rec: SweepRecord, out: Path) -> None:
-    """The report's own files (its marker's list) under ``report/``, nothing else of ``out``."""
-    for rel in owned_files(out):
-        rec.client.log_artifact(rec.parent.info.run_id, str(out / rel), str(Path("report") / Path(rel).parent))
+    """The report's own files (its marker's list) under ``report/``, nothing else of ``out``.
+    Each is read without following a link and uploaded from a private copy, so a file swapped
+    for a link to a secret is refused, not sent."""
+    files = owned_files(out)
+    with tempfile.TemporaryDirectory(prefix="tactile-tune-upload-") as d, ReportFolder(out) as folder:
+        for rel in files:
+            copy = Path(d) / rel
+            copy.parent.mkdir(parents=True, exist_ok=True)
+            copy.write_bytes(folder.read(rel))
+        for rel in files:
+            rec.client.log_artifact(rec.parent.info.run_id, str(Path(d) / rel), str(Path("report") / Path(rel).parent))
