@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 from mlflow.tracking import MlflowClient
+from scipy import stats
 
 from tactile_tune.methods.registry import method_names
 from tactile_tune.reports.nshot import l2_pick_resolved
@@ -56,7 +57,7 @@ def test_nshot_smoke_all_methods(nshot_record, tmp_path):
     from tactile_tune.runtime import native_bf16
 
     resolved = "bf16" if native_bf16(__import__("torch").device("cpu")) else "fp32"
-    task_sets, all_accs = set(), {}
+    task_sets, all_accs, split_means = set(), {}, {}
     for kid in kids:
         # auto, the default, is recorded as asked and tagged as resolved on the trial's node
         assert kid.data.params["precision"] == "auto"
@@ -77,6 +78,10 @@ def test_nshot_smoke_all_methods(nshot_record, tmp_path):
         accs = [float(r["accuracy"]) for r in method_rows if r["method"] == "OL-mean" and r["shots"] == "1"]
         for r in method_rows:
             all_accs.setdefault((r["method"], int(r["shots"])), []).append(float(r["accuracy"]))
+        for key in {(r["method"], int(r["shots"])) for r in method_rows}:  # this split's mean over its runs
+            split_means.setdefault(key, []).append(
+                np.mean([float(r["accuracy"]) for r in method_rows if (r["method"], int(r["shots"])) == key])
+            )
         assert abs(sum(accs) / len(accs) - m["acc_OL-mean_1shot"]) < 1e-9
         assert any(r["kind"] == "s_factor" for r in rows)
         marks = [r for r in rows if r["kind"] == "s_default"]  # Fig. 5's default strength, one a run
@@ -100,9 +105,11 @@ def test_nshot_smoke_all_methods(nshot_record, tmp_path):
     assert {(r["method"], int(r["shots"])) for r in table1} == set(all_accs)
     for r in table1:  # every cell recomputed from the per-split records: splits x runs tasks
         accs = np.asarray(all_accs[(r["method"], int(r["shots"]))])
-        assert int(r["tasks"]) == len(accs) == 4
-        assert float(r["mean"]) == pytest.approx(accs.mean())
-        assert float(r["ci95"]) == pytest.approx(1.96 * accs.std(ddof=1) / 2)
+        means = np.asarray(split_means[(r["method"], int(r["shots"]))])
+        assert int(r["tasks"]) == len(accs) == 4 and int(r["splits"]) == len(means) == 2
+        assert float(r["mean"]) == pytest.approx(means.mean())
+        # over the split means (a split's runs share its knowledge network): Student t, 1 df
+        assert float(r["ci95"]) == pytest.approx(stats.t.ppf(0.975, 1) * means.std(ddof=1) / np.sqrt(2))
     md = open(client.download_artifacts(parent.info.run_id, "report/report.md", str(tmp_path))).read()
     assert "Table I" in md and "Table II" in md and "| OL-mean |" in md
     judged = sum(l2_pick_resolved(k.data.metrics) for k in kids)  # the two transfer splits
