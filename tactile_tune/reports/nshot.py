@@ -202,16 +202,22 @@ EFFICIENCY_METHODS = ("OL-mean", "NK")
 
 
 def crossing(curve: dict[int, float], target: float) -> tuple[float, str]:
-    """The n at which ``curve`` (n -> accuracy) first reaches ``target``, linearly interpolated
-    between the grid's n, and what kind of number that is: ``("", n)`` exact, ``(">", n_max)``
-    never reached within the grid (a lower bound), ``("≤", n_min)`` reached at the grid's first n
-    already (an upper bound)."""
+    """The n at which ``curve`` (n -> accuracy) first reaches ``target``, interpolated linearly
+    in log n between the grid's n, and what kind of number that is: ``("", n)`` exact,
+    ``(">", n_max)`` never reached within the grid (a lower bound), ``("≤", n_min)`` reached at
+    the grid's first n already (an upper bound).
+
+    Log n, because accuracy against n is close to a straight line in log n over the grid
+    (1, 2, 5, 10, 20, 40, 80: each step about doubles n); a straight line in n between 10 and
+    20, or 40 and 80, puts the crossing later than such a curve does, by up to a factor of
+    (lo + hi) / 2 / sqrt(lo * hi) (1.06 for a doubling), and so overstates NK's n."""
     ns = sorted(curve)
     if curve[ns[0]] >= target:
         return float(ns[0]), "≤"
     for lo, hi in zip(ns, ns[1:]):
         if curve[lo] < target <= curve[hi]:
-            return lo + (target - curve[lo]) / (curve[hi] - curve[lo]) * (hi - lo), ""
+            frac = (target - curve[lo]) / (curve[hi] - curve[lo])
+            return float(lo * (hi / lo) ** frac), ""
     return float(ns[-1]), ">"
 
 

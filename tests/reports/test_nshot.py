@@ -110,20 +110,30 @@ def _curves(ol, nk, offsets=(0.0,)):
     }
 
 
-def test_crossing_interpolates_and_bounds():
+def _log_line(at: float, n0: float, slope: float = 0.1):
+    """A curve straight in log n that passes ``at`` at n = n0."""
+    return lambda n: at + slope * math.log(n / n0)
+
+
+def test_crossing_interpolates_in_log_n_and_bounds():
     curve = {1: 0.2, 10: 0.3, 20: 0.4}
-    assert crossing(curve, 0.35) == (pytest.approx(15.0), "")
+    # halfway between 10 and 20 in accuracy is their geometric mean in n, not 15
+    assert crossing(curve, 0.35) == (pytest.approx(math.sqrt(200)), "")
+    # a curve straight in log n is read back exactly between grid points
+    line = _log_line(0.35, 15.0)
+    assert crossing({n: line(n) for n in GRID}, 0.35) == (pytest.approx(15.0), "")
+    assert crossing({n: line(n) for n in GRID}, line(33.0)) == (pytest.approx(33.0), "")
     assert crossing(curve, 0.5) == (20.0, ">")
     assert crossing(curve, 0.1) == (1.0, "≤")
 
 
 def test_the_one_shot_factor_and_its_bootstrap_interval():
-    # NK = 0.20 + 0.01 n reaches 1-shot OL-mean's 0.35 at n = 15
-    ns, curves = _curves(lambda n: 0.345 + 0.005 * n, lambda n: 0.20 + 0.01 * n, offsets=(0.0,) * 5)
+    # NK, straight in log n, reaches 1-shot OL-mean's 0.35 at n = 15
+    ns, curves = _curves(lambda n: 0.345 + 0.005 * n, _log_line(0.35, 15.0), offsets=(0.0,) * 5)
     f = efficiency_factor(ns, curves, "1-shot")
     assert (f.value, f.bound, f.lo, f.hi) == (pytest.approx(15.0), "", pytest.approx(15.0), pytest.approx(15.0))
     # splits that differ: OL-mean and NK shift together, so the factor moves little; NK alone shifting does
-    ns, curves = _curves(lambda n: 0.35, lambda n: 0.20 + 0.01 * n, offsets=(-0.02, -0.01, 0.0, 0.01, 0.02))
+    ns, curves = _curves(lambda n: 0.35, _log_line(0.35, 15.0), offsets=(-0.02, -0.01, 0.0, 0.01, 0.02))
     curves["NK"] = curves["NK"] + np.array([[0.03], [0.015], [0.0], [-0.015], [-0.03]])
     f = efficiency_factor(ns, curves, "1-shot")
     assert f.value == pytest.approx(15.0) and f.lo < 15.0 < f.hi and f.resamples == nshot.BOOTSTRAP
@@ -154,11 +164,11 @@ def test_the_ninety_percent_factor_needs_both_curves_there():
 
 
 def test_too_few_splits_have_no_interval():
-    ns, curves = _curves(lambda n: 0.35, lambda n: 0.20 + 0.01 * n)
+    ns, curves = _curves(lambda n: 0.35, _log_line(0.35, 15.0))
     f = efficiency_factor(ns, curves, "1-shot")
     assert f.resamples == 0 and f.text() == "15x (1 split: too few for an interval)"
     # two splits resample to three distinct means: no interval either, below MIN_BOOTSTRAP_SPLITS
-    ns, curves = _curves(lambda n: 0.35, lambda n: 0.20 + 0.01 * n, offsets=(-0.01, 0.01))
+    ns, curves = _curves(lambda n: 0.35, _log_line(0.35, 15.0), offsets=(-0.01, 0.01))
     f = efficiency_factor(ns, curves, "1-shot")
     assert nshot.MIN_BOOTSTRAP_SPLITS > 2 and f.text() == "15x (2 splits: too few for an interval)"
 
@@ -218,7 +228,7 @@ def test_no_default_rows_no_marker(tmp_path):
 
 def test_the_efficiency_section_says_its_source_and_the_papers_factors(tmp_path):
     def acc(m, n, i):
-        return {"OL-mean": 0.345 + 0.005 * n, "NK": 0.20 + 0.01 * n}[m] + 0.01 * (i - 2)
+        return {"OL-mean": 0.345 + 0.005 * n, "NK": _log_line(0.35, 15.0)(n)}[m] + 0.01 * (i - 2)
 
     splits = _splits(acc, ["OL-mean", "NK"], GRID, n_splits=5)
     section = nshot._efficiency(splits, False, tmp_path / "curve.png")
