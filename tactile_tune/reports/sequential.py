@@ -123,12 +123,12 @@ def look_pvalues(a, b, paired: bool, n_min: int = N_MIN) -> np.ndarray:
     ``a`` and ``b`` are (..., R) arrays of R repeats in the order they were run (paired pairs
     ``a[..., r]`` with ``b[..., r]``)."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    out = []
+    out = [np.empty(np.broadcast_shapes(a.shape, b.shape)[:-1] + (0,))]  # no look before n_min repeats
     for n in range(n_min, a.shape[-1] + 1):
         diff, _, _, p, sd = t_tests(a[..., :n], b[..., :n], paired, interval=False)
         # no spread at all: the sign is certain, as in stats.compare_paired
-        out.append(np.where(np.isnan(p) & (sd == 0), np.where(diff != 0, 0.0, 1.0), p))
-    return np.stack(out, -1)
+        out.append(np.where(np.isnan(p) & (sd == 0), np.where(diff != 0, 0.0, 1.0), p)[..., None])
+    return np.concatenate(out, -1)
 
 
 def crossed(p, paired: bool, n_min: int = N_MIN, n_max: int = N_MAX) -> np.ndarray:

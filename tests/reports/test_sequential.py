@@ -162,6 +162,7 @@ def test_holm_on_the_sequential_tests_by_hand():
     assert not seq.holm_sequential(seq.crossed(np.full((3, 1), np.nan), True)).any()  # no look taken
 
 
+@pytest.mark.filterwarnings("ignore:Precision loss")  # scipy, on the constant differences below
 def test_a_resolved_comparison_stays_resolved_and_looks_past_the_maximum_are_refused():
     rng = np.random.default_rng(4)
     a, b = _split(_study(rng, 500, 4, seq.N_MAX, True, best=EFFECT))
@@ -170,6 +171,10 @@ def test_a_resolved_comparison_stays_resolved_and_looks_past_the_maximum_are_ref
     assert before.any() and np.all(after[before])
     with pytest.raises(ValueError):
         seq.crossed(np.zeros((3, seq.N_MAX - seq.N_MIN + 2)), True)
+    assert not seq.resolved(a[..., :2], b[..., :2], True).any()  # no look before N_MIN repeats
+    # a constant nonzero difference has no spread: resolved, as stats.compare_paired says
+    ones = np.ones((1, 1, 4))
+    assert seq.resolved(ones, ones * 0.5, True).all() and not seq.resolved(ones, ones, True).any()
 
 
 # -- futility and the value of one more repeat ----------------------------------------------------------
