@@ -91,15 +91,19 @@ def store(tmp_path_factory):
 
 @pytest.mark.parametrize("name, message", [(c[0], c[3]) for c in CASES], ids=[c[0] for c in CASES])
 def test_a_damaged_recorded_value_is_one_line_before_anything_runs(store, tmp_path, monkeypatch, name, message):
-    import ray
+    from tactile_tune.orchestrator import ray_session
 
     uri, ids = store
     monkeypatch.chdir(tmp_path)
+    # Whether the rerun reached Ray: a spy on the one way it connects (imported at call time).
+    # Not ray.is_initialized(): in a whole test session another test's Ray may be up already.
+    connects = []
+    monkeypatch.setattr(ray_session, "connect", lambda *a, **k: connects.append(a) or "127.0.0.1:1")
     r = CliRunner().invoke(main, ["rerun", ids[name], "--tracking-uri", uri])
     assert r.exit_code == 2, (r.output, r.exception)
     expected = f"error: run {ids[name]}'s {message}" if message.startswith("recorded") else "error: " + message
     assert r.stderr.startswith(expected.format(run=ids[name])) and r.stderr.count("\n") == 1, r.stderr
-    assert list(tmp_path.iterdir()) == [] and not ray.is_initialized()  # no data made, no Ray
+    assert list(tmp_path.iterdir()) == [] and connects == []  # no data made, no Ray
 
 
 @pytest.mark.parametrize("study", ["transfer", "efficiency"])
