@@ -120,8 +120,9 @@ def level_table(m: int, paired: bool, n_min: int = N_MIN, n_max: int = N_MAX) ->
 
 def look_pvalues(a, b, paired: bool, n_min: int = N_MIN) -> np.ndarray:
     """(..., looks): the p-value of ``stats.t_tests`` on the first n repeats, n = n_min..R, where
-    ``a`` and ``b`` are (..., R) arrays of R repeats in the order they were run (paired pairs
-    ``a[..., r]`` with ``b[..., r]``)."""
+    ``a`` and ``b`` are (..., R) arrays of repeats 0..R-1 in repeat order (paired pairs ``a[..., r]``
+    with ``b[..., r]``).  Repeat order, not the order trials finished in, so that a resumed run
+    sees the same looks; a repeat that finished before a lower one counts once the gap is filled."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     out = [np.empty(np.broadcast_shapes(a.shape, b.shape)[:-1] + (0,))]  # no look before n_min repeats
     for n in range(n_min, a.shape[-1] + 1):
@@ -166,7 +167,7 @@ def holm_sequential(cross) -> np.ndarray:
 
 def resolved(a, b, paired: bool, n=None, n_min: int = N_MIN, n_max: int = N_MAX) -> np.ndarray:
     """The rule, vectorised: ``a`` and ``b`` are (..., m, R) arrays, a family of m comparisons of up
-    to R <= n_max repeats each, in the order they were run; ``n`` (..., m), optional, the repeats
+    to R <= n_max repeats each, in repeat order; ``n`` (..., m), optional, the repeats
     each comparison has had (the rest of its row is ignored).  Which of the m are resolved, having
     looked after every repeat from n_min to each one's n."""
     p = look_pvalues(a, b, paired, n_min)
