@@ -12,7 +12,8 @@ on the support set while the layers below stay fixed:
 
 The frozen features are computed once (and memoised); the OL fit is a convex
 logistic regression, solved full-batch with L-BFGS for a fixed number of
-iterations, so it is deterministic.
+iterations, so it is deterministic.  OL-FCL is not convex; it runs full-batch
+Adam until its support loss stops falling, under a cap (:class:`OutputLayerFCL`).
 """
 
 from __future__ import annotations
@@ -160,13 +161,62 @@ class OutputLayerMean(_OutputLayerMethod):
         return mu.expand(n_way, dim).clone(), b.expand(n_way).clone()
 
 
+# OL-FCL's stopping rule (see :class:`OutputLayerFCL`).
+FCL_CHECK_EVERY = 10  # Adam steps between two evaluations of the full-batch support loss
+FCL_WINDOW = 500  # steps over which the best of those losses must still improve ...
+FCL_RTOL = 1e-3  # ... by at least this fraction, or training stops
+FCL_CAP_FACTOR = 200  # the default cap on steps, in units of ``knowledge.epochs_finetune``
+
+
+def fcl_objective(fcl: nn.Module, ol: nn.Module, h: Tensor, y: Tensor, l2: float) -> float:
+    """The objective OL-FCL's Adam minimises, without dropout: mean cross-entropy + (l2/2) ||theta||^2.
+
+    Adam's ``weight_decay = l2`` adds ``l2 * theta`` to every gradient, which is the gradient
+    of (l2/2) ||theta||^2 over all retrained parameters (weights and biases).  The penalty is
+    part of the monitored loss because without it the cross-entropy on a separable support set
+    keeps falling by a steady fraction per step, and a relative tolerance would never be met.
+    """
+    with torch.no_grad():
+        ce = F.cross_entropy(ol(fcl(h)), y)
+        penalty = sum(p.square().sum() for p in (*fcl.parameters(), *ol.parameters()))
+        return float(ce + 0.5 * l2 * penalty)
+
+
 @register_method
 class OutputLayerFCL(FewShotMethod):
     """OL-FCL: retrain the FCL and a new output layer; the CNN features stay frozen.
 
     Bäuml & Tulbure (seed 001), Sec. III-A ("FCL-OL").  Full-batch Adam on the
-    support set for ``steps`` steps (default ``knowledge.epochs_finetune``) at
-    learning rate ``lr``, with the default L2 as weight decay.
+    support set at learning rate ``lr`` (default 1e-3), with the knowledge
+    training's L2 as weight decay, from a copy of the knowledge FCL and a new,
+    seeded output layer.
+
+    Trained to the end, not for a budget (issue 29, point 3): every
+    ``FCL_CHECK_EVERY`` = 10 steps the full-batch support objective
+    (:func:`fcl_objective`, no dropout) is evaluated, and training stops at the
+    first check where the best value so far is less than ``FCL_RTOL`` = 0.1%
+    below the best of ``FCL_WINDOW`` = 500 steps earlier.  A window, not the
+    last check: with dropout in training the objective rises at a third of the
+    checks while it still falls on average, so a one-check rule (tried: 1e-4
+    over 10 steps) stopped on noise at 300-500 steps, at 3-4x the loss it
+    reaches later.  The window must also span the loss's plateaus: over 100 or
+    200 steps the rule stopped on them at up to 2x the final loss.  ``steps``
+    caps the number of steps, so that no fit runs on; by default the cap is
+    ``FCL_CAP_FACTOR`` = 200 times ``knowledge.epochs_finetune`` (20,000 in
+    quick, 40,000 in paper, 4,000 in smoke), above the 3,000-10,500 steps the
+    rule took on quick-sized episodes.  A given ``steps`` is the cap.  The
+    measurement is in docs/protocol_nshot.md ("OL-FCL's stopping rule").
+
+    Dropout (our reading of the paper): the paper retrains "the FCL and OL" of the
+    same network, and TactNet-II was trained with dropout before the FCL, so
+    while OL-FCL trains the pooled features pass through a copy of the knowledge
+    net's dropout module in train mode, as in the knowledge training; the
+    convergence checks and :meth:`predict` use none.  The dropout masks come from
+    the method's seed, so a fit is deterministic given it.
+
+    After :meth:`fit`: ``final_loss`` (the objective at the last check),
+    ``steps_taken``, ``capped`` (True when the cap stopped it, not the
+    tolerance) and ``loss_log`` ((step, objective) at step 0 and every check).
     """
 
     name = "OL-FCL"
@@ -176,20 +226,37 @@ class OutputLayerFCL(FewShotMethod):
         n_way, _ = self._check_support(support_x, support_y)
         h = self._embed(support_x, part="h")  # pooled CNN features, (n_support, pooled_dim)
         y = support_y.to(h.device)
+        l2 = self.knowledge.l2_default
+        cap = int(self.hparams.get("steps", FCL_CAP_FACTOR * self.knowledge.epochs_finetune))
         with seeded(self.seed):
+            self.dropout = copy.deepcopy(self.knowledge.model.dropout).to(h.device).train()
             self.fcl = copy.deepcopy(self.knowledge.model.fcl).to(h.device).train()
             self.ol = nn.Linear(self.fcl[0].out_features, n_way).to(h.device)
             params = [*self.fcl.parameters(), *self.ol.parameters()]
-            opt = torch.optim.Adam(
-                params, lr=float(self.hparams.get("lr", 1e-3)), weight_decay=self.knowledge.l2_default
-            )
-            for _ in range(int(self.hparams.get("steps", self.knowledge.epochs_finetune))):
-                loss = F.cross_entropy(self.ol(self.fcl(h)), y)
+            opt = torch.optim.Adam(params, lr=float(self.hparams.get("lr", 1e-3)), weight_decay=l2)
+            self.loss_log = [(0, fcl_objective(self.fcl, self.ol, h, y, l2))]
+            best = [self.loss_log[0][1]]  # the best objective so far, at each check
+            back = FCL_WINDOW // FCL_CHECK_EVERY  # checks per window
+            step, converged = 0, False
+            while step < cap and not converged:
+                loss = F.cross_entropy(self.ol(self.fcl(self.dropout(h))), y)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()
+                step += 1
+                if step % FCL_CHECK_EVERY == 0 or step == cap:
+                    now = fcl_objective(self.fcl, self.ol, h, y, l2)
+                    self.loss_log.append((step, now))
+                    best.append(min(best[-1], now))
+                    if step % FCL_CHECK_EVERY == 0 and len(best) > back:
+                        converged = best[-1 - back] - best[-1] < FCL_RTOL * best[-1 - back]
         self.fcl.eval()
+        self.dropout.eval()
+        self.steps_taken = step
+        self.final_loss = self.loss_log[-1][1]
+        self.capped = not converged
 
     @torch.no_grad()
     def predict(self, query_x: Tensor) -> Tensor:
+        """Logits of the retrained FCL and OL on the frozen features, without dropout."""
         return self.ol(self.fcl(self._embed(query_x, part="h")))

@@ -206,9 +206,12 @@ def evaluate(
     """Every method x shot x run on the same draws; returns (rows, summary metrics).
 
     ``scored`` (default :func:`variants`) lists (label, method, hyperparameters).
+    Besides ``acc_*`` and ``sigmaR_*``, every OL-FCL label gets its fits' record
+    (:func:`fit_metrics`).
     """
     scored = variants(cfg) if scored is None else scored
     rows = []
+    fits: dict[str, list] = {}  # label -> (steps, final loss, capped) of each OL-FCL fit
     draws = run_draws(ty, cfg["seed"], cfg["split"], cfg["runs"])
     # Embed the task set once per frozen net; every support and query set is a subset.
     nets = {"knowledge": knowledge.model, "siamese": knowledge.siamese}
@@ -227,7 +230,7 @@ def evaluate(
                 remember_features(knowledge, tag, part, sx, f[s])
                 remember_features(knowledge, tag, part, qx, f[q])
             for label, name, hp in scored:
-                rows.append(("method", label, n, r, 1.0, _score(name, knowledge, sx, sy, qx, qy, r, **hp)))
+                rows.append(("method", label, n, r, 1.0, _score(name, knowledge, sx, sy, qx, qy, r, fits, label, **hp)))
             if cfg["s_factors"] and n == cfg["shots"][0]:
                 for f in cfg["s_factors"]:
                     acc = _score("OL-mean", knowledge, sx, sy, qx, qy, r, s=s0 * f)
@@ -243,12 +246,37 @@ def evaluate(
             metrics[f"acc_{name}_{n}shot"] = float(accs.mean())
             if len(accs) > 1:  # one run says nothing about spread
                 metrics[f"sigmaR_{name}_{n}shot"] = float(accs.std(ddof=1))
+    for label, records in fits.items():
+        metrics.update(fit_metrics(label, records))
     return rows, metrics
 
 
-def _score(name, knowledge, sx, sy, qx, qy, run: int, **hp) -> float:
+def fit_metrics(label: str, records: list[tuple[int, float, bool]]) -> dict[str, float]:
+    """The split's record of OL-FCL's fits under ``label``, one (steps, final loss, capped) per
+    fit: whether they trained to the end.
+
+    ``olfcl_steps_mean`` and ``olfcl_steps_max`` (Adam steps per fit), ``olfcl_loss_mean``
+    (the final full-batch support objective) and ``olfcl_capped`` (how many fits the step
+    cap stopped instead of the tolerance), over every run and n; ``OL-FCL-tuned`` gives
+    ``olfcl_tuned_*``.
+    """
+    prefix = label.replace("OL-FCL", "olfcl").replace("-", "_").lower()
+    steps, losses, capped = (np.array(column) for column in zip(*records))
+    return {
+        f"{prefix}_steps_mean": float(steps.mean()),
+        f"{prefix}_steps_max": int(steps.max()),
+        f"{prefix}_loss_mean": float(losses.mean()),
+        f"{prefix}_capped": int(capped.sum()),
+    }
+
+
+def _score(name, knowledge, sx, sy, qx, qy, run: int, fits: dict | None = None, label: str = "", **hp) -> float:
+    """Fit ``name`` on the support set and return its query accuracy; an OL-FCL fit is kept in
+    ``fits[label]`` for :func:`fit_metrics`."""
     method = create_method(name, knowledge, seed=knowledge.seed * 1000 + run, **hp)
     method.fit(sx, sy)
+    if fits is not None and name == "OL-FCL":
+        fits.setdefault(label, []).append((method.steps_taken, method.final_loss, method.capped))
     with torch.no_grad():
         pred = method.predict(qx).argmax(1).cpu()
     return float((pred == qy).float().mean())

@@ -97,3 +97,21 @@ def _rows(data, classes):
 
 def _same(x, a) -> bool:
     return bool((x.numpy() == a).all())
+
+
+def test_olfcl_fit_metrics_summarise_steps_loss_and_capped_fits():
+    from tactile_tune.trainables.nshot import fit_metrics
+
+    records = [(300, 0.02, False), (2000, 0.01, True), (700, 0.03, False)]
+    assert fit_metrics("OL-FCL", records) == {
+        "olfcl_steps_mean": 1000.0,
+        "olfcl_steps_max": 2000,
+        "olfcl_loss_mean": 0.02,
+        "olfcl_capped": 1,
+    }
+    assert set(fit_metrics("OL-FCL-tuned", records[:1])) == {
+        "olfcl_tuned_steps_mean",
+        "olfcl_tuned_steps_max",
+        "olfcl_tuned_loss_mean",
+        "olfcl_tuned_capped",
+    }
