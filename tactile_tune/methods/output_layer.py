@@ -196,15 +196,15 @@ class OutputLayerFCL(FewShotMethod):
     (:func:`fcl_objective`, no dropout) is evaluated, and training stops at the
     first check where the best value so far is less than ``FCL_RTOL`` = 0.1%
     below the best of ``FCL_WINDOW`` = 500 steps earlier.  A window, not the
-    last check: with dropout in training the objective rises at a third of the
-    checks while it still falls on average, so a one-check rule (tried: 1e-4
-    over 10 steps) stopped on noise at 300-500 steps, at 3-4x the loss it
-    reaches later.  The window must also span the loss's plateaus: over 100 or
-    200 steps the rule stopped on them at up to 2x the final loss.  ``steps``
-    caps the number of steps, so that no fit runs on; by default the cap is
-    ``FCL_CAP_FACTOR`` = 200 times ``knowledge.epochs_finetune`` (20,000 in
-    quick, 40,000 in paper, 4,000 in smoke), above the 3,000-10,500 steps the
-    rule took on quick-sized episodes.  A given ``steps`` is the cap.  The
+    last check: with dropout in training the objective rises at up to a third
+    of the checks while it still falls on average, so a one-check rule (tried:
+    1e-4 over 10 steps) stopped on noise after 280-2,000 steps, at 2-4x the
+    loss it reaches later.  The window must also span the loss's plateaus:
+    over 100 or 200 steps the rule stopped on them at up to 2x the final loss.
+    ``steps`` caps the number of steps, so that no fit runs on; by default the
+    cap is ``FCL_CAP_FACTOR`` = 200 times ``knowledge.epochs_finetune`` (20,000
+    in quick, 40,000 in paper, 4,000 in smoke), above the 3,180-10,430 steps
+    the rule took on quick-sized episodes (none reached the cap).  A given ``steps`` is the cap.  The
     measurement is in docs/protocol_nshot.md ("OL-FCL's stopping rule").
 
     Dropout (our reading of the paper): the paper retrains "the FCL and OL" of the
