@@ -1,0 +1,243 @@
+"""The racing Searcher on simulated trial results: no Ray cluster, no training.
+
+The grid is the quick profile's real plan at 10 repeats (its keys, seeds and shared trials).  A
+trial's simulated test top-1 is its cell's mean, plus a per-seed shift shared by every cell (what
+pairing by seed removes), plus noise drawn from the trial's key, so a trial's values do not
+depend on when it runs.  Trials take their ``relative_cost`` in seconds on a fake clock, on two
+slots behind Ray's own ``ConcurrencyLimiter``.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import zlib
+from collections import Counter, defaultdict
+
+import numpy as np
+import pytest
+from ray.tune.search import ConcurrencyLimiter, Searcher
+
+from tactile_tune.orchestrator import racing
+from tactile_tune.orchestrator.racing import RacingSearcher, rebuild
+from tactile_tune.search_spaces import glove_grid
+from tactile_tune.search_spaces.glove_grid import relative_cost
+
+TRIALS = glove_grid.plan("all", "quick", {"repeats": "10"}).trials
+BY_KEY = {t.key: t for t in TRIALS}
+# lr 1e-3 against 1e-6 by 25 points with almost no noise: settled by the first pass.
+LARGE = {"means": {"lr:0.001": 0.75, "lr:1e-06": 0.5}, "noise": {"lr:0.001": 0.001, "lr:1e-06": 0.001}}
+
+
+class Clock:
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def cost(cfg: dict) -> float:
+    return relative_cost(cfg)
+
+
+class Sim:
+    """Test top-1 (and cluster top-1) at each epoch a trial is read at."""
+
+    def __init__(self, means=None, noise=None, seed_sd=0.05, noise_sd=0.01, fail=()):
+        self.means, self.noise, self.fail = means or {}, noise or {}, fail
+        self.seed_sd, self.noise_sd = seed_sd, noise_sd
+
+    def results(self, cfg: dict) -> list[dict]:
+        cell = f"{cfg['study']}:{cfg['value']}"
+        shift = np.random.default_rng([7, cfg["seed"]]).normal(0, self.seed_sd)
+        rng = np.random.default_rng([11, zlib.crc32(cfg["key"].encode())])
+        sd = self.noise.get(cell, self.noise_sd)
+        out = []
+        for e in cfg["read_at"]:
+            top1 = self.means.get(cell, 0.5) + shift + rng.normal(0, sd)
+            out.append({"epoch": e, "val_top1": top1, "test_top1": top1, "test_cluster_top1": top1 + rng.normal(0, sd)})
+        return out
+
+
+def searcher(clock=None, deadline=None, **kw) -> RacingSearcher:
+    return RacingSearcher(TRIALS, cost_s=cost, deadline=deadline, clock=clock or Clock(), **kw)
+
+
+def drive(s: RacingSearcher, sim: Sim, clock: Clock, slots: int = 2, until: int | None = None) -> list[tuple]:
+    """Run the searcher as Tune would, to its end (or until ``until`` trials have ended and none
+    is running); returns (start time, config) of every suggested trial."""
+    lim = ConcurrencyLimiter(s, max_concurrent=slots)
+    running, log, ended, i, finished = {}, [], 0, 0, False
+    while True:
+        while not finished and len(running) < slots and (until is None or ended + len(running) < until):
+            out = lim.suggest(f"t{i:04d}")
+            if out == Searcher.FINISHED:
+                finished = True
+            elif out is not None:
+                cfg = out["trial"]
+                running[f"t{i:04d}"] = (clock.t + cost(cfg), cfg)
+                log.append((clock.t, cfg))
+            i += 1
+            if out is None:
+                break
+        if not running:
+            return log
+        tid = min(running, key=lambda k: (running[k][0], k))
+        end, cfg = running.pop(tid)
+        clock.t = end
+        res = sim.results(cfg)
+        for r in res:
+            lim.on_trial_result(tid, r)
+        lim.on_trial_complete(tid, result=res[-1], error=f"{cfg['study']}:{cfg['value']}" in sim.fail)
+        ended += 1
+
+
+def stops(s: RacingSearcher) -> dict:
+    return {(x.study, x.comparison): x for x in s.stops()}
+
+
+def cell(cfg: dict) -> str:
+    return f"{cfg['study']}:{cfg['value']}"
+
+
+@pytest.fixture(scope="module")
+def full_run():
+    clock = Clock()
+    s = searcher(clock)
+    log = drive(s, Sim(**LARGE), clock)
+    return s, log
+
+
+def test_first_pass_runs_every_value_three_times_headline_studies_first():
+    s = searcher()
+    cfgs = []
+    while (out := s.suggest(f"t{len(cfgs)}")) not in (None, Searcher.FINISHED):
+        cfgs.append(out["trial"])
+    assert out is None  # no result yet: it waits rather than race
+    cells = {cell(t.config) for t in TRIALS}
+    assert Counter(cell(c) for c in cfgs) == {c: 3 for c in cells}
+    assert {c["repeat"] for c in cfgs} == {0, 1, 2}
+    studies = [c["study"] for c in cfgs]
+    # nframes (with its N = 1 run, which batch_size's 64 computes), then lr, then the rest
+    first = [i for i, c in enumerate(cfgs) if c["study"] == "nframes" or "nframes:1" in c.get("aliases", [])]
+    rest = [i for i, st in enumerate(studies) if st != "lr" and i not in first]
+    assert first == list(range(len(first))) and max(first) < studies.index("lr") < min(rest)
+    assert all(st != "lr" for st in studies[min(rest) :])
+    # within a study, repeat by repeat
+    nframes = [c["repeat"] for c in cfgs[: len(first)]]
+    assert nframes == sorted(nframes)
+
+
+def test_large_difference_resolves_in_the_first_pass(full_run):
+    s, log = full_run
+    row = stops(s)[("lr", "lr 0.001 vs lr 1e-06")]
+    assert (row.reason, row.repeats) == (racing.RESOLVED, 3)
+    assert row.diff == pytest.approx(0.25, abs=0.01)
+    lr = [c for _, c in log if c["study"] == "lr"]
+    assert len(lr) == 9  # three values, three repeats: no repeat added
+
+
+def test_null_comparisons_are_raced_until_futile_or_max(full_run):
+    s, log = full_run
+    rows = stops(s)
+    nulls = [r for k, r in rows.items() if k[0] != "lr"]
+    assert all(r.reason in (racing.FUTILE, racing.MAX_REPEATS) for r in nulls)
+    # the paper's 2.4-point difference keeps the architecture study worth racing: to 10 repeats
+    arch = rows[("arch", "resnet10_v1 vs resnet18")]
+    assert (arch.reason, arch.repeats) == (racing.MAX_REPEATS, 10)
+    assert Counter(c["value"] for _, c in log if c["study"] == "arch") == {"resnet10_v1": 10, "resnet18": 10}
+    assert s.finished == "done"
+    assert max(c["repeat"] for _, c in log) == 9  # repeat keys 0..9, never 10
+
+
+def test_keys_are_the_grids_and_each_is_suggested_once(full_run):
+    s, log = full_run
+    keys = [c["key"] for _, c in log]
+    assert len(keys) == len(set(keys)) and set(keys) <= BY_KEY.keys()
+    for _, c in log:
+        t = BY_KEY[c["key"]]
+        assert c["key"].endswith(f"/repeat={c['repeat']}") and c == {**t.config, "key": t.key, "run_name": t.run_name}
+    repeats = defaultdict(set)
+    for _, c in log:
+        repeats[cell(c)].add(c["repeat"])
+    assert all(r == set(range(len(r))) for r in repeats.values())  # repeat=3, 4, ... in turn, no gap
+
+
+def test_a_paired_comparisons_cells_share_each_repeats_seed(full_run):
+    s, log = full_run
+    seeds = {(cell(c), c["repeat"]): c["seed"] for _, c in log}
+    for fam in s.racing.families.values():
+        for comp in fam:
+            ra = {r for (c, r) in seeds if c == comp.a.cell}
+            rb = {r for (c, r) in seeds if c == comp.b.cell}
+            assert ra & rb == set(range(stops(s)[(comp.study, comp.comparison)].repeats)) | (ra & rb)
+            assert all(seeds[(comp.a.cell, r)] == seeds[(comp.b.cell, r)] == r for r in ra & rb)
+    assert all(s.racing.paired.values())
+    # a raced repeat runs both cells of the comparison: arch's two values went to 10 together
+    assert {r for (c, r) in seeds if c == "arch:resnet18"} == {r for (c, r) in seeds if c == "arch:resnet10_v1"}
+
+
+def test_the_deadline_stops_it_within_the_budget():
+    clock = Clock()
+    first_pass = sum(cost(t.config) for t in TRIALS if t.repeat < 3) / 2
+    deadline = 0.6 * first_pass  # two slots: the first pass cannot fit
+    s = searcher(clock, deadline=deadline)
+    log = drive(s, Sim(**LARGE), clock)
+    assert all(start + cost(c) <= deadline for start, c in log)
+    assert clock.t <= deadline and s.finished == "budget"
+    assert s.suggest("after") == Searcher.FINISHED
+    reasons = Counter(r.reason for r in s.stops())
+    assert reasons[racing.NOT_RUN] > 0  # the studies the budget never reached
+    assert stops(s)[("lr", "lr 0.001 vs lr 1e-06")].reason == racing.RESOLVED  # headline studies ran first
+
+
+def test_a_budget_that_ends_in_the_race_leaves_open_comparisons_at_budget():
+    clock = Clock()
+    full = Clock()
+    drive(searcher(full), Sim(**LARGE), full)
+    s = searcher(clock, deadline=0.8 * full.t)
+    log = drive(s, Sim(**LARGE), clock)
+    assert all(start + cost(c) <= 0.8 * full.t for start, c in log)
+    assert s.finished == "budget"
+    assert racing.BUDGET in {r.reason for r in s.stops()}
+
+
+def test_save_restore_and_rebuild_from_the_record_give_the_same_next_suggestion(tmp_path):
+    clock = Clock()
+    s = searcher(clock)
+    drive(s, Sim(**LARGE), clock, until=60)  # into the race, nothing running
+    assert len(s.results) == 60 and not s.running
+    path = tmp_path / "searcher-state-x.pkl"
+    s.save(str(path))
+    restored = searcher(clock)
+    restored.restore(str(path))
+    assert json.loads(path.read_text()) == restored.get_state()
+    records = [(BY_KEY[k].config | {"key": k}, v) for k, v in reversed(list(s.results.items()))]  # any order
+    rebuilt = rebuild(TRIALS, records, cost_s=cost, clock=clock)
+    nxt = [x.suggest("next")["trial"]["key"] for x in (s, restored, rebuilt)]
+    assert nxt[0] == nxt[1] == nxt[2]
+    assert int(re.search(r"repeat=(\d+)$", nxt[0]).group(1)) >= 3
+    assert rebuilt.stops() == restored.stops()
+
+
+def test_a_restored_searcher_goes_on_with_the_trials_that_were_running():
+    clock = Clock()
+    s = searcher(clock)
+    drive(s, Sim(**LARGE), clock, until=40)
+    a, b = s.suggest("ra"), s.suggest("rb")
+    restored = searcher(clock)
+    restored.set_state(json.loads(json.dumps(s.get_state())))
+    for tid, out in (("ra", a), ("rb", b)):
+        res = Sim(**LARGE).results(out["trial"])
+        restored.on_trial_complete(tid, result=res[-1])
+    assert {a["trial"]["key"], b["trial"]["key"]} <= restored.results.keys() and not restored.running
+
+
+def test_a_cell_whose_trials_fail_gets_no_more_repeats():
+    clock = Clock()
+    s = searcher(clock)
+    log = drive(s, Sim(**LARGE, fail=("dropout:0.1",)), clock)
+    assert stops(s)[("dropout", "p 0.4 vs p 0.1")].reason == racing.NO_RESULT
+    assert sum(cell(c) == "dropout:0.1" for _, c in log) == 3
+    assert all(not v for k, v in s.results.items() if "dropout=0.1" in k)
