@@ -142,8 +142,8 @@ class RacingSearcher(Searcher):
         self.running: dict[str, str] = {}  # Ray trial id -> key
         self.partial: dict[str, dict[str, dict[str, float]]] = {}  # trial id -> values read so far
         self.results: dict[str, dict[str, dict[str, float]]] = {}  # key -> epoch -> metric -> value; {} failed
+        self.diverged: list[str] = []  # running trial ids that reported a non-finite loss
         self.finished: str | None = None  # "budget" or "done" once FINISHED was returned
-        self.suggested: list[str] = []  # keys in the order suggested (this process)
 
     # -- Ray Tune's interface ------------------------------------------------------------------
     def set_search_properties(self, metric, mode, config, **spec) -> bool:
@@ -162,7 +162,6 @@ class RacingSearcher(Searcher):
             self.finished = why
             return Searcher.FINISHED
         self.running[trial_id] = spec.key
-        self.suggested.append(spec.key)
         return {"trial": {**spec.config, "key": spec.key, "run_name": spec.run_name}}
 
     def on_trial_result(self, trial_id: str, result: dict) -> None:
@@ -177,8 +176,10 @@ class RacingSearcher(Searcher):
         if result and not error:
             self._read(trial_id, key, result)
         values = self.partial.pop(trial_id, {})
+        diverged = trial_id in self.diverged
+        self.diverged = [t for t in self.diverged if t != trial_id]
         # As the report (reports/record.usable): a crashed or diverged trial has no result.
-        self.results[key] = {} if error or values.pop("diverged", None) else values
+        self.results[key] = {} if error or diverged else values
 
     def get_state(self) -> dict:
         return {
@@ -186,6 +187,7 @@ class RacingSearcher(Searcher):
             "results": self.results,
             "running": self.running,
             "partial": self.partial,
+            "diverged": self.diverged,
             "finished": self.finished,
         }
 
@@ -195,6 +197,7 @@ class RacingSearcher(Searcher):
         self.results = {k: dict(v) for k, v in state["results"].items()}
         self.running = dict(state["running"])
         self.partial = {k: dict(v) for k, v in state["partial"].items()}
+        self.diverged = list(state["diverged"])
         self.finished = state["finished"]
 
     def save(self, checkpoint_path: str) -> None:
@@ -221,6 +224,12 @@ class RacingSearcher(Searcher):
     def stops_json(self) -> list[dict]:
         return [asdict(s) for s in self.stops()]
 
+    def first_pass_s(self) -> float:
+        """The seconds of the first pass's trials that have not run, by ``cost_s``: with the
+        slots, what the run can say up front about whether the first pass fits the budget."""
+        taken = self.results.keys() | set(self.running.values())
+        return sum(self.cost_s(t.config) for t in self.racing.first_pass if t.key not in taken)
+
     # -- inside --------------------------------------------------------------------------------
     def _fits(self, config: dict) -> bool:
         return self.deadline is None or self.clock() + self.cost_s(config) <= self.deadline
@@ -228,8 +237,8 @@ class RacingSearcher(Searcher):
     def _read(self, trial_id: str, key: str, result: dict) -> None:
         """Keep the values the comparisons read: the judged metrics at the epochs the trial is read at."""
         values = self.partial.setdefault(trial_id, {})
-        if result.get("diverged"):
-            values["diverged"] = {"": 1.0}
+        if result.get("diverged") and trial_id not in self.diverged:
+            self.diverged.append(trial_id)
         epoch = result.get("epoch")
         wanted = self.racing.reads.get(key, {})
         if epoch is None or str(epoch) not in wanted:

@@ -44,8 +44,8 @@ def cost(cfg: dict) -> float:
 class Sim:
     """Test top-1 (and cluster top-1) at each epoch a trial is read at."""
 
-    def __init__(self, means=None, noise=None, seed_sd=0.05, noise_sd=0.01, fail=()):
-        self.means, self.noise, self.fail = means or {}, noise or {}, fail
+    def __init__(self, means=None, noise=None, seed_sd=0.05, noise_sd=0.01, fail=(), diverge=()):
+        self.means, self.noise, self.fail, self.diverge = means or {}, noise or {}, fail, diverge
         self.seed_sd, self.noise_sd = seed_sd, noise_sd
 
     def results(self, cfg: dict) -> list[dict]:
@@ -57,6 +57,8 @@ class Sim:
         for e in cfg["read_at"]:
             top1 = self.means.get(cell, 0.5) + shift + rng.normal(0, sd)
             out.append({"epoch": e, "val_top1": top1, "test_top1": top1, "test_cluster_top1": top1 + rng.normal(0, sd)})
+        if cell in self.diverge:  # as train_glove reports a non-finite loss: no metrics, and it stops
+            out = [{"epoch": 1, "diverged": 1.0, "train_loss": float("nan")}]
         return out
 
 
@@ -234,10 +236,52 @@ def test_a_restored_searcher_goes_on_with_the_trials_that_were_running():
     assert {a["trial"]["key"], b["trial"]["key"]} <= restored.results.keys() and not restored.running
 
 
-def test_a_cell_whose_trials_fail_gets_no_more_repeats():
+@pytest.mark.parametrize("how", ["fail", "diverge"])
+def test_a_cell_whose_trials_fail_gets_no_more_repeats(how):
     clock = Clock()
     s = searcher(clock)
-    log = drive(s, Sim(**LARGE, fail=("dropout:0.1",)), clock)
+    log = drive(s, Sim(**LARGE, **{how: ("dropout:0.1",)}), clock)
     assert stops(s)[("dropout", "p 0.4 vs p 0.1")].reason == racing.NO_RESULT
     assert sum(cell(c) == "dropout:0.1" for _, c in log) == 3
     assert all(not v for k, v in s.results.items() if "dropout=0.1" in k)
+
+
+def test_the_next_repeat_is_the_open_comparison_worth_most_per_second():
+    from tactile_tune.reports import sequential
+
+    clock = Clock()
+    s = searcher(clock)
+    drive(s, Sim(**LARGE), clock, until=len(s.racing.first_pass))  # the first pass, nothing running
+
+    def best(cost_s):
+        values = {}
+        for st in s.racing.analyse(s.results, set()):
+            if st.reason == racing.OPEN:
+                missing = s.racing._missing(st.comp, st.next_repeat, s.results.keys())
+                c = sum(cost_s(t.config) for t in missing)
+                paired = s.racing.paired[st.comp.study]
+                v = sequential.repeat_value(st.projected, st.diff, st.sd, paired, c, open_comparisons=st.open_in_family)
+                values[st.comp] = float(v)
+        assert len(values) >= 2  # a real choice
+        top = max(values, key=values.get)
+        return {top.a.cell, top.b.cell}
+
+    expect = best(cost)
+    assert cell(s.suggest("x")["trial"]) in expect
+    # The same state with that comparison's trials a million times dearer: its repeat is no longer
+    # worth the most.  (These near-null comparisons' chances at the next look are 1e-195 to 1e-87,
+    # the early O'Brien-Fleming boundaries being far off, so only a large cost ratio reorders them.)
+    dear = lambda cfg: cost(cfg) * (1e6 if cell(cfg) in expect else 1)  # noqa: E731
+    other = RacingSearcher(TRIALS, cost_s=dear, clock=clock)
+    other.set_state({**s.get_state(), "running": {}})
+    assert expect != best(dear)
+    assert cell(other.suggest("y")["trial"]) in best(dear)
+
+
+def test_first_pass_seconds_count_what_has_not_run():
+    clock = Clock()
+    s = searcher(clock)
+    total = sum(cost(t.config) for t in TRIALS if t.repeat < 3)
+    assert s.first_pass_s() == pytest.approx(total)
+    drive(s, Sim(**LARGE), clock, until=10)
+    assert s.first_pass_s() == pytest.approx(total - sum(cost(BY_KEY[k].config) for k in s.results))
