@@ -101,7 +101,7 @@ class Stop:
 
 @dataclass
 class _Status:
-    """What one comparison's data say now (``Racing._analyse``)."""
+    """What one comparison's data say now (``Racing.analyse``)."""
 
     comp: Comparison
     pairs: list[tuple[float, float]]  # the look's pairs, repeats in order
@@ -182,7 +182,10 @@ class RacingSearcher(Searcher):
         self.results[key] = {} if error or diverged else values
 
     def get_state(self) -> dict:
-        return {
+        """A JSON copy: the results by key, the running trials by Ray trial id and what they
+        reported so far, and whether FINISHED was returned.  The trials, cost model and deadline
+        are the constructor's, not state."""
+        state = {
             "format": STATE_FORMAT,
             "results": self.results,
             "running": self.running,
@@ -190,6 +193,7 @@ class RacingSearcher(Searcher):
             "diverged": self.diverged,
             "finished": self.finished,
         }
+        return json.loads(json.dumps(state))
 
     def set_state(self, state: dict) -> None:
         if state.get("format") != STATE_FORMAT:

@@ -285,3 +285,49 @@ def test_first_pass_seconds_count_what_has_not_run():
     assert s.first_pass_s() == pytest.approx(total)
     drive(s, Sim(**LARGE), clock, until=10)
     assert s.first_pass_s() == pytest.approx(total - sum(cost(BY_KEY[k].config) for k in s.results))
+
+
+def test_ray_checkpoints_and_restores_it_through_its_wrappers(tmp_path):
+    """Ray's own path (SearchGenerator.save_to_dir / restore_from_dir), as a Tune experiment
+    checkpoint and Tuner.restore take it: the racing state in JSON, the limiter's live trials."""
+    from ray.tune.search import SearchGenerator
+
+    clock = Clock()
+    s = searcher(clock)
+    drive(s, Sim(**LARGE), clock, until=30)
+    gen = SearchGenerator(ConcurrencyLimiter(s, max_concurrent=2))
+    live = gen.searcher.suggest("live")["trial"]["key"]
+    gen.save_to_dir(str(tmp_path), session_str="x")
+    state = json.loads((tmp_path / "searcher-state-x.pkl").read_text())
+    assert state["running"] == {"live": live} and len(state["results"]) == 30
+    fresh = SearchGenerator(ConcurrencyLimiter(searcher(clock), max_concurrent=2))
+    fresh.restore_from_dir(str(tmp_path))
+    assert fresh.searcher.live_trials == {"live"}
+    assert fresh.searcher.searcher.get_state() == s.get_state()
+    assert fresh.searcher.suggest("n1")["trial"]["key"] == gen.searcher.suggest("n1")["trial"]["key"]
+
+
+def test_it_pickles_as_tuner_pkl_keeps_it():
+    """Tuner pickles its TuneConfig, search_alg included, for Tuner.restore."""
+    from ray import cloudpickle
+
+    clock = Clock()
+    s = searcher(clock)
+    drive(s, Sim(**LARGE), clock, until=50)
+    copy = cloudpickle.loads(cloudpickle.dumps(s))
+    assert copy.get_state() == s.get_state()
+    assert copy.suggest("a")["trial"]["key"] == s.suggest("a")["trial"]["key"]
+
+
+def test_a_user_space_files_grid_is_raced_against_its_reference():
+    from pathlib import Path
+
+    from tactile_tune.search_spaces import user
+
+    grid = {"lr": [0.001, 0.01], "batch_size": [32, 64]}
+    spec = {"trainable": "glove", "grid": grid, "repeats": 10, "profile": "smoke"}
+    plan = user.glove_plan(spec, Path("my.yaml"), 1, {})
+    s = RacingSearcher(plan.trials, cost_s=cost, references={"my": "lr=0.01,batch_size=64"})
+    (fam,) = s.racing.families.values()
+    assert len(fam) == 3 and all(c.b.cell == "my:lr=0.01,batch_size=64" for c in fam)
+    assert len(s.racing.first_pass) == 12 and s.racing.paired["my"]
