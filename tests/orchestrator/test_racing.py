@@ -153,6 +153,14 @@ def test_null_comparisons_are_raced_until_futile_or_max(full_run):
     assert max(c["repeat"] for _, c in log) == 9  # repeat keys 0..9, never 10
 
 
+def test_the_two_slots_stay_busy_through_the_race(full_run):
+    s, log = full_run
+    end = max(start + cost(c) for start, c in log)
+    busy = sum(cost(c) for _, c in log)
+    assert busy >= 0.97 * 2 * end  # running repeats count as done, so a second repeat starts beside them
+    assert sum(c["repeat"] >= 3 for _, c in log) > 20  # a real race: 39 of the 81 trials are added repeats
+
+
 def test_keys_are_the_grids_and_each_is_suggested_once(full_run):
     s, log = full_run
     keys = [c["key"] for _, c in log]
