@@ -122,7 +122,8 @@ class RacingSearcher(Searcher):
     ``trials``: the grid at ``n_max`` repeats.  ``cost_s(config)``: a trial's expected seconds
     (the ETA's cost model: seconds per unit times ``progress.expected_cost``).  ``deadline``:
     ``clock()`` seconds; None for no budget.  ``references``: a user study's reference value,
-    as ``findings.claims`` takes it."""
+    as ``findings.claims`` takes it.  ``value``: what a repeat is worth, with
+    ``sequential.repeat_value``'s arguments (the default; another rule can be tried in its place)."""
 
     def __init__(
         self,
@@ -135,9 +136,10 @@ class RacingSearcher(Searcher):
         n_max: int = N_MAX,
         metric: str | None = "val_top1",
         mode: str | None = "max",
+        value: Callable = sequential.repeat_value,
     ):
         super().__init__(metric=metric, mode=mode)
-        self.racing = Racing(trials, references, n_min, n_max)
+        self.racing = Racing(trials, references, n_min, n_max, value)
         self.cost_s, self.deadline, self.clock = cost_s, deadline, clock
         self.running: dict[str, str] = {}  # Ray trial id -> key
         self.partial: dict[str, dict[str, dict[str, float]]] = {}  # trial id -> values read so far
@@ -277,10 +279,11 @@ class Racing:
         references: dict[str, str] | None = None,
         n_min: int = N_MIN,
         n_max: int = N_MAX,
+        value: Callable = sequential.repeat_value,
     ):
         if not 2 <= n_min <= n_max:
             raise ValueError(f"need 2 <= n_min <= n_max, got {n_min} and {n_max}")
-        self.n_min, self.n_max = n_min, n_max
+        self.n_min, self.n_max, self.value = n_min, n_max, value
         self.cells: dict[str, dict[int, TrialSpec]] = {}  # cell -> repeat -> trial
         self.by_key: dict[str, TrialSpec] = {}
         members: dict[tuple[str, str], tuple[str, int]] = {}  # (study, value) -> (cell, epoch read)
@@ -371,7 +374,7 @@ class Racing:
                 continue
             cost = sum(cost_s(t.config) for t in missing)
             value = float(
-                sequential.repeat_value(
+                self.value(
                     st.projected,
                     st.diff,
                     st.sd,

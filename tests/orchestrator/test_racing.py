@@ -339,3 +339,15 @@ def test_a_user_space_files_grid_is_raced_against_its_reference():
     (fam,) = s.racing.families.values()
     assert len(fam) == 3 and all(c.b.cell == "my:lr=0.01,batch_size=64" for c in fam)
     assert len(s.racing.first_pass) == 12 and s.racing.paired["my"]
+
+
+def test_another_value_rule_can_be_given():
+    """``value`` replaces repeat_value: here one that prefers the architecture study."""
+    clock = Clock()
+
+    def arch_first(n, diff, sd, paired, cost_s, open_comparisons=1, n_max=10):
+        return 1.0 if cost_s == 21.0 else 0.0  # an arch repeat: both ResNets' trials, 14 + 7 units
+
+    s = searcher(clock, value=arch_first)
+    drive(s, Sim(**LARGE), clock, until=len(s.racing.first_pass))
+    assert s.suggest("x")["trial"]["study"] == "arch"
