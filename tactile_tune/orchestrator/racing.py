@@ -120,7 +120,9 @@ class RacingSearcher(Searcher):
     the grid's own config with its ``key`` and ``run_name``, as the grid's ``param_space`` has.
 
     ``trials``: the grid at ``n_max`` repeats.  ``cost_s(config)``: a trial's expected seconds
-    (the ETA's cost model: seconds per unit times ``progress.expected_cost``).  ``deadline``:
+    (the ETA's cost model: seconds per unit times ``progress.expected_cost``).  A rate common
+    to all trials changes only what fits the budget, not which repeat is worth the most, so a
+    resumed run with a newly measured rate still makes the same choices.  ``deadline``:
     ``clock()`` seconds; None for no budget.  ``references``: a user study's reference value,
     as ``findings.claims`` takes it.  ``value``: what a repeat is worth, with
     ``sequential.repeat_value``'s arguments (the default; another rule can be tried in its place)."""
@@ -384,6 +386,7 @@ class Racing:
                     n_max=self.n_max,
                 )
             )
+            value = value if math.isfinite(value) else 0.0  # an undefined value still lets it run, last
             if value > best_value:  # ties: racing order
                 best, best_value = missing[0], value
         if best is not None:
