@@ -54,6 +54,9 @@ def sigterm_taken(monkeypatch):
     from tactile_tune.orchestrator import interrupt
 
     saved = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
+    # SIGINT as a new process has it: in a whole test session an earlier in-process sweep may
+    # have left another handler (Ray Tune's), which a SIGTERM outside the trials would call.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     monkeypatch.setattr(interrupt, "received", [])
     monkeypatch.setattr(interrupt, "_taken", False)
     interrupt.sigterm_as_ctrl_c()
