@@ -102,11 +102,13 @@ def test_interrupted_at_every_point_the_sweep_resumes_exactly_once(tmp_path, ray
     db, name = tmp_path / "mlflow.db", "faults"
     client = MlflowClient(f"sqlite:///{db}")
     before: dict = {}
+    marked = tmp_path / "ray_results" / name / ".tactile-tune-sweep"
     for i, sig in enumerate((signal.SIGINT, signal.SIGKILL, signal.SIGTERM)):
         extra = ("--resume",) if i else ()
         fin0 = sweep_progress(db)[0]  # what earlier sessions finished: this one must add to it
         points = {
-            signal.SIGINT: lambda fin, started, parent: parent and started == 0,
+            # the state folder marked too, so that the tuner.pkl cut short below is in a folder of ours
+            signal.SIGINT: lambda fin, started, parent: parent and started == 0 and marked.exists(),
             signal.SIGKILL: lambda fin, started, parent: fin >= 1 and started > fin,
             signal.SIGTERM: lambda fin, started, parent, fin0=fin0: fin > fin0 and started > fin,
         }
