@@ -546,7 +546,7 @@ def _efficiency(splits: dict, own: bool, path: Path) -> Section:
     )
     text = [
         f"From {source}. The paper compares OL-mean and NK for n = 1..{paper.NSHOT_EFFICIENCY_MAX_N}. "
-        "Each factor is read off the mean curves over splits, linearly interpolated between the grid's n; "
+        "Each factor is read off the mean curves over splits, interpolated linearly in log n between the grid's n; "
         f"its 95% interval is the percentile interval of {BOOTSTRAP} bootstrap resamples of the splits "
         f"(seed {BOOTSTRAP_SEED}), each with its curves and factor recomputed; with fewer than "
         f"{MIN_BOOTSTRAP_SPLITS} splits no interval is given. Where NK does not reach the "

@@ -234,6 +234,7 @@ def test_the_efficiency_section_says_its_source_and_the_papers_factors(tmp_path)
     section = nshot._efficiency(splits, False, tmp_path / "curve.png")
     text = section.text
     assert "the transfer runs' OL-mean and NK (no efficiency study in this sweep; n in 1..80 (7 values))" in text[0]
+    assert "interpolated linearly in log n" in text[0]  # as crossing() reads n off the curves
     assert text[1].startswith("NK's n to reach OL-mean's 1-shot accuracy, over 1: 15x (95% CI ")
     assert text[1].endswith("the paper: about 15x.")
     assert text[3].startswith("NK's n over OL-mean's n, each where it first reaches 90%: not computed")
