@@ -90,7 +90,7 @@ PROFILES = {
             siamese_pairs=1500,
             # Measured 2026-12-17 with the L2 search, NK's floor of 160 and 6 efficiency splits
             # (docs/data_materials.md): 7 min 36 s in bf16 on 2 cores with avx512_bf16.
-            description="the default; --methods all in about 8 minutes on 2 cores with bf16 units",
+            description="the default; --methods all in about 11 minutes on 2 cores with bf16 units",
         ),
         NShotProfile(
             "paper",
