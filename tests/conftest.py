@@ -12,6 +12,30 @@ os.environ.pop("RAY_ADDRESS", None)
 
 import pytest  # noqa: E402
 
+# Unit tests (outside tests/e2e/) measured over about 4 s on 2 cores (2026-12-24, --durations):
+# they start a real Ray, real CLI processes or long simulations, so they join the slow tier and
+# the developer's loop (-m "not slow") stays within 3 minutes (docs/testing.md). CI runs them all.
+SLOW_UNITS = {
+    "orchestrator/test_overwrite_safety.py::test_overwrite_of_a_does_not_delete_another_sweep_called_a_best",
+    "reports/test_sequential.py::test_no_true_difference_resolves_at_most_5_percent_of_adaptive_studies",
+    "orchestrator/test_interrupt.py::test_sigterm_is_taken_back_from_ray_init",
+    "trainables/test_glove.py::test_train_glove_runs_an_epoch_and_checkpoints_it",
+    "data/test_degenerate_files.py::test_a_glove_file_without_test_recordings_is_refused_before_any_trial",
+    "orchestrator/test_resume_safety.py::test_resume_refuses_a_state_folder_others_can_write",
+    "reports/test_seed_agreement.py::test_two_runs_side_by_side",
+    "tracking/test_glove_artifacts.py::test_the_cluster_files_are_logged_with_the_datasets_they_were_fitted_on",
+    "reports/test_console.py::test_report_prints_the_findings",
+}
+TESTS = os.path.dirname(os.path.abspath(__file__))
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark the listed unit tests slow, by name (every parametrization), not by hand."""
+    for item in items:
+        rel = os.path.relpath(str(item.path), TESTS).replace(os.sep, "/")
+        if f"{rel}::{item.originalname}" in SLOW_UNITS:
+            item.add_marker(pytest.mark.slow)
+
 
 @pytest.fixture(autouse=True)
 def _no_tracking_uri_leaks():
