@@ -37,8 +37,10 @@ from tactile_tune.reports.stats import (
     fmt_pct,
     fmt_short,
     holm_adjusted,
+    is_resolved,
     repeats_for_power,
     summarize,
+    verdict,
 )
 
 COLUMNS = ("study", "comparison", "test top-1 % (±95% CI)", "verdict")
@@ -83,16 +85,12 @@ class Finding:
 
     @property
     def resolved(self) -> bool:
-        return math.isfinite(self.p_holm) and self.p_holm <= 0.05
+        return is_resolved(self.p_holm)
 
     @property
     def outcome(self) -> str:
         """``supported``, ``contradicted`` or ``not resolved``; ``differs`` for an undirected one."""
-        if not self.resolved:
-            return "not resolved"
-        if not self.directed:
-            return "differs"
-        return "supported" if self.test.diff > 0 else "contradicted"
+        return verdict(self.p_holm, self.test.diff, self.directed)
 
     @property
     def verdict(self) -> str:

@@ -26,8 +26,10 @@ from tactile_tune.reports.stats import (  # noqa: E402
     fmt_cell,
     fmt_pct,
     holm_adjusted,
+    is_resolved,
     repeats_for_power,
     summarize,
+    verdict,
 )
 from tactile_tune.tracking.store import TAG  # noqa: E402
 
@@ -108,15 +110,11 @@ class MethodComparison:
 
     @property
     def resolved(self) -> bool:
-        return math.isfinite(self.p_holm) and self.p_holm <= 0.05
+        return is_resolved(self.p_holm)
 
     @property
     def outcome(self) -> str:
-        if not self.resolved:
-            return "not resolved"
-        if not self.directed:
-            return "differs"
-        return "supported" if self.test.diff > 0 else "contradicted"
+        return verdict(self.p_holm, self.test.diff, self.directed)
 
 
 def method_comparisons(splits: dict, methods: list[str], shots: list[int]) -> list[MethodComparison]:

@@ -119,6 +119,22 @@ def resolved(a, b, paired: bool) -> np.ndarray:
     return holm(t_tests(a, b, paired, interval=False)[3])
 
 
+def is_resolved(p_holm: float) -> bool:
+    """A comparison is resolved when its Holm-adjusted p is at most ALPHA (NaN: undefined, never)."""
+    return math.isfinite(p_holm) and p_holm <= ALPHA
+
+
+def verdict(p_holm: float, diff: float, directed: bool) -> str:
+    """What a findings row says: ``supported`` or ``contradicted`` (resolved in the claim's
+    direction, first minus second > 0, or the other way), ``differs`` (resolved, no claimed
+    direction) or ``not resolved``."""
+    if not is_resolved(p_holm):
+        return "not resolved"
+    if not directed:
+        return "differs"
+    return "supported" if diff > 0 else "contradicted"
+
+
 def family_resolved(tests: list[Test]) -> list[bool]:
     """Which of one family's comparisons are resolved: Holm's correction over their p-values."""
     return [bool(x) for x in holm([t.p for t in tests])] if tests else []

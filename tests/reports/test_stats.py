@@ -118,3 +118,14 @@ def test_holm_adjusted_p_decides_as_holm_does():
     rng = np.random.default_rng(0)
     many = rng.uniform(0, 0.1, (500, 5))
     assert ((holm_adjusted(many) <= 0.05) == holm(many)).all()
+
+
+def test_the_verdict_of_a_row():
+    from tactile_tune.reports.stats import ALPHA, is_resolved, verdict
+
+    assert is_resolved(ALPHA) and not is_resolved(ALPHA + 1e-9) and not is_resolved(float("nan"))
+    assert verdict(0.01, +2.0, directed=True) == "supported"
+    assert verdict(0.01, -2.0, directed=True) == "contradicted"
+    assert verdict(0.01, -2.0, directed=False) == "differs"
+    assert verdict(0.2, +2.0, directed=True) == "not resolved"
+    assert verdict(float("nan"), +2.0, directed=True) == "not resolved"
