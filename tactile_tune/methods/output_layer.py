@@ -191,7 +191,7 @@ class OutputLayerFCL(FewShotMethod):
     training's L2 as weight decay, from a copy of the knowledge FCL and a new,
     seeded output layer.
 
-    Trained to the end, not for a budget (issue 29, point 3): every
+    Trained to the end, not for a budget: every
     ``FCL_CHECK_EVERY`` = 10 steps the full-batch support objective
     (:func:`fcl_objective`, no dropout) is evaluated, and training stops at the
     first check where the best value so far is less than ``FCL_RTOL`` = 0.1%

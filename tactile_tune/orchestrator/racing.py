@@ -1,4 +1,4 @@
-"""Racing: a Ray Tune ``Searcher`` that spends a grid's repeats where a verdict is still open (issue 28).
+"""Racing: a Ray Tune ``Searcher`` that spends a grid's repeats where a verdict is still open.
 
 Not wired into the CLI yet: nothing in the tool constructs it (``docs/reports.md``, "Racing").
 

@@ -1,6 +1,6 @@
-"""The verdict rule for a study whose repeats are added while a budget lasts (issue 28).
+"""The verdict rule for a study whose repeats are added while a budget lasts (the planned ``--budget``).
 
-Issue 28's racing looks at a comparison after every repeat, from ``N_MIN`` (3) up to ``N_MAX``
+Racing (``orchestrator/racing.py``) looks at a comparison after every repeat, from ``N_MIN`` (3) up to ``N_MAX``
 (``--max-repeats``, 10), and stops adding repeats to it once it is resolved.  Testing each look
 with the fixed rule of ``stats.resolved`` would spend the full 5% at every look, and the
 family-wise error of "resolved at some look" grows with the looks (measured in
@@ -59,7 +59,7 @@ from scipy import stats as sps
 
 from tactile_tune.reports.stats import ALPHA, POWER, t_tests
 
-N_MIN = 3  # the repeats every value gets before any look (issue 28's first pass)
+N_MIN = 3  # the repeats every value gets before any look (the budget's first pass)
 N_MAX = 10  # --max-repeats' default, the paper's
 
 

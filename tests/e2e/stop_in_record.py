@@ -1,6 +1,6 @@
 """``python -m tests.e2e.stop_in_record run ...``: the CLI, with its driver killed (SIGKILL)
 inside the first trial's record step, right after the artifact hook logged the model and
-before the writer tagged the run and ended it: the stop of issue 32, finding 6.
+before the writer tagged the run and ended it: a stop that once left every later --resume failing.
 
 The hook itself runs unchanged; only the kill is added after it. Used by test_resume.py."""
 

@@ -1,8 +1,8 @@
-"""Reports never write, delete or upload through a symbolic link in their folder (issue 32,
-finding 3): a linked ``images/``, a kept ``report.md`` swapped for a link to a secret, and a
-dangling link where the report would write. Each is refused in one line, exit 2, with nothing
-changed inside or outside ``--out`` and nothing uploaded. A real smoke sweep on the session's Ray
-records a real sqlite store; the links are real links; the report is the real CLI."""
+"""Reports never write, delete or upload through a symbolic link in their folder: a linked
+``images/``, a kept ``report.md`` swapped for a link to a secret, and a dangling link where the
+report would write. Each is refused in one line, exit 2, with nothing changed inside or outside
+``--out`` and nothing uploaded. A real smoke sweep on the session's Ray records a real sqlite
+store; the links are real links; the report is the real CLI."""
 
 import os
 import shutil

@@ -105,7 +105,7 @@ def test_interrupted_at_every_point_the_sweep_resumes_exactly_once(tmp_path, ray
     marked = tmp_path / "ray_results" / name / ".tactile-tune-sweep"
     for i, sig in enumerate((signal.SIGINT, signal.SIGKILL, signal.SIGTERM)):
         extra = ("--resume",) if i else ()
-        fin0 = sweep_progress(db)[0]  # what earlier sessions finished: this one must add to it
+        fin0 = sweep_progress(db)[0]  # what the earlier runs finished: this one must add to it
         points = {
             # the state folder marked too, so that the tuner.pkl cut short below is in a folder of ours
             signal.SIGINT: lambda fin, started, parent: parent and started == 0 and marked.exists(),
@@ -137,7 +137,7 @@ def test_interrupted_at_every_point_the_sweep_resumes_exactly_once(tmp_path, ray
 
 def test_ctrl_c_during_the_last_trial_leaves_no_run_running(tmp_path, ray_address, data_cache):
     """Ctrl-C with three trials finished and the last one mid-way, as the writer logs the third
-    one's model (issue 30: a run was now and then left RUNNING here). Run alone 20 times in a
+    one's model (a run was once now and then left RUNNING here). Run alone 20 times in a
     row under load for that issue; see docs/bad_input.md."""
     (tmp_path / ".tactile_tune").symlink_to(data_cache, target_is_directory=True)
     db, name = tmp_path / "mlflow.db", "last"
@@ -150,7 +150,7 @@ def test_ctrl_c_during_the_last_trial_leaves_no_run_running(tmp_path, ray_addres
 
 def test_a_stop_inside_the_record_step_resumes_to_every_trial_once(tmp_path, ray_address, data_cache):
     """The driver killed inside a trial's record step, after its model was logged and before
-    its run was tagged and ended (issue 32: every later --resume then failed on the store's
+    its run was tagged and ended (once every later --resume then failed on the store's
     unique key, or skipped a run that only looked finished). The resume records every trial
     once, the stopped one's model logged once."""
     (tmp_path / ".tactile_tune").symlink_to(data_cache, target_is_directory=True)

@@ -1,4 +1,4 @@
-"""A real search sweep's state folders (issue 32, findings 1 and 2): the markers a sweep run
+"""A real search sweep's state folders: the markers a sweep run
 by Ray Tune writes, and its real layout, which --overwrite deletes whole and only with it."""
 
 from mlflow.tracking import MlflowClient

@@ -53,7 +53,7 @@ def _olfcl_context(tiny_knowledge, **changes):
 
 
 def _budget_fit(method, sx, sy, steps=100):
-    """The OL-FCL of before issue 29: a fixed number of full-batch Adam steps, no dropout.
+    """The OL-FCL of before its stopping rule: a fixed number of full-batch Adam steps, no dropout.
 
     Returns its support objective, measured as the new fit measures its own."""
     h = method._embed(sx, part="h")

@@ -1,5 +1,5 @@
 """``rerun`` checks every value it reads back from a recorded tag as the command line's checks
-would (issue 32, finding 10): nshot's ``split``, ``shots``, ``runs`` and ``methods``, the sweep's
+would: nshot's ``split``, ``shots``, ``runs`` and ``methods``, the sweep's
 ``options`` and ``profile``. A damaged or hand-edited value is one line, exit 2, before any data
 is made or Ray starts. The store is a real sqlite ``mlflow.db``; the command is the real CLI."""
 

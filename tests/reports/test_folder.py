@@ -1,5 +1,5 @@
 """reports/folder.py on real files and real symbolic links: nothing is written, read or deleted
-through a link inside the folder (issue 32, finding 3); the e2e tests run the whole report."""
+through a link inside the folder; the e2e tests run the whole report."""
 
 import os
 

@@ -1,4 +1,4 @@
-"""Issue 28's rule for adding repeats while a budget lasts, calibrated by simulation.
+"""The rule for adding repeats while a budget lasts, calibrated by simulation.
 
 The study model is test_calibration.py's: k values, repeat r shares a seed effect across the values
 (sd tau, tau^2 = SHARED) in paired studies and nothing in unpaired ones, one "seed sd" of spread
