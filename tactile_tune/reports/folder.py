@@ -112,24 +112,21 @@ class ReportFolder:
     def unlink(self, rel: str) -> None:
         """Remove the file ``rel`` (a link where it was is refused by ``kind`` beforehand; here a
         link is only ever unlinked itself, never followed)."""
-        parent = self._parent(rel, create=False)
-        if parent is None:
-            return
-        try:
-            os.unlink(PurePosixPath(rel).name, dir_fd=parent)
-        except FileNotFoundError:
-            pass
-        finally:
-            os.close(parent)
+        self._remove(os.unlink, rel, FileNotFoundError)
 
     def remove_empty_dir(self, rel: str) -> None:
         """Remove the folder ``rel`` if it is empty; one that holds anything stays."""
+        self._remove(os.rmdir, rel, OSError)
+
+    def _remove(self, remove, rel: str, ignored: type[OSError]) -> None:
+        """``remove(name, dir_fd=...)`` on ``rel`` in its folder; nothing where the folder is
+        missing, and ``ignored`` errors are let go."""
         parent = self._parent(rel, create=False)
         if parent is None:
             return
         try:
-            os.rmdir(PurePosixPath(rel).name, dir_fd=parent)
-        except OSError:
+            remove(PurePosixPath(rel).name, dir_fd=parent)
+        except ignored:
             pass
         finally:
             os.close(parent)
