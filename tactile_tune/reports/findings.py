@@ -78,6 +78,8 @@ class Finding:
     effect: float | None  # the difference the repeat count is for
     effect_source: str  # "paper" or "observed"
     needed: int | None  # repeats for 80% power at ``effect``; None when resolved or undefined
+    # A raced sweep (--repeats auto): judged by the sequential rule, with its racing's stop.
+    raced: Raced | None = None
 
     @property
     def difference(self) -> float:
@@ -85,11 +87,13 @@ class Finding:
 
     @property
     def resolved(self) -> bool:
-        return is_resolved(self.p_holm)
+        return self.raced.resolved if self.raced is not None else is_resolved(self.p_holm)
 
     @property
     def outcome(self) -> str:
         """``supported``, ``contradicted`` or ``not resolved``; ``differs`` for an undirected one."""
+        if self.raced is not None:
+            return verdict(0.0 if self.raced.resolved else 1.0, self.test.diff, self.directed)
         return verdict(self.p_holm, self.test.diff, self.directed)
 
     @property
@@ -98,6 +102,8 @@ class Finding:
         how = "paired" if t.paired else "Welch"
         ci = f" [{fmt_pct(t.lo, signed=True)}, {fmt_pct(t.hi, signed=True)}]" if math.isfinite(t.lo) else ""
         p = f", p_Holm {self.p_holm:.3f}" if math.isfinite(self.p_holm) else ", no test (one repeat)"
+        if self.raced is not None:
+            p = f", sequential rule; {self.raced.repeats} repeats, stopped: {self.raced.stop}"
         text = f"{self.outcome}: {fmt_pct(t.diff, signed=True)}{ci}, {how}{p}"
         if self.outcome == "contradicted" and self.synthetic:
             text += f"; {SYNTHETIC_NOTE}"
@@ -132,17 +138,74 @@ class Finding:
             "effect_for_power": self.effect,
             "effect_source": self.effect_source,
             "repeats_needed": self.needed,
+            "rule": "sequential" if self.raced is not None else "fixed",
+            "repeats": self.raced.repeats if self.raced is not None else t.n,
+            "stopped": self.raced.stop if self.raced is not None else None,
         }
 
 
-def glove_findings(groups: dict, synthetic: bool = False, references: dict[str, str] | None = None) -> list[Finding]:
+@dataclass(frozen=True)
+class Raced:
+    """A raced comparison: resolved by the sequential rule (``reports/sequential.py``: looks
+    after every repeat from the first pass on, O'Brien-Fleming spending, Holm over the family),
+    the repeats its looks used, and why the racing stopped adding repeats to it."""
+
+    resolved: bool
+    repeats: int
+    stop: str
+
+
+def glove_findings(
+    groups: dict, synthetic: bool = False, references: dict[str, str] | None = None, racing: dict | None = None
+) -> list[Finding]:
     """Every grid study's verdicts from ``collect``'s (study, value, epoch) groups.  ``references``:
-    a user study's reference value (its file's first grid point), by study name."""
+    a user study's reference value (its file's first grid point), by study name.  ``racing``: a
+    raced sweep's ``racing.json`` (``orchestrator/sweep.py``): its comparisons are judged by the
+    sequential rule its racing stopped by, and each row says its repeats and why it stopped."""
     finals = finals_of(groups)
     out: list[Finding] = []
     for family in claims(finals, references or {}).values():
-        out += _judge(family, finals, synthetic)
+        found = _judge(family, finals, synthetic)
+        out += _raced(found, family, finals, racing) if racing is not None else found
     return out
+
+
+def _raced(found: list[Finding], family: list[Claim], finals: dict, racing: dict) -> list[Finding]:
+    """The family's findings judged by the sequential rule on its pairs in repeat (seed) order."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from tactile_tune.reports import sequential
+
+    n_min, n_max = int(racing["n_min"]), int(racing["n_max"])
+    pairs = [_pairs(c, finals) for c in family]
+    paired = all(f.test.paired for f in found)
+    n = np.array([min(len(p), n_max) for p in pairs])
+    width = max(1, int(n.max(initial=0)))
+    a, b = np.full((len(family), width), np.nan), np.full((len(family), width), np.nan)
+    for i, p in enumerate(pairs):
+        if n[i]:
+            a[i, : n[i]], b[i, : n[i]] = np.array(p[: n[i]]).T
+    done = sequential.resolved(a, b, paired, n=n, n_min=n_min, n_max=n_max)
+    stops = {(s["study"], s["comparison"]): s["reason"] for s in racing.get("stops", [])}
+    return [
+        replace(f, raced=Raced(bool(d), int(k), stops.get((f.study, f.comparison), "?")))
+        for f, d, k in zip(found, done, n)
+    ]
+
+
+def _pairs(c: Claim, finals: dict) -> list[tuple[float, float]]:
+    """The claim's (a, b) values in seed order: per seed where both cells name each repeat's
+    seed, else each cell's values in their order (the racing's looks, repeat by repeat)."""
+    cands = finals[c.study if c.study != "cluster" else "nframes"]
+    ga, gb = cands[c.a], cands[c.b]
+    metric_a = "test_cluster_top1" if c.study == "cluster" else "test_top1"
+    pa, pb = _by_seed(ga, metric_a), _by_seed(gb, c.metric_b)
+    if pa is not None and pb is not None:
+        return [(pa[s], pb[s]) for s in sorted(pa.keys() & pb.keys())]
+    xs, ys = [v for v in ga[metric_a] if v is not None], [v for v in gb[c.metric_b] if v is not None]
+    return list(zip(xs, ys))
 
 
 def claims(finals: dict, references: dict[str, str]) -> dict[str, list[Claim]]:

@@ -19,6 +19,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from tactile_tune.errors import InputError  # noqa: E402
 from tactile_tune.reports import paper  # noqa: E402
 from tactile_tune.reports.document import Report, Section, Table, banner  # noqa: E402
 from tactile_tune.reports.findings import COLUMNS as FINDING_COLUMNS  # noqa: E402
@@ -68,7 +69,7 @@ def build(rec: SweepRecord, out: Path, timing: bool = True) -> tuple[Report, lis
     epoch_of = _epoch_map(rec.tag("profile"))
     by = {(r["study"], r["value"], r["epoch"]): r for r in rows}
     split = json.loads(rec.tag("options", "{}")).get("split", "by_recording")
-    findings = glove_findings(groups, rec.synthetic, _references(rec))
+    findings = glove_findings(groups, rec.synthetic, _references(rec), _racing(rec))
     s = report.sections
     if findings:
         s.append(_findings(findings, split))
@@ -136,6 +137,19 @@ def _findings(findings, split: str) -> Section:
 
 def _finding_data(findings) -> list[dict]:
     return [f.data() for f in findings]
+
+
+def _racing(rec: SweepRecord) -> dict | None:
+    """A raced sweep's ``racing.json`` (its comparisons' repeats and stops); None for a sweep of
+    fixed repeats.  A raced sweep stopped before its racing wrote one is judged by the
+    sequential rule all the same, its rows' stops unknown."""
+    raced = rec.tag("repeats", "").split()  # "auto 3 10": the racing's n_min and n_max
+    if len(raced) != 3 or raced[0] != "auto":
+        return None
+    try:
+        return json.loads(rec.artifact(rec.parent, "racing.json").read_text())
+    except (InputError, OSError, ValueError):
+        return {"n_min": int(raced[1]), "n_max": int(raced[2]), "stops": []}
 
 
 def _references(rec: SweepRecord) -> dict[str, str]:

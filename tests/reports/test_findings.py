@@ -173,3 +173,35 @@ def test_a_space_files_reference_is_its_first_grid_point(tmp_path, text):
     assert _references(rec) == {"mine": "lr=0.01,batch_size=32"}  # spelled as the trial's value
     (tmp_path / "space.yaml").unlink()
     assert _references(rec) == {}  # a built-in sweep has no space file
+
+
+def _paired_rows(diffs, base=0.40):
+    """The nframes study, N=2 against N=1 with these per-repeat differences (one seed each)."""
+    n = len(diffs)
+    seeds = list(range(n))
+    one = [base + 0.01 * s for s in seeds]
+    two = [a + d for a, d in zip(one, diffs)]
+    return {
+        ("nframes", "1", 3): {"test_top1": one, "test_cluster_top1": one, "seed": seeds},
+        ("nframes", "2", 3): {"test_top1": two, "test_cluster_top1": two, "seed": seeds},
+    }
+
+
+def test_a_raced_sweep_is_judged_by_the_sequential_rule_and_says_its_stop():
+    from tactile_tune.reports.findings import glove_findings
+
+    racing = {"n_min": 3, "n_max": 10, "stops": [{"study": "nframes", "comparison": "N=2 vs N=1", "reason": "futile"}]}
+    # Three repeats that the fixed rule resolves (p ~ 0.01) but the sequential rule, which has
+    # spent almost nothing of its 5% at the first look, does not.
+    rows = _paired_rows([0.050, 0.060, 0.055])
+    fixed = {f.comparison: f for f in glove_findings(rows)}["N=2 vs N=1"]
+    raced = {f.comparison: f for f in glove_findings(rows, racing=racing)}["N=2 vs N=1"]
+    assert fixed.resolved and fixed.outcome == "supported"
+    assert not raced.resolved and raced.outcome == "not resolved"
+    assert "sequential rule; 3 repeats, stopped: futile" in raced.verdict
+    assert raced.data()["rule"] == "sequential" and raced.data()["stopped"] == "futile"
+    # With ten clear repeats it resolves, in the claim's direction.
+    rows = _paired_rows([0.05 + 0.002 * (i % 3) for i in range(10)])
+    racing["stops"][0]["reason"] = "resolved"
+    raced = {f.comparison: f for f in glove_findings(rows, racing=racing)}["N=2 vs N=1"]
+    assert raced.resolved and raced.outcome == "supported" and raced.data()["repeats"] == 10
