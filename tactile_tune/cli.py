@@ -154,6 +154,17 @@ def main() -> None:
     help="the paper's grids, or an Optuna search: glove_grid's parameters, or with nshot "
     "one method's knobs (--set method=NAME) on knowledge-set episodes",
 )
+@click.option(
+    "--repeats",
+    help="glove grids: repeats per value, or auto: 3 each, then more where a verdict is still "
+    "open (the quick profile's default, with --budget 15m)",
+)
+@click.option("--budget", help="with --repeats auto: the wall time the sweep may take, e.g. 15m, 2h, 90s")
+@click.option(
+    "--max-repeats",
+    type=int,
+    help="with --repeats auto: the most repeats a value gets (default 10, the paper's)",
+)
 @click.option("--trials", type=int, default=20, show_default=True, help="--search optuna: trials to run")
 @click.option("--sampler", default="tpe", show_default=True, help="--search optuna: tpe, random or qmc")
 @click.option("--scheduler", default="fifo", show_default=True, help="fifo, or asha to stop bad trials early")
@@ -189,6 +200,9 @@ def run(
     amp,
     max_failures,
     search,
+    repeats,
+    budget,
+    max_repeats,
     trials,
     sampler,
     scheduler,
@@ -228,6 +242,9 @@ def run(
         set_pairs["precision"] = precision
     if set_pairs.get("precision") == "fp16":
         _check_fp16(space, gpus_per_trial)
+    race = _race(space, profile, search, set_pairs, repeats, budget, max_repeats)
+    if race is not None:  # the grid at the most repeats; the racing searcher picks which run
+        set_pairs["repeats"] = str(race.n_max)
     sp, plan = _plan(
         space,
         profile,
@@ -243,6 +260,8 @@ def run(
         splits=splits,
         runs=runs,
     )
+    if race is not None:
+        plan = _raced(plan, race)
     if not quiet:
         click.echo(f"{plan.description}")
     opts = RunOptions(
@@ -267,7 +286,8 @@ def run(
     _print_summary(out)
     if out.interrupted:
         click.echo(
-            f"\nInterrupted: {out.finished} of {out.total} trials finished. Resume with:\n"
+            f"\nInterrupted: {out.finished} of {'at most ' if out.raced else ''}{out.total} trials finished. "
+            f"Resume with:\n"
             f"  {resume_hint(sys.argv[1:] + (['--name', out.name] if not name else []))}"
         )
         sys.exit(exit_code())
@@ -325,6 +345,84 @@ def _plan(space, profile, study, sets, threads, search, trials, sampler, schedul
     return sp, sp.plan(study=study, profile=profile, sets=sets, threads=threads, **options)
 
 
+DEFAULT_BUDGET = "15m"  # the quick profile's, with --repeats auto
+
+
+def _race(space, profile, search, sets, repeats, budget, max_repeats):
+    """``--repeats auto`` (the quick glove grid's default) as a ``Race``, ``--repeats N`` as
+    ``--set repeats=N``; None for a fixed number of repeats."""
+    from tactile_tune.reports.sequential import N_MAX, N_MIN
+    from tactile_tune.search_spaces import user
+    from tactile_tune.search_spaces.base import Race
+
+    glove = space == "glove_grid" or user.is_space_file(space)  # a space file's trainable: checked in _raced
+    if repeats is not None and "repeats" in sets:
+        raise InputError("give the repeats once: --repeats or --set repeats, not both")
+    if repeats not in (None, "auto"):
+        if not re.fullmatch(r"[0-9]+", repeats.strip()):
+            raise InputError(f"bad --repeats {repeats!r}: a number of repeats, or auto")
+        sets["repeats"] = repeats.strip()
+    given = repeats is not None or "repeats" in sets
+    auto = repeats == "auto" or (not given and space == "glove_grid" and search != "optuna" and profile == "quick")
+    if not auto:
+        for opt, value in (("budget", budget), ("max-repeats", max_repeats)):
+            if value is not None:
+                raise InputError(f"--{opt} needs --repeats auto (a glove grid's repeats raced for its verdicts)")
+        return None
+    if not glove or search == "optuna":
+        raise InputError("--repeats auto applies to glove grids: glove_grid or a space file over the glove trainable")
+    n_max = N_MAX if max_repeats is None else max_repeats
+    if not N_MIN <= n_max <= 1000:
+        raise InputError(f"--max-repeats={n_max} is out of range: must be >= {N_MIN} and <= 1000")
+    if budget is None and repeats is None:
+        budget = DEFAULT_BUDGET
+    budget_s = None if budget is None else parse_duration(budget)
+    return Race(N_MIN, n_max, budget_s)
+
+
+def parse_duration(text: str) -> float:
+    """``90s``, ``15m``, ``2h``, ``1h30m``: seconds."""
+    m = re.fullmatch(r"\s*(?:(\d+)h)?\s*(?:(\d+)m)?\s*(?:(\d+)s)?\s*", text)
+    if not text.strip() or m is None or not any(m.groups()):
+        raise InputError(f"bad --budget {text!r}: a duration such as 90s, 15m, 2h or 1h30m")
+    h, mi, s = (int(g or 0) for g in m.groups())
+    seconds = 3600 * h + 60 * mi + s
+    if not 0 < seconds <= 30 * 86400:
+        raise InputError(f"--budget {text!r} is out of range: more than 0s and at most 30 days")
+    return float(seconds)
+
+
+def _raced(plan, race):
+    """The plan at ``race.n_max`` repeats, as the racing searcher runs it."""
+    import dataclasses
+
+    if plan.space != "glove_grid" or plan.search is not None:
+        raise InputError("--repeats auto applies to glove grids: glove_grid or a space file over the glove trainable")
+    refs = {}
+    if plan.study not in _built_in_studies():  # a space file: its first grid point is the reference
+        refs = {plan.study: plan.trials[0].config["value"]}
+    budget = "no budget" if race.budget_s is None else f"a budget of {_duration(race.budget_s)}"
+    head = plan.description.rsplit(",", 1)[0] if "repeat(s) per" in plan.description else plan.description
+    head = re.sub(r", \d+ trials$", "", head.rstrip("."))
+    text = (
+        f"{head}; repeats auto: {race.n_min} per value, then up to {race.n_max} where a verdict is "
+        f"still open, within {budget}."
+    )
+    return dataclasses.replace(plan, race=dataclasses.replace(race, references=refs), description=text)
+
+
+def _built_in_studies() -> set[str]:
+    from tactile_tune.search_spaces.glove_grid import study_names
+
+    return set(study_names())
+
+
+def _duration(seconds: float) -> str:
+    from tactile_tune.orchestrator.progress import duration
+
+    return duration(seconds)
+
+
 def _print_summary(out) -> None:
     from rich.console import Console
     from rich.table import Table
@@ -340,7 +438,10 @@ def _print_summary(out) -> None:
         for row in out.summary:
             table.add_row(*row)
         console.print(table)
-    click.echo(f"{out.finished} of {out.total} trials finished, {len(out.failed)} failed.")
+    if out.raced:
+        click.echo(f"{out.finished} trials finished, {len(out.failed)} failed; the racing ended: {out.raced}.")
+    else:
+        click.echo(f"{out.finished} of {out.total} trials finished, {len(out.failed)} failed.")
     for key, msg in out.failed.items():
         click.echo(f"  FAILED {key}: {msg}")
     if out.write_errors:

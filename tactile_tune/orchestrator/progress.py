@@ -88,8 +88,13 @@ class ProgressLine(Callback):
         costs: dict[str, float] | None = None,
         skip: frozenset = frozenset(),
         mode: str = "auto",
+        raced: bool = False,
+        deadline: float | None = None,
     ):
+        """``raced``: the racing searcher picks the trials (``total`` is at most how many run);
+        ``deadline``: its budget's end, a ``time.monotonic()`` time, shown in place of the ETA."""
         self.metric, self.total = metric, total
+        self.raced, self.deadline = raced, deadline
         self.best = (-math.inf, "")
         self.t0 = time.monotonic()
         self.done: set[str] = set()
@@ -146,10 +151,20 @@ class ProgressLine(Callback):
 
     def _status(self, trials) -> str:
         running, pending = self._counts(trials)
-        now = time.monotonic()
-        left = self.eta.seconds_left(now, self.slots)
         best = f" | best {self.metric} {self.best[0]:.3f}" if self.best[1] else ""
-        return f"{running} running, {pending} pending, {len(self.failed)} failed{best} | ETA {duration(left)}"
+        return f"{running} running, {self._pending(pending)}{len(self.failed)} failed{best} | {self._left()}"
+
+    def _pending(self, pending: int) -> str:
+        return "" if self.raced else f"{pending} pending, "
+
+    def _left(self) -> str:
+        """The ETA; under a budget, the budget's time left instead (the racing fills it)."""
+        now = time.monotonic()
+        if self.deadline is not None:
+            return f"budget left {duration(max(0.0, self.deadline - now))}"
+        if self.raced:
+            return "racing: ends when every comparison is settled"
+        return f"ETA {duration(self.eta.seconds_left(now, self.slots))}"
 
     def _report(self, trials, trial, what: str) -> None:
         key = trial_spec(trial)["key"]
@@ -162,11 +177,11 @@ class ProgressLine(Callback):
             return
         running, pending = self._counts(trials)
         best = f" | best {self.metric} {self.best[0]:.3f} ({self.best[1]})" if self.best[1] else ""
-        left = self.eta.seconds_left(time.monotonic(), self.slots)
+        of = f"{len(self.done)} done" if self.raced else f"{len(self.done)}/{self.total} done"
         print(
-            f"[{time.monotonic() - self.t0:6.0f}s] {len(self.done)}/{self.total} done, "
-            f"{running} running, {pending} pending, {len(self.failed)} failed"
-            f" | {what}: {key}{best} | ETA {duration(left)}",
+            f"[{time.monotonic() - self.t0:6.0f}s] {of}, "
+            f"{running} running, {self._pending(pending)}{len(self.failed)} failed"
+            f" | {what}: {key}{best} | {self._left()}",
             flush=True,
             file=sys.stdout,
         )

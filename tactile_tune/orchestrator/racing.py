@@ -1,6 +1,6 @@
 """Racing: a Ray Tune ``Searcher`` that spends a grid's repeats where a verdict is still open.
 
-Not wired into the CLI yet: nothing in the tool constructs it (``docs/reports.md``, "Racing").
+``--repeats auto`` runs a glove grid with it (``orchestrator/sweep.py``; ``docs/reports.md``, "Racing").
 
 It is given the grid's trials at the most repeats any value may get (the plan built with
 ``repeats = n_max``: every key, seed and alias as ``glove_grid`` makes them) and chooses which of
@@ -179,6 +179,9 @@ class RacingSearcher(Searcher):
             return  # not one of ours (or already recorded)
         if result and not error:
             self._read(trial_id, key, result)
+            observe = getattr(self.cost_s, "observe", None)  # a cost model that learns the rate
+            if observe is not None:
+                observe(self.racing.by_key[key].config, result.get("time_total_s"))
         values = self.partial.pop(trial_id, {})
         diverged = trial_id in self.diverged
         self.diverged = [t for t in self.diverged if t != trial_id]

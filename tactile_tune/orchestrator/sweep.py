@@ -16,6 +16,7 @@ import logging
 import os
 import re
 import tempfile
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -57,6 +58,8 @@ class RunOptions:
     publish: Callable[[str, Any, str], list[tuple]] | None = None
     # At the end: each network's best model (by validation) registered, alias best (docs/models.md).
     register: bool = True
+    # When the command started (time.monotonic()): a --budget counts from here.
+    started: float = field(default_factory=time.monotonic)
 
 
 @dataclass
@@ -72,6 +75,7 @@ class Outcome:
     write_errors: list[str]
     space: str = ""
     caption: str = ""
+    raced: str = ""  # a raced sweep: why its racing ended (budget, done: every comparison settled)
 
 
 def run_sweep(space: Space, plan: SweepPlan, opts: RunOptions) -> Outcome:
@@ -241,6 +245,7 @@ def _create_parent(client, exp_id: str, plan: SweepPlan, prepared: Prepared, nam
             "mlflow.note.content": _description(plan, name),
             f"{TAG}plan": _plan_digest(plan),
             **({f"{TAG}search": plan.search.to_json()} if plan.search else {}),
+            **({f"{TAG}repeats": f"auto {plan.race.n_min} {plan.race.n_max}"} if plan.race else {}),
             f"{TAG}options": json.dumps(
                 {k: v for k, v in plan.options.items() if k != "space_file"}, sort_keys=True, default=str
             ),
@@ -365,8 +370,15 @@ def _finish(
     finished = len(done & expected)
     failed = {k: v for lg in loggers for k, v in lg.failed.items()}
     errors = [e for lg in loggers for e in lg.write_errors]
-    interrupted = finished + len(failed) < plan.total or any(getattr(lg, "interrupted", False) for lg in loggers)
-    client.set_tag(parent_id, f"{TAG}coverage", f"{finished} of {plan.total} trials")
+    stopped = any(getattr(lg, "interrupted", False) for lg in loggers)
+    if plan.race is not None:  # the racing decided how many run: it ended, or it was stopped
+        interrupted = stopped or any(getattr(lg, "raced", "interrupted") == "interrupted" for lg in loggers)
+        coverage = f"{finished} trials, raced (at most {plan.total})"
+        client.set_tag(parent_id, f"{TAG}trials", str(len(runs)))  # what the racing ran: the report's total
+    else:
+        interrupted = finished + len(failed) < plan.total or stopped
+        coverage = f"{finished} of {plan.total} trials"
+    client.set_tag(parent_id, f"{TAG}coverage", coverage)
     client.set_tag(parent_id, f"{TAG}state", "interrupted" if interrupted else "finished")
     if register and not interrupted:  # an interrupted sweep registers nothing; its resume does, once
         from tactile_tune.tracking.registry import register_best
@@ -389,6 +401,7 @@ def _finish(
         errors,
         plan.space,
         prepared.summary_caption,
+        _racing_end(loggers) if plan.race is not None else "",
     )
 
 
@@ -412,19 +425,27 @@ def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id
         for r in store.children(logger.client, exp_id, parent_id)
         if r.info.status == store.FINISHED and f"{TAG}trial_key" in r.data.tags
     )
+    param_space, search_kwargs = _space(plan, opts, name, prepared.metric)
+    racer = deadline = None
+    if plan.race is not None:
+        # A raced sweep resumes from its MLflow record alone, as a new Tune experiment in its
+        # folder: the searcher is rebuilt from what finished, and the budget starts again.
+        racer, deadline, search_kwargs = _racing(plan, prepared, opts, logger.client, exp_id, parent_id)
+        param_space, resume = {}, False
     progress = ProgressLine(
         prepared.metric,
         plan.total,
         {t.key: expected_cost(t.config) for t in plan.trials},
         skip=done,
         mode=opts.progress,
+        raced=racer is not None,
+        deadline=deadline,
     )
     callbacks = [logger, progress]
     trainable = tune.with_resources(
         tune.with_parameters(prepared.trainable, done=done, **prepared.params),
         {"cpu": opts.cpus_per_trial, "gpu": opts.gpus_per_trial},
     )
-    param_space, search_kwargs = _space(plan, opts, name, prepared.metric)
     if resume:
         state_folder.check_trusted(storage, name)  # again, as late as can be: restore runs its pickles
         tuner = tune.Tuner.restore(
@@ -479,6 +500,8 @@ def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id
         ) from None
     logger.interrupted = watch.interrupted
     try:
+        if racer is not None:
+            logger.raced = _record_racing(logger.client, parent_id, racer, plan.race)
         repaired = logger.reconcile(results)
     except Exception as e:
         raise SweepFailure(
@@ -488,6 +511,107 @@ def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id
     if repaired:
         print(f"recorded {len(repaired)} trial(s) Ray Tune had finished but MLflow had missed")
     return logger
+
+
+def _racing(plan: SweepPlan, prepared: Prepared, opts: RunOptions, client, exp_id: str, parent_id: str):
+    """``--repeats auto``: (the racing searcher, the budget's deadline or None, TuneConfig's
+    settings).  The searcher starts from the record (``racing.rebuild``); the cost model from
+    one epoch measured here; the deadline counts from the command's start."""
+    from ray.tune.search import ConcurrencyLimiter
+
+    from tactile_tune.orchestrator import budget
+    from tactile_tune.orchestrator.racing import rebuild
+
+    race = plan.race
+    slots = _slots(opts)
+    rate, _ = budget.calibrate(plan.trials, prepared.params["bundle"])
+    deadline = None if race.budget_s is None else opts.started + race.budget_s
+    searcher = rebuild(
+        plan.trials,
+        _raced_records(client, exp_id, parent_id, plan, opts.retry_errored),
+        cost_s=budget.CostModel(rate),
+        deadline=deadline,
+        references=race.references,
+        n_min=race.n_min,
+        n_max=race.n_max,
+        metric=prepared.metric,
+        mode="max",
+    )
+    if opts.progress != "quiet":
+        taken = searcher.results.keys()
+        todo = sum(t.key not in taken for t in searcher.racing.first_pass)
+        left = None if deadline is None else max(0.0, deadline - time.monotonic())
+        print(budget.first_pass_line(searcher.first_pass_s(), slots, left, todo), flush=True)
+    kwargs = {
+        "search_alg": ConcurrencyLimiter(searcher, max_concurrent=slots),
+        "num_samples": len(plan.trials),
+        "metric": prepared.metric,
+        "mode": "max",
+    }
+    return searcher, deadline, kwargs
+
+
+def _racing_end(loggers) -> str:
+    ends = [getattr(lg, "raced", "interrupted") for lg in loggers]
+    if "budget" in ends:
+        return "budget spent"
+    return "every comparison settled" if ends and all(e == "done" for e in ends) else "interrupted"
+
+
+def _slots(opts: RunOptions) -> int:
+    """Trials that run at once: --max-concurrent, else the cluster's CPUs over a trial's."""
+    import ray
+
+    return opts.max_concurrent or max(1, int(ray.cluster_resources().get("CPU", 1) // opts.cpus_per_trial))
+
+
+def _raced_records(client, exp_id: str, parent_id: str, plan: SweepPlan, retry_errored: bool) -> list:
+    """(config, values) of each trial of the plan the record holds as ended, for ``racing.rebuild``:
+    a finished trial's metrics at the epochs the racing reads it, ``{}`` for one that diverged
+    (or failed, when failed trials are not run again).  A trial stopped midway runs again."""
+    from tactile_tune.orchestrator.racing import Racing
+    from tactile_tune.reports.record import usable
+
+    by_key = {t.key: t for t in plan.trials}
+    reads = Racing(plan.trials, plan.race.references, plan.race.n_min, plan.race.n_max).reads
+    out = []
+    for run in store.children(client, exp_id, parent_id):
+        key = run.data.tags.get(f"{TAG}trial_key")
+        if key not in by_key:
+            continue
+        status = run.info.status
+        if status == "FAILED" and not retry_errored or status == store.FINISHED and not usable(run):
+            out.append((by_key[key].config | {"key": key}, {}))
+        elif status == store.FINISHED:
+            values = {}
+            for epoch, metrics in reads.get(key, {}).items():
+                for m in metrics:
+                    hist = [h.value for h in client.get_metric_history(run.info.run_id, m) if h.step == int(epoch)]
+                    if hist:
+                        values.setdefault(epoch, {})[m] = hist[-1]
+            out.append((by_key[key].config | {"key": key}, values))
+    return out
+
+
+def _record_racing(client, parent_id: str, searcher, race) -> str:
+    """The racing's end on the sweep's run: ``racing.json`` (each comparison's repeats and why it
+    stopped, for the report) and the tag ``racing`` (budget, done, or interrupted); that tag."""
+    end = searcher.finished or "interrupted"
+    client.log_dict(
+        parent_id,
+        {
+            "end": end,
+            "n_min": race.n_min,
+            "n_max": race.n_max,
+            "budget_s": race.budget_s,
+            "seconds_per_unit": searcher.cost_s.rate,
+            "first_seconds_per_unit": searcher.cost_s.first_rate,
+            "stops": searcher.stops_json(),
+        },
+        "racing.json",
+    )
+    client.set_tag(parent_id, f"{TAG}racing", end)
+    return end
 
 
 def _mark_stopped(client, exp_id, parent_id) -> None:
@@ -514,7 +638,6 @@ def _space(plan: SweepPlan, opts: RunOptions, name: str, metric: str) -> tuple[d
             {"max_concurrent_trials": opts.max_concurrent},
         )
     import optuna
-    import ray
     from ray.tune.schedulers import ASHAScheduler
     from ray.tune.search import ConcurrencyLimiter
     from ray.tune.search.optuna import OptunaSearch
@@ -528,7 +651,7 @@ def _space(plan: SweepPlan, opts: RunOptions, name: str, metric: str) -> tuple[d
     searcher = OptunaSearch(
         sampler=make_sampler(s.sampler, s.seed), study_name=name, storage=optuna.storages.RDBStorage(f"sqlite:///{db}")
     )
-    slots = opts.max_concurrent or max(1, int(ray.cluster_resources().get("CPU", 1) // opts.cpus_per_trial))
+    slots = _slots(opts)
     scheduler = (
         ASHAScheduler(time_attr="epoch", max_t=s.base["epochs"], grace_period=1, reduction_factor=2)
         if s.scheduler == "asha"

@@ -29,6 +29,19 @@ class TrialSpec:
 
 
 @dataclass(frozen=True)
+class Race:
+    """``--repeats auto``: every value gets ``n_min`` repeats, then repeats go to the comparisons
+    still open, up to ``n_max``, while ``budget_s`` lasts (None: no budget).  ``references``: a
+    space file's reference value per study.  The budget is not part of the plan a resume must
+    match: a resume may be given another."""
+
+    n_min: int
+    n_max: int
+    budget_s: float | None
+    references: dict[str, str] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
 class SweepPlan:
     space: str
     study: str
@@ -37,6 +50,7 @@ class SweepPlan:
     description: str
     options: dict[str, Any] = field(default_factory=dict)
     search: Any = None  # a search_spaces.search.Search: trials suggested as the sweep runs
+    race: Race | None = None  # --repeats auto: ``trials`` are the grid at race.n_max repeats, raced
 
     @property
     def total(self) -> int:

@@ -206,3 +206,32 @@ def _evaluate(
                 np.add.at(cm, (labels.numpy(), top3[:, 0].numpy()), 1)
                 metrics["_confusion"] = cm
     return metrics
+
+
+def epoch_seconds(bundle: GloveBundle, config: dict) -> float:
+    """Wall seconds of one epoch of ``config`` in this process, as a trial runs it: training,
+    precise BN and the val scoring, in the trial's precision and threads, on the CPU (no Ray,
+    no checkpoint).  The budget's first measure of this machine (``orchestrator/budget.py``)."""
+    import time
+
+    cfg = dict(config)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(max(1, int(cfg.get("threads", 1))))
+    try:
+        device = torch.device("cpu")
+        precision = resolve_precision(trial_precision(cfg), device)
+        torch.manual_seed(cfg["seed"])
+        model = build_model(cfg, bundle.n_classes).to(device)
+        if cfg["arch"] in CHANNELS_LAST_ON_CPU.get(precision, ()):
+            model = model.to(memory_format=torch.channels_last)
+        opt = torch.optim.Adam(model.parameters(), lr=cfg["lr"], fused=True)
+        scaler = torch.amp.GradScaler("cuda", enabled=False)
+        x = shared_tensor(bundle.x)
+        t0 = time.perf_counter()
+        _train_epoch(model, opt, scaler, bundle, x, cfg, 0, device, precision)
+        with autocast(device, precision):
+            precise_bn(model, bundle, x, cfg, 0, device)
+            _evaluate(model, bundle, x, cfg, device, keep_confusion=False, parts=("val",), cluster=False)
+        return time.perf_counter() - t0
+    finally:
+        torch.set_num_threads(threads)

@@ -31,7 +31,7 @@ def test_finish_marks_a_child_left_running_by_a_stop_killed(tmp_path):
         kids[key] = client.create_run(exp_id, tags=tags).info.run_id
     client.set_terminated(kids["k/0"], "FINISHED")
     keys = [SimpleNamespace(key="k/0"), SimpleNamespace(key="k/1")]
-    plan = SimpleNamespace(trials=keys, search=None, total=2, space="glove_grid")
+    plan = SimpleNamespace(trials=keys, search=None, race=None, total=2, space="glove_grid")
     prepared = SimpleNamespace(summary_columns=(), summary_caption="", metric="m")
     logger = SimpleNamespace(failed={}, write_errors=[], interrupted=True)
     out = _finish(plan, prepared, "x", client, exp_id, parent, [logger], "sqlite://", None)
@@ -60,7 +60,7 @@ def test_a_registry_failure_is_a_write_error_not_a_lost_sweep(tmp_path, monkeypa
     parent = client.create_run(exp_id).info.run_id
     tags = {"mlflow.parentRunId": parent, "tactile_tune.role": "trial", "tactile_tune.trial_key": "k/0"}
     client.set_terminated(client.create_run(exp_id, tags=tags).info.run_id, "FINISHED")
-    plan = SimpleNamespace(trials=[SimpleNamespace(key="k/0")], search=None, total=1, space="glove_grid")
+    plan = SimpleNamespace(trials=[SimpleNamespace(key="k/0")], search=None, race=None, total=1, space="glove_grid")
     prepared = SimpleNamespace(summary_columns=(), summary_caption="", metric="val_top1")
     logger = SimpleNamespace(failed={}, write_errors=[], interrupted=False)
     published = []
