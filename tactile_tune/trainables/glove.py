@@ -227,6 +227,14 @@ def epoch_seconds(bundle: GloveBundle, config: dict) -> float:
         opt = torch.optim.Adam(model.parameters(), lr=cfg["lr"], fused=True)
         scaler = torch.amp.GradScaler("cuda", enabled=False)
         x = shared_tensor(bundle.x)
+        # Warm up first, untimed: two training batches and one scoring batch.  A trial pays
+        # for its kernels' first calls once, in the unit its cost model gives its start; timed,
+        # they made one epoch read 2.4 times the rate the trials then took (quick profile, bf16).
+        warm = {**cfg, "samples_per_epoch": 2 * cfg["batch_size"]}
+        _train_epoch(model, opt, scaler, bundle, x, warm, 0, device, precision)
+        with autocast(device, precision):
+            pools = bundle.pools["val"]
+            predict(model, x, random_selection(pools, cfg["n_frames"], np.random.default_rng(0))[:256], device)
         t0 = time.perf_counter()
         _train_epoch(model, opt, scaler, bundle, x, cfg, 0, device, precision)
         with autocast(device, precision):

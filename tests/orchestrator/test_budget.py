@@ -89,3 +89,25 @@ def test_a_raced_sweep_shows_the_budget_left_in_place_of_an_eta(capsys):
     assert line._pending(7) == ""  # how many run is the racing's to decide: no pending count
     assert "racing" in ProgressLine("m", 5, {}, mode="plain", raced=True)._left()
     assert ProgressLine("m", 5, {}, mode="plain")._pending(3) == "3 pending, "
+
+
+def test_the_first_rate_is_one_real_epoch_of_the_cheapest_trial(tiny_bundle, monkeypatch):
+    """calibrate times the trial whose epoch costs the fewest units, and leaves torch's threads
+    as it found them; the rate is its seconds per unit."""
+    import torch
+
+    from tactile_tune.orchestrator import budget
+    from tactile_tune.search_spaces.base import TrialSpec
+    from tactile_tune.trainables import glove
+
+    base = {"lr": 1e-3, "batch_size": 4, "epochs": 2, "dropout": 0.0, "seed": 0, "threads": 1, "precision": "fp32"}
+    cheap = TrialSpec("k/cheap", "s", 0, "r", {**base, "arch": "resnet10_v1", "n_frames": 1})
+    dear = TrialSpec("k/dear", "s", 0, "r", {**base, "arch": "resnet18", "n_frames": 2})
+    timed = []
+    real = glove.epoch_seconds
+    monkeypatch.setattr(glove, "epoch_seconds", lambda b, cfg: timed.append(cfg) or real(b, cfg))
+    threads = torch.get_num_threads()
+    rate, cfg = budget.calibrate([dear, cheap], tiny_bundle(2))
+    assert torch.get_num_threads() == threads
+    assert [c["arch"] for c in timed] == ["resnet10_v1"] and cfg["n_frames"] == 1
+    assert 0 < rate < 60  # seconds per unit of a 16-sample epoch: finite and positive
