@@ -18,9 +18,10 @@ them run:
   (under 80% power within ``n_max`` at the paper's difference where it gives one, else the
   observed one), at ``n_max`` repeats, or without results (its first pass failed or diverged).
   The next trial is the next repeat of the open comparison with the highest
-  ``sequential.repeat_value``: its chance of resolving at the next look, per second of what the
-  repeat still costs.  A repeat of a comparison is repeat r of both its cells (the same seed,
-  so the pair), so the cost counts only the cells that lack r; repeats already running count
+  ``sequential.lookahead_value``: its best chance of resolving at a look to come, per second
+  of the repeats it takes to get there, a repeat costing what its trials still cost.  A repeat
+  of a comparison is repeat r of both its cells (the same seed, so the pair), so the cost counts
+  only the cells that lack r; repeats already running count
   as if done (their cells' diff and spread as observed), so the slots stay busy.
 - **Budget.**  ``deadline`` is a ``clock()`` time (monotonic seconds).  A trial is suggested
   only if ``clock() + cost_s(config)`` is within it; the first pass runs in order, so its first
@@ -125,7 +126,8 @@ class RacingSearcher(Searcher):
     resumed run with a newly measured rate still makes the same choices.  ``deadline``:
     ``clock()`` seconds; None for no budget.  ``references``: a user study's reference value,
     as ``findings.claims`` takes it.  ``value``: what a repeat is worth, with
-    ``sequential.repeat_value``'s arguments (the default; another rule can be tried in its place)."""
+    ``sequential.lookahead_value``'s arguments (the default; ``sequential.repeat_value``, which
+    sees only the next look, or another rule can be given in its place)."""
 
     def __init__(
         self,
@@ -138,7 +140,7 @@ class RacingSearcher(Searcher):
         n_max: int = N_MAX,
         metric: str | None = "val_top1",
         mode: str | None = "max",
-        value: Callable = sequential.repeat_value,
+        value: Callable = sequential.lookahead_value,
     ):
         super().__init__(metric=metric, mode=mode)
         self.racing = Racing(trials, references, n_min, n_max, value)
@@ -284,7 +286,7 @@ class Racing:
         references: dict[str, str] | None = None,
         n_min: int = N_MIN,
         n_max: int = N_MAX,
-        value: Callable = sequential.repeat_value,
+        value: Callable = sequential.lookahead_value,
     ):
         if not 2 <= n_min <= n_max:
             raise ValueError(f"need 2 <= n_min <= n_max, got {n_min} and {n_max}")

@@ -260,3 +260,37 @@ def repeat_value(n, diff, sd, paired, cost_s, is_resolved=False, open_comparison
         raise ValueError("a repeat's cost must be positive seconds")
     chance = next_look_chance(n, diff, sd, paired, open_comparisons, n_max=n_max)
     return np.where(is_resolved, 0.0, chance) / cost_s
+
+
+def lookahead_value(
+    n, diff, sd, paired, cost_s, is_resolved=False, open_comparisons=1, n_max: int = N_MAX, n_min: int = N_MIN
+) -> np.ndarray:
+    """What racing a comparison on is worth, per second: over the looks k = n+1..n_max still to
+    come, the best chance of resolving at look k per second of the k - n repeats it takes to
+    get there (``cost_s`` is one repeat's seconds).  The default of the racing scheduler.
+
+    ``repeat_value`` sees only the next look, and early O'Brien-Fleming boundaries are so far
+    off that its chances there are 1e-47 and less for a comparison that 10 repeats resolve with
+    power 0.99: the scheduler then ranks comparisons by those vanishing numbers, not by cost or
+    by what the remaining looks can do.  Here the chance at look k is the same conditional power
+    (``next_look_chance``'s argument, k - n repeats ahead): t_k is about normal with mean
+    t_n sqrt(k / n) and variance (k - n) / k, and resolves when |t_k| reaches look k's nominal
+    level at Holm's level ALPHA / open_comparisons.  (It is the chance at look k alone; an
+    earlier crossing only adds to it.)  0 once resolved, at ``n_max``, or before ``n_min``."""
+    cost_s = np.asarray(cost_s, dtype=float)
+    if np.any(cost_s <= 0):
+        raise ValueError("a repeat's cost must be positive seconds")
+    n, diff, sd = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (n, diff, sd)))
+    best = np.zeros(n.shape)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_now = diff / (sd * np.sqrt(_scale(paired) / n))
+        for k in range(n_min + 1, n_max + 1):
+            ahead = k - n
+            crit = sps.t.isf(_levels(np.full(n.shape, k), open_comparisons, paired, n_min, n_max) / 2, _df(k, paired))
+            mean, spread = t_now * np.sqrt(k / n), np.sqrt(ahead / k)
+            chance = sps.norm.cdf((mean - crit) / spread) + sps.norm.cdf((-mean - crit) / spread)
+            chance = np.where(sd == 0, np.where(diff == 0, 0.0, 1.0), chance)
+            rate = np.where((ahead > 0) & ~np.isnan(chance), chance / np.maximum(ahead, 1), 0.0)
+            best = np.maximum(best, rate)
+    best = np.where((n < n_min) | (n >= n_max), 0.0, best)
+    return np.where(is_resolved, 0.0, best) / cost_s

@@ -268,7 +268,9 @@ def test_the_next_repeat_is_the_open_comparison_worth_most_per_second():
                 missing = s.racing._missing(st.comp, st.next_repeat, s.results.keys())
                 c = sum(cost_s(t.config) for t in missing)
                 paired = s.racing.paired[st.comp.study]
-                v = sequential.repeat_value(st.projected, st.diff, st.sd, paired, c, open_comparisons=st.open_in_family)
+                v = sequential.lookahead_value(
+                    st.projected, st.diff, st.sd, paired, c, open_comparisons=st.open_in_family
+                )
                 values[st.comp] = float(v)
         assert len(values) >= 2  # a real choice
         top = max(values, key=values.get)
@@ -276,10 +278,9 @@ def test_the_next_repeat_is_the_open_comparison_worth_most_per_second():
 
     expect = best(cost)
     assert cell(s.suggest("x")["trial"]) in expect
-    # The same state with that comparison's trials a million times dearer: its repeat is no longer
-    # worth the most.  (These near-null comparisons' chances at the next look are 1e-195 to 1e-87,
-    # the early O'Brien-Fleming boundaries being far off, so only a large cost ratio reorders them.)
-    dear = lambda cfg: cost(cfg) * (1e6 if cell(cfg) in expect else 1)  # noqa: E731
+    # The same state with that comparison's trials a thousand times dearer: its repeat is no longer
+    # worth the most.
+    dear = lambda cfg: cost(cfg) * (1e3 if cell(cfg) in expect else 1)  # noqa: E731
     other = RacingSearcher(TRIALS, cost_s=dear, clock=clock)
     other.set_state({**s.get_state(), "running": {}})
     assert expect != best(dear)

@@ -217,6 +217,29 @@ def test_the_value_of_one_more_repeat():
         seq.repeat_value(5, 1.0, 1.0, True, 0.0)
 
 
+def test_the_look_ahead_value_sees_past_the_next_look():
+    """Three repeats of a paired comparison at 2 seed sds: 10 repeats resolve it with power 0.99,
+    the next look almost never (its chance is about 1e-40), and the look-ahead value says so."""
+    assert seq.repeat_value(3, 2.0, 1.0, True, 1.0) < 1e-30
+    v = float(seq.lookahead_value(3, 2.0, 1.0, True, 1.0))
+    assert 0.1 < v < 0.5  # a chance of about 1 spread over the 4 to 7 repeats it needs
+    # one look left: the look-ahead is the next look's chance
+    assert seq.lookahead_value(9, 1.0, 1.0, True, 1.0) == pytest.approx(float(seq.next_look_chance(9, 1.0, 1.0, True)))
+    diffs = np.linspace(0, 3, 31)
+    v = seq.lookahead_value(4, diffs, 1.0, True, cost_s=60.0)
+    assert np.all(np.diff(v) >= -1e-12) and np.all(v <= 1 / 60)  # monotone; a chance per repeat over the cost
+    assert seq.lookahead_value(4, 2.0, 1.0, True, 30.0) == pytest.approx(
+        2 * seq.lookahead_value(4, 2.0, 1.0, True, 60.0)
+    )
+    assert seq.lookahead_value(4, 2.0, 1.0, True, 60.0, is_resolved=True) == 0
+    assert seq.lookahead_value(seq.N_MAX, 2.0, 1.0, True, 60.0) == 0
+    assert seq.lookahead_value(5, 1.0, 1.0, True, 60.0) > seq.lookahead_value(
+        5, 1.0, 1.0, True, 60.0, open_comparisons=5
+    )
+    with pytest.raises(ValueError):
+        seq.lookahead_value(5, 1.0, 1.0, True, 0.0)
+
+
 def test_the_next_look_chance_is_right_on_average():
     # a comparison just short of its boundary: the estimate against a simulation of the next repeat
     rng = np.random.default_rng(6)
