@@ -1,4 +1,4 @@
-"""Do two runs of one glove grid with different seeds agree on the verdicts? (issue 27)
+"""Do two runs of one glove grid with different seeds agree on the verdicts?
 
     python tools/seed_agreement.py /path/run_seed0 /path/run_seed100 [--sweep-a NAME] [--sweep-b NAME]
 
@@ -17,6 +17,7 @@ import math
 from pathlib import Path
 
 from tactile_tune.reports.findings import Finding, claims, finals_of, glove_findings
+from tactile_tune.reports.glove import racing_of
 from tactile_tune.reports.glove_tables import collect
 from tactile_tune.reports.record import open_sweep
 from tactile_tune.reports.stats import compare_unpaired
@@ -29,7 +30,8 @@ def findings_of(folder: Path, sweep: str | None) -> tuple[str, list[Finding], di
     """The sweep's name, its findings and its (study, value, epoch) groups."""
     with open_sweep(f"sqlite:///{folder / 'mlflow.db'}", sweep, "glove_grid") as rec:
         groups = collect(rec.client, rec.finished)
-        return rec.name, glove_findings(groups, rec.synthetic), groups
+        # A raced sweep (--repeats auto) is judged by its sequential rule, as its report is.
+        return rec.name, glove_findings(groups, rec.synthetic, racing=racing_of(rec)), groups
 
 
 def is_headline(f: Finding) -> bool:

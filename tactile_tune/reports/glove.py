@@ -69,7 +69,7 @@ def build(rec: SweepRecord, out: Path, timing: bool = True) -> tuple[Report, lis
     epoch_of = _epoch_map(rec.tag("profile"))
     by = {(r["study"], r["value"], r["epoch"]): r for r in rows}
     split = json.loads(rec.tag("options", "{}")).get("split", "by_recording")
-    findings = glove_findings(groups, rec.synthetic, _references(rec), _racing(rec))
+    findings = glove_findings(groups, rec.synthetic, _references(rec), racing_of(rec))
     s = report.sections
     if findings:
         s.append(_findings(findings, split))
@@ -139,7 +139,7 @@ def _finding_data(findings) -> list[dict]:
     return [f.data() for f in findings]
 
 
-def _racing(rec: SweepRecord) -> dict | None:
+def racing_of(rec: SweepRecord) -> dict | None:
     """A raced sweep's ``racing.json`` (its comparisons' repeats and stops); None for a sweep of
     fixed repeats.  A raced sweep stopped before its racing wrote one is judged by the
     sequential rule all the same, its rows' stops unknown."""

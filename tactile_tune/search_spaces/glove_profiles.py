@@ -38,14 +38,15 @@ PROFILES = {
             values_per_study=2,
             description="seconds; for tests",
         ),
-        # The default: every study at 3 repeats, scored on the whole val and test partitions,
-        # sized to finish --study all inside 15 minutes on 2 cores (docs/benchmarks.md has the
-        # measured time).  Fewer values per study than the paper (its full lists are the paper
-        # profile's), each chosen to test one of the paper's findings: the lr range's two ends
-        # and its usual best; the batch sizes' ends and middle; dropout's 0.1 against the paper's
-        # best 0.4.  The architecture study runs on one frame and without ResNet50 (at 60
-        # samples/s on a CPU core it alone would take longer than the rest of the sweep); the
-        # epochs study runs on one frame too (at N = 3 it was a sixth of the sweep).
+        # The default: every study at 3 repeats (then raced, under the CLI's default --repeats
+        # auto --budget 15m), scored on the whole val and test partitions, sized so that the first
+        # pass of --study all fits 15 minutes on 2 cores with bf16 units (docs/benchmarks.md).
+        # Fewer values per study than the paper (its full lists are the paper profile's), each
+        # chosen to test one of the paper's findings: the lr range's two ends and its usual best;
+        # the batch sizes' ends and middle; dropout's 0.1 against the paper's best 0.4.  The
+        # architecture study runs on one frame and without ResNet50 (at 60 samples/s on a CPU
+        # core it alone would take longer than the rest of the sweep); the epochs study runs on
+        # one frame too (at N = 3 it was a sixth of the sweep).
         GloveProfile(
             "quick",
             repeats=3,
@@ -61,7 +62,8 @@ PROFILES = {
                 "dropout": (0.1, 0.4),
                 "arch": ("resnet18", "resnet10_v1"),
             },
-            description="the default; --study all in about 12 minutes on 2 cores with bf16 units, over an hour in fp32",
+            description="the default: 3 repeats per value, more where a verdict is open, "
+            "within --budget 15m; at a fixed 3 repeats about 9 minutes on 2 cores with bf16 units",
         ),
         GloveProfile(
             "paper",
