@@ -17,7 +17,9 @@ them run:
   comparisons are still open: resolved (group-sequential test, Holm over the family), futile
   (under 80% power within ``n_max`` at the paper's difference where it gives one, else the
   observed one), at ``n_max`` repeats, or without results (its first pass failed or diverged).
-  The next trial is the next repeat of the open comparison with the highest
+  The next trial is the next repeat of an open comparison of the headline studies while one
+  of them is open and fits the budget (``headline_first``: the findings users run the grid
+  for get the repeats first), else of any open comparison; among them, the one with the highest
   ``sequential.lookahead_value``: its best chance of resolving at a look to come, per second
   of the repeats it takes to get there, a repeat costing what its trials still cost.  A repeat
   of a comparison is repeat r of both its cells (the same seed, so the pair), so the cost counts
@@ -141,9 +143,10 @@ class RacingSearcher(Searcher):
         metric: str | None = "val_top1",
         mode: str | None = "max",
         value: Callable = sequential.lookahead_value,
+        headline_first: bool = True,
     ):
         super().__init__(metric=metric, mode=mode)
-        self.racing = Racing(trials, references, n_min, n_max, value)
+        self.racing = Racing(trials, references, n_min, n_max, value, headline_first)
         self.cost_s, self.deadline, self.clock = cost_s, deadline, clock
         self.running: dict[str, str] = {}  # Ray trial id -> key
         self.partial: dict[str, dict[str, dict[str, float]]] = {}  # trial id -> values read so far
@@ -287,10 +290,12 @@ class Racing:
         n_min: int = N_MIN,
         n_max: int = N_MAX,
         value: Callable = sequential.lookahead_value,
+        headline_first: bool = True,
     ):
         if not 2 <= n_min <= n_max:
             raise ValueError(f"need 2 <= n_min <= n_max, got {n_min} and {n_max}")
         self.n_min, self.n_max, self.value = n_min, n_max, value
+        self.headline_first = headline_first
         self.cells: dict[str, dict[int, TrialSpec]] = {}  # cell -> repeat -> trial
         self.by_key: dict[str, TrialSpec] = {}
         members: dict[tuple[str, str], tuple[str, int]] = {}  # (study, value) -> (cell, epoch read)
@@ -371,7 +376,7 @@ class Racing:
         for t in self.first_pass:
             if t.key not in taken:
                 return (t, None) if fits(t.config) else (None, "budget")
-        best, best_value, blocked = None, -1.0, False
+        best, best_key, blocked = None, (False, -1.0), False
         for st in self.analyse(results, running):
             if st.reason != OPEN or st.next_repeat is None or len(st.pairs) < self.n_min:
                 continue
@@ -392,8 +397,10 @@ class Racing:
                 )
             )
             value = value if math.isfinite(value) else 0.0  # an undefined value still lets it run, last
-            if value > best_value:  # ties: racing order
-                best, best_value = missing[0], value
+            # The headline findings' comparisons first, while one is open and fits; ties: racing order.
+            key = (self.headline_first and st.comp.study in HEADLINE, value)
+            if key > best_key:
+                best, best_key = missing[0], key
         if best is not None:
             return best, None
         if running:

@@ -258,7 +258,7 @@ def test_the_next_repeat_is_the_open_comparison_worth_most_per_second():
     from tactile_tune.reports import sequential
 
     clock = Clock()
-    s = searcher(clock)
+    s = searcher(clock, headline_first=False)
     drive(s, Sim(**LARGE), clock, until=len(s.racing.first_pass))  # the first pass, nothing running
 
     def best(cost_s):
@@ -281,7 +281,7 @@ def test_the_next_repeat_is_the_open_comparison_worth_most_per_second():
     # The same state with that comparison's trials a thousand times dearer: its repeat is no longer
     # worth the most.
     dear = lambda cfg: cost(cfg) * (1e3 if cell(cfg) in expect else 1)  # noqa: E731
-    other = RacingSearcher(TRIALS, cost_s=dear, clock=clock)
+    other = RacingSearcher(TRIALS, cost_s=dear, clock=clock, headline_first=False)
     other.set_state({**s.get_state(), "running": {}})
     assert expect != best(dear)
     assert cell(other.suggest("y")["trial"]) in best(dear)
@@ -349,6 +349,24 @@ def test_another_value_rule_can_be_given():
     def arch_first(n, diff, sd, paired, cost_s, open_comparisons=1, n_max=10):
         return 1.0 if cost_s == 21.0 else 0.0  # an arch repeat: both ResNets' trials, 14 + 7 units
 
-    s = searcher(clock, value=arch_first)
+    s = searcher(clock, value=arch_first, headline_first=False)
     drive(s, Sim(**LARGE), clock, until=len(s.racing.first_pass))
     assert s.suggest("x")["trial"]["study"] == "arch"
+
+
+def test_the_headline_findings_are_raced_first():
+    """After the first pass the repeats go to the open headline comparisons (nframes and cluster
+    here: lr resolved in the first pass), cheaper ones elsewhere waiting, until none is open."""
+    clock = Clock()
+    s = searcher(clock)
+    log = drive(s, Sim(**LARGE), clock)
+    raced = [c for _, c in log if c["repeat"] >= racing.N_MIN]
+    first_other = next(i for i, c in enumerate(raced) if c["study"] != "nframes")
+    assert first_other > 0 and all(c["study"] == "nframes" for c in raced[:first_other])
+    headline = [r for k, r in stops(s).items() if k[0] in racing.HEADLINE]
+    # every headline comparison was settled (resolved or futile) before another study got a repeat
+    assert all(r.reason in (racing.RESOLVED, racing.FUTILE) for r in headline)
+    # without the rule, the first raced repeat is elsewhere: the rule is what put nframes first
+    other = searcher(Clock(), headline_first=False)
+    plain = [c for _, c in drive(other, Sim(**LARGE), other.clock) if c["repeat"] >= racing.N_MIN]
+    assert plain[0]["study"] != "nframes"
