@@ -208,6 +208,9 @@ def _evaluate(
     return metrics
 
 
+CHUNKS = 4  # parts of the epoch epoch_seconds times
+
+
 def epoch_seconds(bundle: GloveBundle, config: dict) -> float:
     """Wall seconds of one epoch of ``config`` in this process, as a trial runs it: training,
     precise BN and the val scoring, in the trial's precision and threads, on the CPU (no Ray,
@@ -229,17 +232,26 @@ def epoch_seconds(bundle: GloveBundle, config: dict) -> float:
         x = shared_tensor(bundle.x)
         # Warm up first, untimed: two training batches and one scoring batch.  A trial pays
         # for its kernels' first calls once, in the unit its cost model gives its start; timed,
-        # they made one epoch read 2.4 times the rate the trials then took (quick profile, bf16).
+        # they made the rate read about twice what the trials then took (docs/benchmarks.md).
         warm = {**cfg, "samples_per_epoch": 2 * cfg["batch_size"]}
         _train_epoch(model, opt, scaler, bundle, x, warm, 0, device, precision)
         with autocast(device, precision):
             pools = bundle.pools["val"]
             predict(model, x, random_selection(pools, cfg["n_frames"], np.random.default_rng(0))[:256], device)
+        # The epoch's training in CHUNKS parts, each timed, the fastest counted CHUNKS times: a
+        # part slowed by something else starting on the machine (Ray's own processes, as the
+        # sweep begins) does not count (docs/benchmarks.md, "Budgeted runs").
+        samples = cfg.get("samples_per_epoch") or len(bundle.pools["train"].anchors)
+        part = {**cfg, "samples_per_epoch": max(1, samples // CHUNKS)}
+        times = []
+        for _ in range(CHUNKS):
+            t0 = time.perf_counter()
+            _train_epoch(model, opt, scaler, bundle, x, part, 0, device, precision)
+            times.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
-        _train_epoch(model, opt, scaler, bundle, x, cfg, 0, device, precision)
         with autocast(device, precision):
             precise_bn(model, bundle, x, cfg, 0, device)
             _evaluate(model, bundle, x, cfg, device, keep_confusion=False, parts=("val",), cluster=False)
-        return time.perf_counter() - t0
+        return CHUNKS * min(times) + time.perf_counter() - t0
     finally:
         torch.set_num_threads(threads)
