@@ -80,15 +80,16 @@ def _racing_json(client, parent) -> dict:
 
 
 def test_a_budget_the_first_pass_does_not_fit_runs_the_headline_studies_first(tmp_path, ray_address, data_cache):
-    """15 s for the smoke grid's 39 first-pass trials: the run says so before it starts, ends
-    without starting a trial after the budget, and reports the studies it did not reach."""
+    """20 s on one slot for the smoke grid's 39 first-pass trials (about 80 s of them): the run
+    says so before it starts, runs the studies one after another, the headline one first, starts
+    no trial after the budget, and reports the studies it did not reach."""
     (tmp_path / ".tactile_tune").symlink_to(data_cache, target_is_directory=True)
     db, name = tmp_path / "mlflow.db", "short"
-    args = ["run", "glove_grid", "--profile", "smoke", "--repeats", "auto", "--budget", "15s"]
+    args = ["run", "glove_grid", "--profile", "smoke", "--repeats", "auto", "--budget", "20s", "--max-concurrent", "1"]
     proc = _start(tmp_path, ray_address, name, command=(TACTILE_TUNE,), args=args)
     out = proc.communicate(timeout=300)[0]
     assert proc.returncode == 0, out
-    assert "first pass: 39 trial(s)" in out and "more than the budget of" in out, out
+    assert "first pass: 39 trial(s)" in out and "on 1 slot(s): more than the budget of" in out, out
     assert "the racing ended: budget spent" in out, out
     client, parent, kids = _runs(db)
     assert 0 < len(kids) < 39 and sweep_progress(db)[0] == len(kids)
@@ -96,8 +97,11 @@ def test_a_budget_the_first_pass_does_not_fit_runs_the_headline_studies_first(tm
     assert racing["end"] == "budget"
     reasons = {s["study"]: s["reason"] for s in racing["stops"]}
     assert "not run: budget" in reasons.values(), reasons
-    # The headline studies come first: nframes has its first pass before any later study's.
-    studies = [k.data.tags["tactile_tune.trial_key"].split("/")[1] for k in kids]
-    assert studies.count("nframes") == 6, studies
+    # The headline study first, then each study's first pass whole, one study after another.
+    studies = [
+        k.data.tags["tactile_tune.trial_key"].split("/")[1] for k in sorted(kids, key=lambda k: k.info.start_time)
+    ]
+    blocks = [s for i, s in enumerate(studies) if i == 0 or s != studies[i - 1]]
+    assert blocks[0] == "nframes" and len(blocks) == len(set(blocks)), studies
     # No trial started after the budget's end (the command started before its parent run did).
-    assert max(k.info.start_time for k in kids) <= parent.info.start_time + 15_000
+    assert max(k.info.start_time for k in kids) <= parent.info.start_time + 20_000
