@@ -1,4 +1,4 @@
-"""The verdict rule for a study whose repeats are added while a budget lasts (the planned ``--budget``).
+"""The verdict rule for a study whose repeats are added while a budget lasts (``--repeats auto``, ``--budget``).
 
 Racing (``orchestrator/racing.py``) looks at a comparison after every repeat, from ``N_MIN`` (3) up to ``N_MAX``
 (``--max-repeats``, 10), and stops adding repeats to it once it is resolved.  Testing each look
