@@ -396,12 +396,14 @@ def _raced(plan, race):
     """The plan at ``race.n_max`` repeats, as the racing searcher runs it."""
     import dataclasses
 
+    from tactile_tune.orchestrator.progress import duration
+
     if plan.space != "glove_grid" or plan.search is not None:
         raise InputError("--repeats auto applies to glove grids: glove_grid or a space file over the glove trainable")
     refs = {}
     if plan.study not in _built_in_studies():  # a space file: its first grid point is the reference
         refs = {plan.study: plan.trials[0].config["value"]}
-    budget = "no budget" if race.budget_s is None else f"a budget of {_duration(race.budget_s)}"
+    budget = "no budget" if race.budget_s is None else f"a budget of {duration(race.budget_s)}"
     head = plan.description.rsplit(",", 1)[0] if "repeat(s) per" in plan.description else plan.description
     head = re.sub(r", \d+ trials$", "", head.rstrip("."))
     text = (
@@ -415,12 +417,6 @@ def _built_in_studies() -> set[str]:
     from tactile_tune.search_spaces.glove_grid import study_names
 
     return set(study_names())
-
-
-def _duration(seconds: float) -> str:
-    from tactile_tune.orchestrator.progress import duration
-
-    return duration(seconds)
 
 
 def _print_summary(out) -> None:

@@ -20,10 +20,10 @@ class CostModel:
     """``cost(config)``: a trial's expected seconds.  ``observe(config, seconds)``: a trial that
     ended, which from then on sets the rate (seconds of the trials that ended over their units)."""
 
-    def __init__(self, first_rate: float, source: str = "one epoch measured here"):
+    def __init__(self, first_rate: float):
         if not (math.isfinite(first_rate) and first_rate > 0):
             raise ValueError(f"a rate must be a positive number of seconds, got {first_rate}")
-        self.first_rate, self.source = first_rate, source
+        self.first_rate = first_rate
         self.seconds = self.units = 0.0
 
     @property
