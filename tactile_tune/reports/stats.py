@@ -237,7 +237,12 @@ def power(n: int, effect: float, sd: float, paired: bool, alpha: float = ALPHA) 
     df = n - 1 if paired else 2 * (n - 1)
     ncp = abs(effect) / (sd * math.sqrt(1 / n if paired else 2 / n))
     crit = stats.t.ppf(1 - alpha / 2, df)
-    return float(stats.nct.sf(crit, df, ncp) + stats.nct.cdf(-crit, df, ncp))
+    upper, lower = float(stats.nct.sf(crit, df, ncp)), float(stats.nct.cdf(-crit, df, ncp))
+    # scipy's noncentral t returns NaN far in its tails (e.g. df 9, ncp 7.5, at -3.0, where it is
+    # about 1e-19); the normal limit is right there
+    upper = upper if math.isfinite(upper) else float(stats.norm.sf(crit - ncp))
+    lower = lower if math.isfinite(lower) else float(stats.norm.cdf(-crit - ncp))
+    return upper + lower
 
 
 def repeats_for_power(

@@ -108,6 +108,8 @@ def test_power_matches_the_textbook_tables():
     assert repeats_for_power(1.0, 1.0, paired=True, family=3) > 10
     assert repeats_for_power(0.0, 1.0, paired=True) is None
     assert repeats_for_power(1e-6, 1.0, paired=True) == MAX_REPEATS + 1
+    # where scipy's noncentral t has a NaN tail: the power is still a number, next to 1
+    assert power(10, 1.5, 0.2**0.5 * 2**0.5, paired=True, alpha=0.015) == pytest.approx(0.9999, abs=1e-4)
 
 
 def test_holm_adjusted_p_decides_as_holm_does():
