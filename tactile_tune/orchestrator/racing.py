@@ -15,8 +15,9 @@ them run:
 - **Racing.**  Each study's family of comparisons is ``findings.claims``'s, judged on the same
   metrics as the report.  After every change it recomputes, with ``reports.sequential``, which
   comparisons are still open: resolved (group-sequential test, Holm over the family), futile
-  (under 80% power within ``n_max`` at the paper's difference where it gives one, else the
-  observed one), at ``n_max`` repeats, or without results (its first pass failed or diverged).
+  (under a 10% chance of resolving within ``n_max``, given its repeats so far, at the paper's
+  difference where it gives one, else the observed one: ``sequential.futile``), at ``n_max``
+  repeats, or without results (its first pass failed or diverged).
   The next trial is the next repeat of an open comparison of the headline studies while one
   of them is open and fits the budget (``headline_first``: the findings users run the grid
   for get the repeats first), else of any open comparison; among them, the one with the highest
@@ -473,8 +474,11 @@ class Racing:
                 s.reason = MAX_REPEATS
 
     def _futile(self, s: _Status, paired: bool, open_count: int) -> bool:
-        effect = s.comp.paper_diff if s.comp.paper_diff is not None else s.diff
-        return bool(sequential.futile(effect, s.sd, paired, max(1, open_count), n_max=self.n_max))
+        return bool(
+            sequential.futile(
+                len(s.pairs), s.diff, s.sd, paired, s.comp.paper_diff, max(1, open_count), self.n_max, self.n_min
+            )
+        )
 
 
 def _value(values: dict, side: Side) -> float | None:

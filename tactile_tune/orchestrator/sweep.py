@@ -521,10 +521,12 @@ def _racing(plan: SweepPlan, prepared: Prepared, opts: RunOptions, client, exp_i
 
     from tactile_tune.orchestrator import budget
     from tactile_tune.orchestrator.racing import rebuild
+    from tactile_tune.reports.findings import ENDED
 
     race = plan.race
     slots = _slots(opts)
-    rate, _ = budget.calibrate(plan.trials, prepared.params["bundle"])
+    ended = client.get_run(parent_id).data.tags.get(f"{TAG}racing")
+    rate = 1.0 if ended in ENDED else budget.calibrate(plan.trials, prepared.params["bundle"])[0]
     deadline = None if race.budget_s is None else opts.started + race.budget_s
     searcher = rebuild(
         plan.trials,
@@ -537,7 +539,16 @@ def _racing(plan: SweepPlan, prepared: Prepared, opts: RunOptions, client, exp_i
         metric=prepared.metric,
         mode="max",
     )
-    if opts.progress != "quiet":
+    if ended in ENDED:
+        # Its verdicts closed out each comparison at its last look; more repeats would test
+        # them a second time at the level already spent (reports/sequential.py).
+        searcher.finished = ended
+        print(
+            f"the race of {plan.space} sweep ended ({ended}) and its verdicts are final: no repeats are "
+            f"added; to race further, start a new sweep with --name",
+            flush=True,
+        )
+    elif opts.progress != "quiet":
         taken = searcher.results.keys()
         todo = sum(t.key not in taken for t in searcher.racing.first_pass)
         left = None if deadline is None else max(0.0, deadline - time.monotonic())

@@ -104,6 +104,8 @@ class Finding:
         p = f", p_Holm {self.p_holm:.3f}" if math.isfinite(self.p_holm) else ", no test (one repeat)"
         if self.raced is not None:
             p = f", sequential rule; {self.raced.repeats} repeats, stopped: {self.raced.stop}"
+            if not self.raced.closed:
+                p += " (interim: the race was interrupted)"
         text = f"{self.outcome}: {fmt_pct(t.diff, signed=True)}{ci}, {how}{p}"
         if self.outcome == "contradicted" and self.synthetic:
             text += f"; {SYNTHETIC_NOTE}"
@@ -147,12 +149,17 @@ class Finding:
 @dataclass(frozen=True)
 class Raced:
     """A raced comparison: resolved by the sequential rule (``reports/sequential.py``: looks
-    after every repeat from the first pass on, O'Brien-Fleming spending, Holm over the family),
-    the repeats its looks used, and why the racing stopped adding repeats to it."""
+    after every repeat from the first pass on, O'Brien-Fleming spending, the last look closing
+    out the level left once the race has ended, Holm over the family), the repeats its looks
+    used, and why the racing stopped adding repeats to it."""
 
     resolved: bool
     repeats: int
     stop: str
+    closed: bool = True  # the race ended: the last look spent the level left; False: interim
+
+
+ENDED = ("budget", "done")  # racing.json's ends after which no comparison gets more repeats
 
 
 def glove_findings(
@@ -187,10 +194,13 @@ def _raced(found: list[Finding], family: list[Claim], finals: dict, racing: dict
     for i, p in enumerate(pairs):
         if n[i]:
             a[i, : n[i]], b[i, : n[i]] = np.array(p[: n[i]]).T
-    done = sequential.resolved(a, b, paired, n=n, n_min=n_min, n_max=n_max)
+    # A race that has ended closes out each comparison at its last look; one that was
+    # interrupted (or whose end is unknown) is an interim analysis: it may still get repeats.
+    closed = racing.get("end") in ENDED
+    done = sequential.resolved(a, b, paired, n=n, n_min=n_min, n_max=n_max, final=closed)
     stops = {(s["study"], s["comparison"]): s["reason"] for s in racing.get("stops", [])}
     return [
-        replace(f, raced=Raced(bool(d), int(k), stops.get((f.study, f.comparison), "?")))
+        replace(f, raced=Raced(bool(d), int(k), stops.get((f.study, f.comparison), "?"), closed))
         for f, d, k in zip(found, done, n)
     ]
 

@@ -37,15 +37,34 @@ level, not the old ones re-used).  That needs the boundaries to widen as the lev
 every look, which ``tests/reports/test_sequential.py`` checks.  The sequential p-values only
 fall as looks are added, so a resolved comparison stays resolved; and a comparison whose repeats
 stop early keeps a sequential p-value at least as large as it would have had at ``N_MAX``, so
-Holm's (monotone) step-down resolves nothing that the full design, every comparison run to
-``N_MAX``, would not: the family-wise error of any stopping is at most the full design's.
+at the interim levels Holm's (monotone) step-down resolves nothing that the full design, every
+comparison run to ``N_MAX``, would not: the family-wise error of any stopping is at most the
+full design's.  (The close-out, below, gives that bound up.)
 In code, ``crossed`` has, for each comparison and each level ``ALPHA / j`` (j = 1..m), whether
 that level's test has crossed, and ``holm_sequential`` turns it into the resolved set, without
 computing the p-values themselves.
 
-**Futility** (``futile``) and **the value of one more repeat** (``repeat_value``) are for the
-scheduler.  Neither changes which comparisons are resolved, so neither affects the error: a
-comparison dropped as futile is simply never resolved.
+**The last look: the close-out.**  O'Brien-Fleming spending keeps its error for the looks near
+``N_MAX``, and a budget of minutes ends most comparisons at 3 to 5 repeats, where the interim
+levels (3e-4 at 3) resolve next to nothing: a difference of 27 points over 3 repeats, its
+interval 10 points wide, stayed "not resolved".  So once a race has ended (budget spent, or every
+comparison settled), each comparison's last look spends all its level left (``closeout_levels``:
+about 0.0497 of 0.05 at 3 repeats), as a fixed design of that many repeats would, less what the
+earlier looks spent.  Lan & DeMets' spending approach allows an analysis to be made the last
+when that choice is not driven by the comparison's own data.  Racing's choices are: a
+comparison near its boundary is worth more and gets the repeats, so its last look comes when the
+budget ends; one far from it gets none, or is dropped as futile.  That is the opposite of
+stopping where the test would pass, which is what inflates error, but it is no proof, so
+``tests/reports/test_sequential.py`` simulates the racing itself (shared budgets, futility,
+families of 1 to 7, paired and Welch) and checks the family-wise rate, and checks that a
+scheduler that does stop where the close-out would pass breaks it.  A race that was
+interrupted is judged at the interim levels (its comparisons may still get repeats), and a race
+that has ended is not raced again (``orchestrator/sweep.py``): a second last look would spend
+the level twice.
+
+**Futility** (``futile``) and **the value of one more repeat** (``lookahead_value``) are for the
+scheduler.  A comparison is futile when its chance of resolving within ``N_MAX``, given its
+repeats so far, is under 10% (``conditional_power``).
 
 Everything takes arrays of studies, like ``stats.resolved``, so the simulations stay vectorised.
 """
@@ -57,7 +76,7 @@ import functools
 import numpy as np
 from scipy import stats as sps
 
-from tactile_tune.reports.stats import ALPHA, POWER, t_tests
+from tactile_tune.reports.stats import ALPHA, t_tests
 
 N_MIN = 3  # the repeats every value gets before any look (the budget's first pass)
 N_MAX = 10  # --max-repeats' default, the paper's
@@ -112,10 +131,42 @@ def nominal_levels(level: float, paired: bool, n_min: int = N_MIN, n_max: int = 
     return out
 
 
-def level_table(m: int, paired: bool, n_min: int = N_MIN, n_max: int = N_MAX) -> np.ndarray:
+@functools.cache
+def closeout_levels(level: float, paired: bool, n_min: int = N_MIN, n_max: int = N_MAX) -> np.ndarray:
+    """The nominal p-value look n = n_min..n_max must reach when it is the comparison's last: the
+    level that spends all of ``level`` the looks before it (at ``nominal_levels``) left unspent.
+
+    Read off the same simulated null comparisons as ``nominal_levels``: among those that have not
+    crossed at the looks before n, the largest p-value that lets the rest of the error cross at n.
+    At 3 repeats it is ``level`` less the first look's share (about 0.0497 at level 0.05: almost
+    the fixed test's), at ``n_max`` the last look's ``nominal_levels``.  A comparison whose
+    repeats end before ``n_max`` (the budget ran out, or racing dropped it) is tested at its last
+    look with this level: the
+    Lan-DeMets argument that any look may be made the last holds when that choice does not
+    depend on the comparison's own data; racing's choices do, so ``tests/reports/test_sequential.py``
+    simulates the racing itself and checks the family-wise rate."""
+    p = null_pvalues(paired, n_min, n_max)
+    interim = nominal_levels(level, paired, n_min, n_max)
+    total = int(np.floor(level * len(p)))
+    out = np.zeros(len(interim))
+    inside = np.ones(len(p), dtype=bool)
+    for k in range(len(interim)):
+        q = total - int((~inside).sum())  # paths the error has left to cross
+        out[k] = np.partition(p[inside, k], q - 1)[q - 1] if q > 0 else 0.0
+        inside &= ~(p[:, k] <= interim[k])
+    # Never more lenient than the fixed test at the same level: Welch's test at 3 repeats with
+    # equal spreads is conservative enough that the simulation would allow p up to 0.067, a level
+    # its approximation does not hold to where the spreads differ.
+    out = np.minimum(out, level)
+    out.flags.writeable = False
+    return out
+
+
+def level_table(m: int, paired: bool, n_min: int = N_MIN, n_max: int = N_MAX, last: bool = False) -> np.ndarray:
     """(m, looks): row j - 1 is ``nominal_levels(ALPHA / j)``, the levels Holm's procedure can give a
-    comparison of a family of m."""
-    return np.stack([nominal_levels(ALPHA / j, paired, n_min, n_max) for j in range(1, m + 1)])
+    comparison of a family of m; with ``last``, ``closeout_levels(ALPHA / j)``."""
+    levels = closeout_levels if last else nominal_levels
+    return np.stack([levels(ALPHA / j, paired, n_min, n_max) for j in range(1, m + 1)])
 
 
 def look_pvalues(a, b, paired: bool, n_min: int = N_MIN) -> np.ndarray:
@@ -132,16 +183,25 @@ def look_pvalues(a, b, paired: bool, n_min: int = N_MIN) -> np.ndarray:
     return np.concatenate(out, -1)
 
 
-def crossed(p, paired: bool, n_min: int = N_MIN, n_max: int = N_MAX) -> np.ndarray:
+def crossed(p, paired: bool, n_min: int = N_MIN, n_max: int = N_MAX, last=None) -> np.ndarray:
     """(..., m, m) bool from (..., m, looks) look p-values of a family of m comparisons (looks
     n = n_min, n_min + 1, ...; NaN where a look was not taken): entry [..., i, j - 1] says whether
-    comparison i's sequential test at level ALPHA / j has crossed at some look so far."""
+    comparison i's sequential test at level ALPHA / j has crossed at some look so far.  ``last``
+    (..., m), optional: the index of each comparison's last look, tested at ``closeout_levels``
+    (-1: none is last, the comparison may still get repeats)."""
     p = np.asarray(p, dtype=float)
     m, looks = p.shape[-2], p.shape[-1]
     if looks > n_max - n_min + 1:
         raise ValueError(f"{looks} looks from {n_min} repeats go past the planned maximum of {n_max}")
     table = level_table(m, paired, n_min, n_max)[:, :looks]  # (m levels, looks)
-    return (p[..., :, None, :] <= table).any(-1)  # NaN compares False: a look not taken never crosses
+    out = (p[..., :, None, :] <= table).any(-1)  # NaN compares False: a look not taken never crosses
+    if last is None:
+        return out
+    last = np.broadcast_to(np.asarray(last, dtype=int), p.shape[:-1])
+    at = np.clip(last, 0, max(looks - 1, 0))
+    p_last = np.take_along_axis(p, at[..., None], -1) if looks else np.full(p.shape[:-1] + (1,), np.nan)
+    final = level_table(m, paired, n_min, n_max, last=True).T[at]  # (..., m, m levels)
+    return out | ((p_last <= final) & (last >= 0)[..., None])
 
 
 def holm_sequential(cross) -> np.ndarray:
@@ -165,16 +225,19 @@ def holm_sequential(cross) -> np.ndarray:
     return column[..., 0] & (r > 0)[..., None]
 
 
-def resolved(a, b, paired: bool, n=None, n_min: int = N_MIN, n_max: int = N_MAX) -> np.ndarray:
+def resolved(a, b, paired: bool, n=None, n_min: int = N_MIN, n_max: int = N_MAX, final=False) -> np.ndarray:
     """The rule, vectorised: ``a`` and ``b`` are (..., m, R) arrays, a family of m comparisons of up
     to R <= n_max repeats each, in repeat order; ``n`` (..., m), optional, the repeats
     each comparison has had (the rest of its row is ignored).  Which of the m are resolved, having
-    looked after every repeat from n_min to each one's n."""
+    looked after every repeat from n_min to each one's n.  ``final`` (bool, or (..., m)): the
+    comparisons whose repeats have ended, their look at n tested at ``closeout_levels``; the others
+    are judged as the race goes (an interim analysis: they may still get repeats)."""
     p = look_pvalues(a, b, paired, n_min)
-    if n is not None:
-        taken = n_min + np.arange(p.shape[-1]) <= np.asarray(n)[..., None]
-        p = np.where(taken, p, np.nan)
-    return holm_sequential(crossed(p, paired, n_min, n_max))
+    n = np.full(p.shape[:-1], n_min + p.shape[-1] - 1) if n is None else np.asarray(n)
+    taken = n_min + np.arange(p.shape[-1]) <= n[..., None]
+    p = np.where(taken, p, np.nan)
+    last = np.where(np.asarray(final) & (n >= n_min), n - n_min, -1)
+    return holm_sequential(crossed(p, paired, n_min, n_max, last=last))
 
 
 # -- for the scheduler: futility and the value of one more repeat ------------------------------------
@@ -199,33 +262,43 @@ def _levels(n, open_comparisons, paired: bool, n_min: int, n_max: int) -> np.nda
     return np.where(inside, table[j - 1, np.clip(n - n_min, 0, n_max - n_min)], np.nan)
 
 
-def final_power(effect, sd, paired, open_comparisons=1, n_max: int = N_MAX, n_min: int = N_MIN) -> np.ndarray:
-    """The power of the rule's last look alone, at ``n_max`` repeats, for a true difference
-    ``effect`` at spread ``sd`` (of the paired differences, or of one cell): ``stats.power``'s
-    noncentral t, at the nominal level of the last look for Holm's level ALPHA / open_comparisons.
-    The earlier looks can only add to it, so it is a lower bound on the rule's power: close for a
-    family of one (simulated, unpaired at 1.5 seed sds: 0.84 here, 0.87 the rule's), looser in a
-    large family, where Holm hands on the levels of the comparisons that resolve.  Vectorised."""
-    effect, sd = np.broadcast_arrays(np.asarray(effect, dtype=float), np.asarray(sd, dtype=float))
-    level = _levels(n_max, open_comparisons, paired, n_min, n_max)
-    df = _df(n_max, paired)
-    crit = sps.t.isf(level / 2, df)
+FUTILITY = 0.10  # racing drops a comparison whose chance of resolving within n_max is under this
+
+
+def conditional_power(
+    n, diff, sd, paired, effect=None, open_comparisons=1, n_min: int = N_MIN, n_max: int = N_MAX
+) -> np.ndarray:
+    """The chance that a comparison with ``n`` repeats so far (observed difference ``diff``, spread
+    ``sd``) resolves at its last look if it is raced on to ``n_max`` repeats and the true
+    difference is ``effect`` (the observed one where None or NaN): conditional power, the B-value
+    argument of Lan & Wittes.  On the scale of the statistic with the spread taken as known, the
+    sum of the n differences so far is n * diff; the n_max - n to come add (n_max - n) * effect
+    and variance (n_max - n) sd^2 * scale, so t at n_max is about normal with mean
+    (n diff + (n_max - n) effect) / (sd sqrt(scale n_max)) and variance (n_max - n) / n_max.  It
+    resolves when |t| reaches the t quantile of the last look's level at Holm's level
+    ALPHA / open_comparisons.  Earlier looks only add to it.  NaN where the spread is undefined."""
+    n, diff, sd = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (n, diff, sd)))
+    effect = diff if effect is None else np.where(np.isnan(np.asarray(effect, dtype=float)), diff, effect)
+    crit = sps.t.isf(_levels(np.full(n.shape, n_max), open_comparisons, paired, n_min, n_max) / 2, _df(n_max, paired))
     with np.errstate(divide="ignore", invalid="ignore"):
-        ncp = np.abs(effect) / (sd * np.sqrt(_scale(paired) / n_max))
-        out = sps.nct.sf(crit, df, ncp) + sps.nct.cdf(-crit, df, ncp)
-        # scipy's noncentral t returns NaN for some large ncp; the normal limit is right there
-        out = np.where(np.isnan(out), sps.norm.sf(crit - ncp) + sps.norm.cdf(-crit - ncp), out)
-    return np.where(sd == 0, np.where(effect == 0, level, 1.0), out)
+        unit = sd * np.sqrt(_scale(paired) * n_max)
+        mean = (n * diff + (n_max - n) * effect) / unit
+        spread = np.sqrt(np.maximum(n_max - n, 0) / n_max)
+        out = sps.norm.cdf((mean - crit) / spread) + sps.norm.cdf((-mean - crit) / spread)
+        at_end = np.abs(mean) >= crit  # no repeats to come: the look itself decides
+        out = np.where(spread == 0, at_end.astype(float), out)
+    return np.where(sd == 0, np.where(diff == 0, 0.0, 1.0), out)
 
 
-def futile(effect, sd, paired, open_comparisons=1, n_max: int = N_MAX, target: float = POWER) -> np.ndarray:
-    """Whether a comparison cannot reach ``target`` (80%) power of resolving within ``n_max``
-    repeats, for the difference ``effect`` (the observed one, or a stated one such as the paper's)
-    at spread ``sd``: ``final_power`` below target.  Undefined inputs (NaN) are not futile: there
-    is no evidence yet.  Dropping a futile comparison never resolves anything, so it keeps the
-    error rate; it does cost the power the comparison had left, as any futility stop does."""
-    pw = final_power(effect, sd, paired, open_comparisons, n_max)
-    return np.where(np.isnan(pw), False, pw < target)
+def futile(n, diff, sd, paired, effect=None, open_comparisons=1, n_max: int = N_MAX, n_min: int = N_MIN) -> np.ndarray:
+    """Whether racing a comparison on is futile: its ``conditional_power`` of resolving within
+    ``n_max`` repeats, at ``effect`` (a stated difference, such as the paper's) or else the observed
+    one, is under ``FUTILITY`` (10%).  Undefined inputs (NaN) are not futile: there is no evidence
+    yet.  Dropping a futile comparison never resolves anything by itself: its last look is then
+    tested at ``closeout_levels``, a choice that depends on its data and is simulated with the
+    racing in ``tests/reports/test_sequential.py``."""
+    cp = conditional_power(n, diff, sd, paired, effect, open_comparisons, n_min, n_max)
+    return np.where(np.isnan(cp), False, cp < FUTILITY)
 
 
 def next_look_chance(n, diff, sd, paired, open_comparisons=1, n_min: int = N_MIN, n_max: int = N_MAX) -> np.ndarray:

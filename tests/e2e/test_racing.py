@@ -105,3 +105,9 @@ def test_a_budget_the_first_pass_does_not_fit_runs_the_headline_studies_first(tm
     assert blocks[0] == "nframes" and len(blocks) == len(set(blocks)), studies
     # No trial started after the budget's end (the command started before its parent run did).
     assert max(k.info.start_time for k in kids) <= parent.info.start_time + 20_000
+    # A race that has ended is not raced again: its verdicts spent the level at each last look.
+    again = _start(tmp_path, ray_address, name, "--resume", command=(TACTILE_TUNE,), args=args)
+    text = again.communicate(timeout=300)[0]
+    assert again.returncode == 0 and "Traceback" not in text, text
+    assert "ended (budget) and its verdicts are final: no repeats are added" in text, text
+    assert len(_runs(db)[2]) == len(kids)

@@ -145,10 +145,12 @@ def test_null_comparisons_are_raced_until_futile_or_max(full_run):
     rows = stops(s)
     nulls = [r for k, r in rows.items() if k[0] != "lr"]
     assert all(r.reason in (racing.FUTILE, racing.MAX_REPEATS) for r in nulls)
-    # the paper's 2.4-point difference keeps the architecture study worth racing: to 10 repeats
+    # the paper's 2.4-point difference keeps the architecture study worth racing past the first
+    # pass, until the repeats so far leave it under a 10% chance (here: 6 repeats, at -0.2 points)
     arch = rows[("arch", "resnet10_v1 vs resnet18")]
-    assert (arch.reason, arch.repeats) == (racing.MAX_REPEATS, 10)
-    assert Counter(c["value"] for _, c in log if c["study"] == "arch") == {"resnet10_v1": 10, "resnet18": 10}
+    assert arch.reason == racing.FUTILE and arch.repeats > racing.N_MIN
+    n_arch = Counter(c["value"] for _, c in log if c["study"] == "arch")
+    assert n_arch == {"resnet10_v1": arch.repeats, "resnet18": arch.repeats}
     assert s.finished == "done"
     assert max(c["repeat"] for _, c in log) == 9  # repeat keys 0..9, never 10
 

@@ -190,16 +190,26 @@ def _paired_rows(diffs, base=0.40):
 def test_a_raced_sweep_is_judged_by_the_sequential_rule_and_says_its_stop():
     from tactile_tune.reports.findings import glove_findings
 
-    racing = {"n_min": 3, "n_max": 10, "stops": [{"study": "nframes", "comparison": "N=2 vs N=1", "reason": "futile"}]}
+    stop = [{"study": "nframes", "comparison": "N=2 vs N=1", "reason": "budget"}]
+    racing = {"n_min": 3, "n_max": 10, "end": "interrupted", "stops": stop}
     # Three repeats that the fixed rule resolves (p ~ 0.01) but the sequential rule, which has
-    # spent almost nothing of its 5% at the first look, does not.
+    # spent almost nothing of its 5% at the first look, does not while the race may go on ...
     rows = _paired_rows([0.050, 0.060, 0.055])
     fixed = {f.comparison: f for f in glove_findings(rows)}["N=2 vs N=1"]
     raced = {f.comparison: f for f in glove_findings(rows, racing=racing)}["N=2 vs N=1"]
     assert fixed.resolved and fixed.outcome == "supported"
     assert not raced.resolved and raced.outcome == "not resolved"
-    assert "sequential rule; 3 repeats, stopped: futile" in raced.verdict
-    assert raced.data()["rule"] == "sequential" and raced.data()["stopped"] == "futile"
+    assert "sequential rule; 3 repeats, stopped: budget (interim: the race was interrupted)" in raced.verdict
+    assert raced.data()["rule"] == "sequential" and raced.data()["stopped"] == "budget"
+    # ... and does once the race has ended: its last look spends the level left, as the fixed design
+    for end in ("budget", "done"):
+        closed = {f.comparison: f for f in glove_findings(rows, racing=racing | {"end": end})}["N=2 vs N=1"]
+        assert closed.resolved and closed.outcome == "supported" and "interim" not in closed.verdict
+    # a difference the fixed rule leaves open stays open at the close-out
+    rows_open = _paired_rows([0.050, -0.02, 0.055])
+    assert not {f.comparison: f for f in glove_findings(rows_open, racing=racing | {"end": "budget"})}[
+        "N=2 vs N=1"
+    ].resolved
     # With ten clear repeats it resolves, in the claim's direction.
     rows = _paired_rows([0.05 + 0.002 * (i % 3) for i in range(10)])
     racing["stops"][0]["reason"] = "resolved"

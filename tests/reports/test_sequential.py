@@ -13,7 +13,7 @@ import pytest
 from scipy import stats as sps
 
 from tactile_tune.reports import sequential as seq
-from tactile_tune.reports.stats import ALPHA, holm, power, resolved
+from tactile_tune.reports.stats import ALPHA, holm, power, resolved, t_tests
 from tests.reports.test_calibration import EFFECT, SHARED, _split, _study
 
 SIMS = 2000
@@ -83,7 +83,8 @@ def power_runs(seed=1) -> dict:
     studies: the share that resolve value 0 against value 1 adaptively; the trials that takes
     (value 0's cell runs as long as its longest comparison) over the fixed design's k * N_MAX; the
     fixed design's share at N_MAX repeats, and at the adaptive design's mean trials per cell,
-    rounded up; and ``final_power``, the lower bound futility uses."""
+    rounded up; and the power of the last look alone (``stats.power`` at its nominal level for
+    Holm's ALPHA / (k - 1)), a lower bound on the rule's."""
     rng = np.random.default_rng(seed)
     out = {}
     for paired in (True, False):
@@ -98,7 +99,7 @@ def power_runs(seed=1) -> dict:
                 "ratio": trials / (k * seq.N_MAX),
                 "fixed": resolved(a, b, paired)[:, 0].mean(),
                 "same_cost": resolved(a[..., :same], b[..., :same], paired)[:, 0].mean(),
-                "bound": float(seq.final_power(EFFECT, sd, paired, open_comparisons=k - 1)),
+                "bound": power(seq.N_MAX, EFFECT, sd, paired, alpha=seq.nominal_levels(ALPHA / (k - 1), paired)[-1]),
             }
     return out
 
@@ -114,12 +115,102 @@ def test_the_adaptive_rule_needs_fewer_trials_for_the_power():
         assert r["ratio"] < 1, key
         # the fixed design spending as many trials (rounded up) reaches no more power
         assert r["adaptive"] >= r["same_cost"], (key, r)
-        # the futility bound holds
+        # the last look alone is a lower bound
         assert r["adaptive"] >= r["bound"] - 2 * se, (key, r)
         # The fixed design's power at N_MAX itself is not reached: no rule that may stop earlier can
         # beat the t-test on all N_MAX repeats (the most powerful scale-invariant test on them).
         # O'Brien-Fleming spending keeps the loss small; measured at most 4 points.
         assert r["adaptive"] >= r["fixed"] - 0.05, (key, r)
+
+
+# -- a budgeted race, closed out at each comparison's last look -------------------------------------------
+
+BUDGETS = (0, 5, 40)  # trials after the first pass: none, a few, enough for most comparisons
+
+
+def budget_race(a, b, paired: bool, extra: int, schedule: str = "racing"):
+    """The racing scheduler's rule (``orchestrator/racing.py``) on (sims, m, N_MAX) repeats of a
+    family of m comparisons of value 0 against each other value: every comparison gets N_MIN
+    repeats, then ``extra`` more trials go one repeat at a time to the open comparison (not
+    resolved at the interim levels, not futile, under N_MAX) with the highest ``lookahead_value``
+    that fits; a repeat costs a trial of the comparison's other cell, and one of value 0's when no
+    comparison has had that repeat yet.  Then every comparison's last look is closed out.
+    ``schedule="freeze"`` is the scheduler the close-out must not have: it stops racing a
+    comparison as soon as the close-out would resolve it, and races the others.
+    Returns (resolved, repeats per comparison)."""
+    sims, m, _ = a.shape
+    p = seq.look_pvalues(a, b, paired)
+    at_look = [t_tests(a[..., :k], b[..., :k], paired, interval=False) for k in LOOKS]
+    diffs, sds = np.stack([t[0] for t in at_look], -1), np.stack([t[4] for t in at_look], -1)
+    n, left, rows = np.full((sims, m), seq.N_MIN), np.full(sims, extra), np.arange(sims)
+    for _ in range(extra):
+        look = (n - seq.N_MIN)[..., None]
+        done = seq.holm_sequential(seq.crossed(np.where(LOOKS <= n[..., None], p, np.nan), paired))
+        d, s = np.take_along_axis(diffs, look, -1)[..., 0], np.take_along_axis(sds, look, -1)[..., 0]
+        open_in = np.maximum(1, m - done.sum(-1, keepdims=True))
+        cost = 1 + (n + 1 > n.max(-1, keepdims=True))
+        ok = ~done & ~seq.futile(n, d, s, paired, None, open_in) & (n < seq.N_MAX) & (cost <= left[:, None])
+        if schedule == "racing":
+            v = seq.lookahead_value(n, d, s, paired, cost.astype(float), open_comparisons=open_in)
+        else:
+            would = np.take_along_axis(p, look, -1)[..., 0] <= seq.closeout_levels(ALPHA / m, paired)[look[..., 0]]
+            ok &= ~would
+            v = 1.0 / cost
+        v = np.where(ok, v, -1.0)
+        pick, go = v.argmax(-1), v.max(-1) >= 0
+        if not go.any():
+            break
+        n[rows[go], pick[go]] += 1
+        left -= np.where(go, cost[rows, pick], 0)
+    return seq.resolved(a, b, paired, n=n, final=True), n
+
+
+@functools.cache
+def budget_null_rates(seed=10) -> tuple[dict, dict]:
+    """Family-wise false-resolution rate per (paired, k, extra) with no true difference, racing and
+    closed out; and the freezing scheduler's at the middle budget, on the same studies."""
+    rng = np.random.default_rng(seed)
+    ours, frozen = {}, {}
+    for paired in (True, False):
+        for k in FAMILIES:
+            a, b = _split(_study(rng, SIMS, k, seq.N_MAX, paired))
+            for extra in BUDGETS:
+                ours[(paired, k, extra)] = budget_race(a, b, paired, extra)[0].any(-1).mean()
+            frozen[(paired, k)] = budget_race(a, b, paired, BUDGETS[1], "freeze")[0].any(-1).mean()
+    return ours, frozen
+
+
+def test_a_budgeted_race_closed_out_resolves_at_most_5_percent_of_null_studies():
+    ours = budget_null_rates()[0]
+    print({key: round(float(v), 4) for key, v in ours.items()})
+    assert max(ours.values()) <= BOUND, max(ours.items(), key=lambda kv: kv[1])
+    assert np.mean(list(ours.values())) <= ALPHA
+
+
+def test_stopping_where_the_closeout_would_pass_breaks_the_rate():
+    # the check has teeth: the close-out is valid for racing's choices, not for any
+    frozen = budget_null_rates()[1]
+    print({key: round(float(v), 4) for key, v in frozen.items()})
+    assert np.mean(list(frozen.values())) > 1.5 * ALPHA
+    # every paired design (measured: 8 to 10%); Welch's large families are conservative enough
+    # at 3 to 5 repeats to hide it
+    assert all(v > BOUND for (paired, _), v in frozen.items() if paired)
+
+
+def test_a_budgeted_race_resolves_what_the_fixed_design_of_its_first_pass_does_and_more():
+    """Value 0 EFFECT seed sds better than every other: the share of studies that resolve value 0
+    against value 1.  With no trials past the first pass, the close-out is the fixed 3-repeat
+    design (its levels are capped at it); every trial racing adds can only help."""
+    rng = np.random.default_rng(11)
+    se = np.sqrt(0.25 / SIMS)
+    for paired in (True, False):
+        for k in (2, 4, 8):
+            a, b = _split(_study(rng, SIMS, k, seq.N_MAX, paired, best=EFFECT))
+            fixed = resolved(a[..., : seq.N_MIN], b[..., : seq.N_MIN], paired)[:, 0].mean()
+            got = [budget_race(a, b, paired, extra)[0][:, 0].mean() for extra in BUDGETS]
+            print(paired, k, round(float(fixed), 3), [round(float(g), 3) for g in got])
+            assert got[0] >= fixed - 2 * se, (paired, k)
+            assert got[0] <= got[1] <= got[2] and got[2] > fixed + 0.2, (paired, k)
 
 
 # -- the boundaries -----------------------------------------------------------------------------------
@@ -138,6 +229,27 @@ def test_the_boundaries_spend_the_planned_error_at_each_look():
         assert np.abs(got - planned).max() < 4 * np.sqrt(planned.max() / 100_000), (paired, got, planned)
     assert seq.spent(1.0) == pytest.approx(ALPHA)
     assert seq.spent(0.3) < ALPHA / 100  # three repeats out of ten spend almost nothing
+
+
+def test_the_closeout_spends_the_rest_of_the_level_at_any_last_look():
+    rng = np.random.default_rng(12)
+    for paired in (True, False):
+        a = rng.standard_normal((100_000, seq.N_MAX))
+        b = np.zeros_like(a) if paired else rng.standard_normal(a.shape)
+        p = seq.look_pvalues(a, b, paired)
+        interim, last = seq.nominal_levels(ALPHA, paired), seq.closeout_levels(ALPHA, paired)
+        for k in range(len(LOOKS)):
+            rate = ((p[:, :k] <= interim[:k]).any(1) | (p[:, k] <= last[k])).mean()
+            tol = 3 * np.sqrt(ALPHA / 100_000)
+            assert rate <= ALPHA + tol, (paired, k, rate)
+            # all of 5%, where the level is not capped at the fixed test's (Welch's at 3 to 6
+            # repeats is, and spends 3.5% to 4.8% there, measured)
+            if last[k] < ALPHA:
+                assert rate >= ALPHA - tol, (paired, k, rate)
+        assert np.all(last >= interim) and np.all(last <= ALPHA)
+        assert last[-1] == pytest.approx(interim[-1], abs=5e-4)  # the planned last look: the same up to Monte Carlo
+        table = seq.level_table(8, paired, last=True)  # Holm's hand-on needs it to widen with the level
+        assert np.all(np.diff(table, axis=0) <= 0)
 
 
 def test_the_boundaries_widen_with_the_level_at_every_look():
@@ -180,26 +292,46 @@ def test_a_resolved_comparison_stays_resolved_and_looks_past_the_maximum_are_ref
 # -- futility and the value of one more repeat ----------------------------------------------------------
 
 
-def test_final_power_is_stats_power_at_the_last_looks_level():
-    for paired in (True, False):
-        level = seq.nominal_levels(ALPHA / 3, paired)[-1]
-        got = float(seq.final_power(0.8, 1.0, paired, open_comparisons=3))
-        assert got == pytest.approx(power(seq.N_MAX, 0.8, 1.0, paired, alpha=level))
-
-
-def test_futility():
+def test_futility_is_conditional_power_under_10_percent():
     sd = 1.0
-    assert seq.futile(0.05, sd, True)  # a tiny effect cannot reach 80% within 10 repeats
-    assert not seq.futile(2.0, sd, True)
-    assert seq.futile(0.0, sd, False)
-    # the same effect: futile unpaired, not paired, and futile in a large family of open comparisons
-    assert seq.futile(1.2, sd, False) and not seq.futile(1.2, sd, True)
-    assert not seq.futile(1.3, sd, True, open_comparisons=1) and seq.futile(1.3, sd, True, open_comparisons=7)
-    assert not seq.futile(np.nan, sd, True)  # no evidence yet
+    # three repeats at 2 sds, paired: raced on, 10 repeats resolve it almost surely
+    assert seq.conditional_power(3, 2.0, sd, True) > 0.95 and not seq.futile(3, 2.0, sd, True)
+    assert seq.futile(3, 0.05, sd, True) and seq.futile(3, 0.0, sd, False)  # next to no difference
+    # a stated difference (the paper's) in place of the observed one
+    assert not seq.futile(3, 0.05, sd, True, effect=2.0)
+    assert not seq.futile(3, 2.0, sd, True, effect=0.0)  # the data so far still count
+    assert seq.futile(8, 0.3, sd, True, effect=0.0)  # but not for long
+    # the same difference: futile unpaired, not paired; in a large family sooner
+    assert seq.futile(3, 0.5, sd, False) and not seq.futile(3, 0.5, sd, True)
+    cps = [float(seq.conditional_power(5, 0.6, sd, True, open_comparisons=j)) for j in (1, 3, 7)]
+    assert cps[0] > cps[1] > cps[2]
+    assert not seq.futile(3, np.nan, sd, True)  # no evidence yet
     effects = np.linspace(0, 3, 31)
-    pw = seq.final_power(effects, sd, True)
-    assert np.all(np.diff(pw) > -1e-6) and pw[0] < 0.05 and pw[-1] > 0.99  # scipy's nct: 1e-9 of noise
-    assert seq.futile(effects, sd, True).tolist() == (pw < 0.8).tolist()
+    cp = seq.conditional_power(4, effects, sd, True)
+    assert np.all(np.diff(cp) >= 0) and np.all(np.diff(cp[:10]) > 0) and cp[0] < 0.01 and cp[-1] > 0.999
+    assert seq.futile(4, effects, sd, True).tolist() == (cp < seq.FUTILITY).tolist()
+    # at the last look nothing is to come: the look decides
+    assert float(seq.conditional_power(seq.N_MAX, 1.0, sd, True)) == 1.0
+    assert float(seq.conditional_power(seq.N_MAX, 0.1, sd, True)) == 0.0
+
+
+def test_conditional_power_is_right_on_average_and_optimistic_with_few_repeats():
+    """Paired comparisons at a true 0.7 sds, 4 repeats in: the estimate at the true difference
+    against the share that the 6 repeats to come take past the last look's level.  With the
+    spread known it is within 5 points (the normal model, 0.35 for 0.40 measured).  With the
+    spread estimated from 4 repeats it is optimistic (1 / s over-estimates 1 / sd by 38% on
+    average at 3 degrees of freedom: 0.49 measured), so futility errs towards racing on."""
+    rng = np.random.default_rng(7)
+    n, true_diff = 4, 0.7
+    d = true_diff + rng.standard_normal((20_000, seq.N_MAX))
+    p_end = sps.ttest_1samp(d, 0, axis=1).pvalue
+    hit = p_end <= seq.nominal_levels(ALPHA, True)[-1]
+    known = seq.conditional_power(n, d[:, :n].mean(1), 1.0, True, effect=true_diff)
+    assert abs(known.mean() - hit.mean()) < 0.05, (known.mean(), hit.mean())
+    est = seq.conditional_power(n, d[:, :n].mean(1), d[:, :n].std(1, ddof=1), True, effect=true_diff)
+    assert est.mean() > hit.mean()
+    hi = known > np.median(known)  # and it ranks
+    assert hit[hi].mean() > hit[~hi].mean() + 0.1
 
 
 def test_the_value_of_one_more_repeat():
