@@ -298,7 +298,8 @@ def futile(n, diff, sd, paired, effect=None, open_comparisons=1, n_max: int = N_
     tested at ``closeout_levels``, a choice that depends on its data and is simulated with the
     racing in ``tests/reports/test_sequential.py``."""
     cp = conditional_power(n, diff, sd, paired, effect, open_comparisons, n_min, n_max)
-    return np.where(np.isnan(cp), False, cp < FUTILITY)
+    # at n_max no repeat is to come: the comparison has its most repeats, it is not futile
+    return np.where(np.isnan(cp) | (np.asarray(n) >= n_max), False, cp < FUTILITY)
 
 
 def next_look_chance(n, diff, sd, paired, open_comparisons=1, n_min: int = N_MIN, n_max: int = N_MAX) -> np.ndarray:

@@ -313,6 +313,7 @@ def test_futility_is_conditional_power_under_10_percent():
     # at the last look nothing is to come: the look decides
     assert float(seq.conditional_power(seq.N_MAX, 1.0, sd, True)) == 1.0
     assert float(seq.conditional_power(seq.N_MAX, 0.1, sd, True)) == 0.0
+    assert not seq.futile(seq.N_MAX, 0.1, sd, True)  # it has its most repeats, which racing says
 
 
 def test_conditional_power_is_right_on_average_and_optimistic_with_few_repeats():
