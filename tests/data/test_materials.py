@@ -329,3 +329,40 @@ def test_no_narrow_frequency_band_is_a_label_shortcut():
     ratios = {(a, b): _loo_1nn(F[:, (f >= a) & (f < b)], ds.y) / full for a, b in _bands()}
     (a, b), worst = max(ratios.items(), key=lambda kv: kv[1])
     assert worst < 0.7, f"{a:.0f}-{b:.0f} Hz alone gives {worst:.2f} of the full spectrum's 1-NN accuracy"
+
+
+def test_no_slow_band_static_level_or_spread_parameter_is_a_label_shortcut():
+    """Below the bands above: the spectrum under 10 Hz with no detrending (the settling and the
+    force controller's wander live there), the static level and map (each taxel's mean), and each
+    generator parameter's per-sample value on its own.  Measured at 12 samples a class: full
+    spectrum 0.47; under 10 Hz 0.33 of it, static map 0.20, static level 0.05.  Of the parameters
+    spread per sample, the grating period alone tells 35% of samples' classes (materials without
+    a grating share period 0) and compliance 17%: none separates the classes alone, so neither is
+    widened.  Four parameters (peak_q, harmonic_decay, v_stribeck_mm_s, slip_jitter) and the weft
+    ratio are material constants, not spread: they name the class by construction, and the
+    signal tests here and above are what bound how much of them a classifier can read."""
+    from tactile_tune.data import materials as m
+
+    n = 12
+    ds = generate_materials(seed=0, samples_per_class=n)
+    full = _loo_1nn(_log_psd(ds.X), ds.y)
+    X = ds.X.reshape(ds.X.shape[0], ds.X.shape[1], 16)
+    f, p = welch(X, fs=750, nperseg=256, axis=1, detrend=False)
+    static = X.mean(axis=1)
+    signals = {
+        "under 10 Hz": np.log(p[:, f < 10].mean(axis=2) + 1e-9),
+        "static map": static,
+        "static level": static.mean(axis=1, keepdims=True),
+    }
+    ratios = {k: _loo_1nn(F, ds.y) / full for k, F in signals.items()}
+    assert max(ratios.values()) < 0.7, ratios
+    # each spread parameter's per-sample values, drawn as generate_materials draws them first
+    params = m._material_params(0)
+    per_sample: dict[str, list] = {}
+    for k in range(len(MATERIAL_NAMES)):
+        q = m._local_params(dict(zip(m._PARAMS, params[k])), n, np.random.default_rng([0, 0xDA7A, k]))
+        for name in m._LOCAL_SPREAD:
+            per_sample.setdefault(name, []).append(q[name])
+    alone = {k: _loo_1nn(np.concatenate(v)[:, None], ds.y) for k, v in per_sample.items()}
+    assert max(alone.values()) < 0.5, alone  # no spread parameter names most samples' class
+    assert alone["compliance"] < alone["period_mm"]
