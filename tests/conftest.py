@@ -18,6 +18,8 @@ import pytest  # noqa: E402
 SLOW_UNITS = {
     "orchestrator/test_overwrite_safety.py::test_overwrite_of_a_does_not_delete_another_sweep_called_a_best",
     "reports/test_sequential.py::test_no_true_difference_resolves_at_most_5_percent_of_adaptive_studies",
+    "reports/test_sequential.py::test_a_budgeted_race_closed_out_resolves_at_most_5_percent_of_null_studies",
+    "reports/test_sequential.py::test_a_budgeted_race_resolves_what_the_fixed_design_of_its_first_pass_does_and_more",
     "orchestrator/test_interrupt.py::test_sigterm_is_taken_back_from_ray_init",
     "trainables/test_glove.py::test_train_glove_runs_an_epoch_and_checkpoints_it",
     "data/test_degenerate_files.py::test_a_glove_file_without_test_recordings_is_refused_before_any_trial",
