@@ -31,7 +31,8 @@ SPLIT_FILE = "split.json"
 # -- glove -------------------------------------------------------------------------------------
 def build_model(cfg: dict, n_classes: int) -> torch.nn.Module:
     """The network of a glove trial's config, the one its checkpointed weights fit."""
-    return create_model(cfg["arch"], n_classes=n_classes, n_frames=cfg["n_frames"], dropout=cfg["dropout"])
+    extra = {"fusion": cfg["fusion"]} if "fusion" in cfg else {}  # only where a sweep set one
+    return create_model(cfg["arch"], n_classes=n_classes, n_frames=cfg["n_frames"], dropout=cfg["dropout"], **extra)
 
 
 def save_glove_state(d: Path, model, opt, sched, epoch: int, scaler=None) -> None:

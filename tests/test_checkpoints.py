@@ -97,3 +97,8 @@ class _Unsafe:
     def _mark():
         _Unsafe.loaded = True
         return None
+
+
+def test_the_model_a_config_builds_follows_its_fusion():
+    assert ck.build_model(CFG, 5).fuse is not None  # no key: STAG's head, as recorded trials had
+    assert ck.build_model({**CFG, "fusion": "mean"}, 5).fuse is None

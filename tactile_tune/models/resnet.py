@@ -14,8 +14,10 @@ One :class:`ResNet` class and a table of configurations, as in torchvision's
 Inputs are ``(B, N, 32, 32)``: N frames of one recording.  Every frame goes
 through the same trunk (shared weights, run as one batch of ``B*N`` frames);
 for N > 1 the N final feature maps are concatenated on channels, fused by a 1x1
-conv back to the trunk width, and average-pooled (the STAG code's choice).  With
-N = 1 there is no fusion layer, so the network is exactly the paper's.
+conv back to the trunk width, and average-pooled (the STAG code's choice; its size grows
+with N x C^2).  ``fusion="mean"`` averages the N maps instead: no parameters, the same
+network at every N.  With N = 1 there is no fusion layer, so the network is exactly the
+paper's.
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ import torch
 import torch.nn as nn
 
 from tactile_tune.models.registry import register_model
+
+FUSIONS = ("conv", "mean")  # how N > 1 frames' maps become one: STAG's 1x1 conv head, or their mean
 
 
 def conv3x3(cin: int, cout: int, stride: int = 1) -> nn.Conv2d:
@@ -111,9 +115,12 @@ class ResNet(nn.Module):
         n_frames: int = 1,
         dropout: float = 0.0,
         stem: str = "3x3",
+        fusion: str = "conv",
     ):
         super().__init__()
-        self.n_frames = n_frames
+        if fusion not in FUSIONS:
+            raise ValueError(f"unknown fusion {fusion!r}; known: {', '.join(FUSIONS)}")
+        self.n_frames, self.fusion = n_frames, fusion
         first = conv3x3(1, 64) if stem == "3x3" else nn.Conv2d(1, 64, 7, stride=2, padding=3, bias=False)  # 32 -> 16
         self.stem = nn.Sequential(
             first,
@@ -133,10 +140,11 @@ class ResNet(nn.Module):
                 stages.append(nn.Dropout(dropout))
         self.trunk = nn.Sequential(self.stem, *stages)
         self.feature_dim = cin
-        # 1x1 fusion of the N concatenated maps; absent for N = 1 (the paper's network).
+        # 1x1 fusion of the N concatenated maps; absent for N = 1 (the paper's network) and for
+        # the parameter-free mean over the frames' maps.
         self.fuse = (
             None
-            if n_frames == 1
+            if n_frames == 1 or fusion == "mean"
             else nn.Sequential(conv1x1(n_frames * cin, cin), nn.BatchNorm2d(cin), nn.ReLU(inplace=True))
         )
         self.pool = nn.AdaptiveAvgPool2d(1)
@@ -151,6 +159,8 @@ class ResNet(nn.Module):
         maps = self.trunk(x.reshape(b * n, 1, *x.shape[2:]))  # all B*N frames as one batch
         if self.fuse is not None:
             maps = self.fuse(maps.reshape(b, n * maps.shape[1], *maps.shape[2:]))
+        elif n > 1:  # fusion "mean"
+            maps = maps.reshape(b, n, *maps.shape[1:]).mean(1)
         return self.pool(maps).flatten(1)
 
     def forward_head(self, features: torch.Tensor) -> torch.Tensor:
@@ -162,30 +172,32 @@ class ResNet(nn.Module):
 
 
 @register_model("glove")
-def resnet10_v1(n_classes: int = 27, n_frames: int = 1, dropout: float = 0.4) -> ResNet:
+def resnet10_v1(n_classes: int = 27, n_frames: int = 1, dropout: float = 0.4, fusion: str = "conv") -> ResNet:
     """The glove paper's ResNet10-v1: stem, 2x64 BasicBlocks, dropout, 2x128 BasicBlocks, FC."""
-    return ResNet(BasicBlock, [2, 2], [64, 128], n_classes, n_frames, dropout)
+    return ResNet(BasicBlock, [2, 2], [64, 128], n_classes, n_frames, dropout, fusion=fusion)
 
 
 @register_model("glove")
-def resnet18(n_classes: int = 27, n_frames: int = 1, dropout: float = 0.4) -> ResNet:
+def resnet18(n_classes: int = 27, n_frames: int = 1, dropout: float = 0.4, fusion: str = "conv") -> ResNet:
     """The paper's ResNet18 baseline: torchvision's stem (7x7/2 + max-pool) and BasicBlock [2,2,2,2]."""
-    return ResNet(BasicBlock, [2, 2, 2, 2], [64, 128, 256, 512], n_classes, n_frames, dropout, stem="7x7")
+    widths = [64, 128, 256, 512]
+    return ResNet(BasicBlock, [2, 2, 2, 2], widths, n_classes, n_frames, dropout, stem="7x7", fusion=fusion)
 
 
 @register_model("glove")
-def resnet50(n_classes: int = 27, n_frames: int = 1, dropout: float = 0.4) -> ResNet:
+def resnet50(n_classes: int = 27, n_frames: int = 1, dropout: float = 0.4, fusion: str = "conv") -> ResNet:
     """The paper's ResNet50 baseline: torchvision's stem (7x7/2 + max-pool) and Bottleneck [3,4,6,3]."""
-    return ResNet(Bottleneck, [3, 4, 6, 3], [64, 128, 256, 512], n_classes, n_frames, dropout, stem="7x7")
+    widths = [64, 128, 256, 512]
+    return ResNet(Bottleneck, [3, 4, 6, 3], widths, n_classes, n_frames, dropout, stem="7x7", fusion=fusion)
 
 
 @register_model("glove")
-def resnet18_3x3(n_classes: int = 27, n_frames: int = 1, dropout: float = 0.4) -> ResNet:
+def resnet18_3x3(n_classes: int = 27, n_frames: int = 1, dropout: float = 0.4, fusion: str = "conv") -> ResNet:
     """Ablation: ResNet18's stages behind ResNet10-v1's 3x3/1 stem (depth without the stem change)."""
-    return ResNet(BasicBlock, [2, 2, 2, 2], [64, 128, 256, 512], n_classes, n_frames, dropout)
+    return ResNet(BasicBlock, [2, 2, 2, 2], [64, 128, 256, 512], n_classes, n_frames, dropout, fusion=fusion)
 
 
 @register_model("glove")
-def resnet50_3x3(n_classes: int = 27, n_frames: int = 1, dropout: float = 0.4) -> ResNet:
+def resnet50_3x3(n_classes: int = 27, n_frames: int = 1, dropout: float = 0.4, fusion: str = "conv") -> ResNet:
     """Ablation: ResNet50's stages behind ResNet10-v1's 3x3/1 stem."""
-    return ResNet(Bottleneck, [3, 4, 6, 3], [64, 128, 256, 512], n_classes, n_frames, dropout)
+    return ResNet(Bottleneck, [3, 4, 6, 3], [64, 128, 256, 512], n_classes, n_frames, dropout, fusion=fusion)

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from tactile_tune.data.stag import NORMALIZATIONS, SPLITS
 from tactile_tune.errors import InputError
 from tactile_tune.models.registry import model_names
+from tactile_tune.models.resnet import FUSIONS
 from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, check_profile, fmt, shown, typed
 from tactile_tune.search_spaces.glove_profiles import PROFILES, GloveProfile
 from tactile_tune.trials import BEST_SEED_BASE, TrialConfig
@@ -121,6 +122,9 @@ SETTABLE = {  # key -> (type, low, high, low is open)
     "split": (str, None, None, False),
     "precision": (str, None, None, False),
     "normalization": (str, None, None, False),
+    # How N > 1 frames are fused (models/resnet.py): "conv", STAG's 1x1 head (the default, and
+    # what a trial without the key trains), or "mean", the parameter-free mean of the frames' maps.
+    "fusion": (str, None, None, False),
     # Fault injection, for testing a sweep's resilience: every trial raises at this epoch.
     "fail_at_epoch": (int, 1, None, False),
 }
@@ -139,7 +143,12 @@ def parse_overrides(sets: dict[str, str]) -> dict:
         out[key] = typed(key, raw, kind, lo, hi, lo_open) if kind is not str else raw
     if "arch" in out and out["arch"] not in model_names("glove"):
         raise InputError(f"unknown model {out['arch']!r}; known: {', '.join(model_names('glove'))}")
-    for key, known in (("split", SPLITS), ("precision", PRECISIONS), ("normalization", NORMALIZATIONS)):
+    for key, known in (
+        ("split", SPLITS),
+        ("precision", PRECISIONS),
+        ("normalization", NORMALIZATIONS),
+        ("fusion", FUSIONS),
+    ):
         if key in out and out[key] not in known:
             raise InputError(f"unknown {key} {out[key]!r}; known: {', '.join(known)}")
     return out
@@ -242,7 +251,7 @@ def _study_trials(study: Study, prof: GloveProfile, over: dict, threads: int) ->
             values = (max(curve),)
     repeats = over.get("repeats", prof.repeats)
     fixed = {k: v for k, v in over.items() if k in BASE}
-    data = {"normalization": over["normalization"]} if "normalization" in over else {}
+    data = {k: over[k] for k in ("normalization", "fusion") if k in over}
     trials = []
     for value in values:
         cfg = {**BASE, **study.fixed, **prof.study_fixed.get(study.name, {})}
@@ -331,7 +340,8 @@ def search_plan(
             "normalization",
         ):
             raise InputError(
-                f"cannot search {shown(k)}; searchable: lr, batch_size, dropout, n_frames, epochs, lr_period, arch"
+                f"cannot search {shown(k)}; searchable: lr, batch_size, dropout, n_frames, epochs, lr_period, "
+                "arch, fusion"
             )
         check_dist(k, d)
     dists = {k: d for k, d in dists.items() if k not in over}
@@ -357,8 +367,7 @@ def search_plan(
     )
     n_values = sorted({int(v) for v in _n_values(dists.get("n_frames"), base["n_frames"])})
     what = ", ".join(f"{k} {d.describe()}" for k, d in sorted(dists.items()))
-    if "normalization" in over:
-        base["normalization"] = over["normalization"]
+    base.update({k: over[k] for k in ("normalization", "fusion") if k in over})
     return SweepPlan(
         "glove_grid",
         name,

@@ -43,6 +43,26 @@ def test_frames_share_one_trunk():
     torch.testing.assert_close(both, torch.cat([a, b]))
 
 
+@pytest.mark.parametrize("name", GLOVE)
+def test_mean_fusion_has_no_parameters_and_averages_the_frames_maps(name):
+    torch.manual_seed(0)
+    conv = create_model(name, n_frames=7)
+    mean = create_model(name, n_frames=7, fusion="mean")
+    one = create_model(name, n_frames=1)
+    count = lambda m: sum(p.numel() for p in m.parameters())  # noqa: E731
+    head = count(conv.fuse)  # N*C*C + 2C: grows with N
+    assert head == 7 * conv.feature_dim**2 + 2 * conv.feature_dim
+    assert mean.fuse is None and count(mean) == count(one) == count(conv) - head
+    # the same weights: a sample's features are the mean of its frames' pooled maps
+    mean.load_state_dict(one.state_dict())
+    mean.eval(), one.eval()
+    x = torch.randn(2, 7, 32, 32)
+    maps = torch.stack([one.trunk(x[:, i : i + 1]) for i in range(7)], 1).mean(1)
+    torch.testing.assert_close(mean.forward_features(x), one.pool(maps).flatten(1))
+    with pytest.raises(ValueError, match="unknown fusion 'max'"):
+        create_model(name, n_frames=2, fusion="max")
+
+
 # Worked out by hand, per network on a (1, 32, 32) frame with 27 classes (BN: 2 per channel).
 # BasicBlock(cin, w): 9*cin*w + 9*w*w + 4w, plus cin*w + 2w when it projects the shortcut.
 # Bottleneck(cin, w): cin*w + 9*w*w + w*4w + 2w + 2w + 8w, plus cin*4w + 8w when it projects.

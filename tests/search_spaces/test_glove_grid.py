@@ -100,6 +100,16 @@ def test_plans_are_the_ones_recorded_sweeps_were_built_from():
     assert _rows_digest(plan("lr", "smoke", sets, threads=1).trials) == "3b458b12c302ec8d"
 
 
+def test_a_fusion_is_set_on_every_trial_only_when_asked_for():
+    # unset, no trial carries the key (the digests above hold), and the model is STAG's head
+    assert not any("fusion" in t.config for t in plan("all", "smoke", {}).trials)
+    mean = plan("nframes", "smoke", {"fusion": "mean"}).trials
+    assert mean and all(t.config["fusion"] == "mean" for t in mean)
+    assert search_plan("smoke", {"fusion": "mean"}, 1, 4, "tpe", "fifo").search.base["fusion"] == "mean"
+    with pytest.raises(InputError, match="unknown fusion 'max'; known: conv, mean"):
+        plan("nframes", "smoke", {"fusion": "max"})
+
+
 def test_the_best_configuration_repeats_with_fresh_seeds_as_recorded():
     base = search_plan("smoke", {}, 1, 4, "tpe", "fifo").search.base
     best = complete_spec({**base, "lr": 0.00123456, "batch_size": 64, "dropout": 0.25, "n_frames": 2}, "abc123")
