@@ -159,7 +159,9 @@ class ResNet(nn.Module):
         maps = self.trunk(x.reshape(b * n, 1, *x.shape[2:]))  # all B*N frames as one batch
         if self.fuse is not None:
             maps = self.fuse(maps.reshape(b, n * maps.shape[1], *maps.shape[2:]))
-        elif n > 1:  # fusion "mean"
+        elif n > 1:
+            if self.fusion != "mean":
+                raise ValueError(f"a network built for {self.n_frames} frame(s) was given {n}")
             maps = maps.reshape(b, n, *maps.shape[1:]).mean(1)
         return self.pool(maps).flatten(1)
 

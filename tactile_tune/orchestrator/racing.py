@@ -154,6 +154,8 @@ class RacingSearcher(Searcher):
         self.results: dict[str, dict[str, dict[str, float]]] = {}  # key -> epoch -> metric -> value; {} failed
         self.diverged: list[str] = []  # running trial ids that reported a non-finite loss
         self.finished: str | None = None  # "budget" or "done" once FINISHED was returned
+        # A resume of a race that had ended: it suggests nothing, and its record stays as it was.
+        self.ended_before: str | None = None
 
     # -- Ray Tune's interface ------------------------------------------------------------------
     def set_search_properties(self, metric, mode, config, **spec) -> bool:
@@ -476,7 +478,14 @@ class Racing:
     def _futile(self, s: _Status, paired: bool, open_count: int) -> bool:
         return bool(
             sequential.futile(
-                len(s.pairs), s.diff, s.sd, paired, s.comp.paper_diff, max(1, open_count), self.n_max, self.n_min
+                len(s.pairs),
+                s.diff,
+                s.sd,
+                paired,
+                effect=s.comp.paper_diff,
+                open_comparisons=max(1, open_count),
+                n_min=self.n_min,
+                n_max=self.n_max,
             )
         )
 

@@ -500,8 +500,8 @@ def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id
         ) from None
     logger.interrupted = watch.interrupted
     try:
-        if racer is not None:
-            logger.raced = _record_racing(logger.client, parent_id, racer, plan.race)
+        if racer is not None:  # an ended race's racing.json and tag are kept as its end wrote them
+            logger.raced = racer.ended_before or _record_racing(logger.client, parent_id, racer, plan.race)
         repaired = logger.reconcile(results)
     except Exception as e:
         raise SweepFailure(
@@ -526,6 +526,7 @@ def _racing(plan: SweepPlan, prepared: Prepared, opts: RunOptions, client, exp_i
     race = plan.race
     slots = _slots(opts)
     ended = client.get_run(parent_id).data.tags.get(f"{TAG}racing")
+    # An ended race runs no trial, so there is no rate to time (and none is recorded for it).
     rate = 1.0 if ended in ENDED else budget.calibrate(plan.trials, prepared.params["bundle"])[0]
     deadline = None if race.budget_s is None else opts.started + race.budget_s
     searcher = rebuild(
@@ -542,7 +543,7 @@ def _racing(plan: SweepPlan, prepared: Prepared, opts: RunOptions, client, exp_i
     if ended in ENDED:
         # Its verdicts closed out each comparison at its last look; more repeats would test
         # them a second time at the level already spent (reports/sequential.py).
-        searcher.finished = ended
+        searcher.finished = searcher.ended_before = ended
         print(
             f"the race of {plan.space} sweep ended ({ended}) and its verdicts are final: no repeats are "
             f"added; to race further, start a new sweep with --name",

@@ -47,17 +47,21 @@ computing the p-values themselves.
 **The last look: the close-out.**  O'Brien-Fleming spending keeps its error for the looks near
 ``N_MAX``, and a budget of minutes ends most comparisons at 3 to 5 repeats, where the interim
 levels (3e-4 at 3) resolve next to nothing: a difference of 27 points over 3 repeats, its
-interval 10 points wide, stayed "not resolved".  So once a race has ended (budget spent, or every
-comparison settled), each comparison's last look spends all its level left (``closeout_levels``:
-about 0.0497 of 0.05 at 3 repeats), as a fixed design of that many repeats would, less what the
-earlier looks spent.  Lan & DeMets' spending approach allows an analysis to be made the last
-when that choice is not driven by the comparison's own data.  Racing's choices are: a
-comparison near its boundary is worth more and gets the repeats, so its last look comes when the
-budget ends; one far from it gets none, or is dropped as futile.  That is the opposite of
-stopping where the test would pass, which is what inflates error, but it is no proof, so
-``tests/reports/test_sequential.py`` simulates the racing itself (shared budgets, futility,
-families of 1 to 7, paired and Welch) and checks the family-wise rate, and checks that a
-scheduler that does stop where the close-out would pass breaks it.  A race that was
+interval 10 points wide, stayed "not resolved".  So once a race has ended (budget spent, or
+every comparison settled), each comparison's last look spends all its level left
+(``closeout_levels``: the fixed test's 0.05 at 3 repeats, where no earlier look has spent any;
+less what the earlier looks spent, after more), as a fixed design of that many repeats would.
+Lan & DeMets' spending approach allows an analysis to be made the last when that choice is not
+driven by the comparison's own data.  Racing's choices are: a comparison near its boundary is
+worth more and gets the repeats, so its last look comes when the budget ends; one far from it
+gets none, or is dropped as futile (also against a paper difference its data contradict, which
+can then resolve it as contradicted).  That is mostly the opposite of stopping where the test
+would pass, which is what inflates error, but it is no proof, so
+``tests/reports/test_sequential.py`` simulates the racing itself (shared budgets, futility by
+the observed difference or a stated one of either sign, families of 1 to 7, paired and Welch)
+and checks the family-wise rate, and checks that a scheduler that does stop where the
+close-out would pass breaks it.  Not simulated: two families sharing a cell (cluster at N = 2
+reads the trials of "N=2 vs N=1"), whose last looks then move together.  A race that was
 interrupted is judged at the interim levels (its comparisons may still get repeats), and a race
 that has ended is not raced again (``orchestrator/sweep.py``): a second last look would spend
 the level twice.
@@ -138,8 +142,8 @@ def closeout_levels(level: float, paired: bool, n_min: int = N_MIN, n_max: int =
 
     Read off the same simulated null comparisons as ``nominal_levels``: among those that have not
     crossed at the looks before n, the largest p-value that lets the rest of the error cross at n.
-    At 3 repeats it is ``level`` less the first look's share (about 0.0497 at level 0.05: almost
-    the fixed test's), at ``n_max`` the last look's ``nominal_levels``.  A comparison whose
+    At the first look it is the fixed test's ``level`` (no look before it has spent any); at
+    ``n_max`` the last look's ``nominal_levels``.  A comparison whose
     repeats end before ``n_max`` (the budget ran out, or racing dropped it) is tested at its last
     look with this level: the
     Lan-DeMets argument that any look may be made the last holds when that choice does not
@@ -198,6 +202,8 @@ def crossed(p, paired: bool, n_min: int = N_MIN, n_max: int = N_MAX, last=None) 
     if last is None:
         return out
     last = np.broadcast_to(np.asarray(last, dtype=int), p.shape[:-1])
+    if np.any(last >= looks):
+        raise ValueError(f"a last look at index {int(last.max())} of {looks} looks taken")
     at = np.clip(last, 0, max(looks - 1, 0))
     p_last = np.take_along_axis(p, at[..., None], -1) if looks else np.full(p.shape[:-1] + (1,), np.nan)
     final = level_table(m, paired, n_min, n_max, last=True).T[at]  # (..., m, m levels)
@@ -266,7 +272,7 @@ FUTILITY = 0.10  # racing drops a comparison whose chance of resolving within n_
 
 
 def conditional_power(
-    n, diff, sd, paired, effect=None, open_comparisons=1, n_min: int = N_MIN, n_max: int = N_MAX
+    n, diff, sd, paired, *, effect=None, open_comparisons=1, n_min: int = N_MIN, n_max: int = N_MAX
 ) -> np.ndarray:
     """The chance that a comparison with ``n`` repeats so far (observed difference ``diff``, spread
     ``sd``) resolves at its last look if it is raced on to ``n_max`` repeats and the true
@@ -290,14 +296,19 @@ def conditional_power(
     return np.where(sd == 0, np.where(diff == 0, 0.0, 1.0), out)
 
 
-def futile(n, diff, sd, paired, effect=None, open_comparisons=1, n_max: int = N_MAX, n_min: int = N_MIN) -> np.ndarray:
+def futile(
+    n, diff, sd, paired, *, effect=None, open_comparisons=1, n_min: int = N_MIN, n_max: int = N_MAX
+) -> np.ndarray:
     """Whether racing a comparison on is futile: its ``conditional_power`` of resolving within
     ``n_max`` repeats, at ``effect`` (a stated difference, such as the paper's) or else the observed
     one, is under ``FUTILITY`` (10%).  Undefined inputs (NaN) are not futile: there is no evidence
-    yet.  Dropping a futile comparison never resolves anything by itself: its last look is then
-    tested at ``closeout_levels``, a choice that depends on its data and is simulated with the
-    racing in ``tests/reports/test_sequential.py``."""
-    cp = conditional_power(n, diff, sd, paired, effect, open_comparisons, n_min, n_max)
+    yet.  A comparison dropped as futile has its last look tested at ``closeout_levels`` once the
+    race ends, so the drop can resolve it (a difference against the paper's sign, say): a choice
+    that depends on its data, simulated with the racing, paper differences included, in
+    ``tests/reports/test_sequential.py``."""
+    cp = conditional_power(
+        n, diff, sd, paired, effect=effect, open_comparisons=open_comparisons, n_min=n_min, n_max=n_max
+    )
     # at n_max no repeat is to come: the comparison has its most repeats, it is not futile
     return np.where(np.isnan(cp) | (np.asarray(n) >= n_max), False, cp < FUTILITY)
 

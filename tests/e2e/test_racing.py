@@ -110,4 +110,5 @@ def test_a_budget_the_first_pass_does_not_fit_runs_the_headline_studies_first(tm
     text = again.communicate(timeout=300)[0]
     assert again.returncode == 0 and "Traceback" not in text, text
     assert "ended (budget) and its verdicts are final: no repeats are added" in text, text
-    assert len(_runs(db)[2]) == len(kids)
+    client, parent, after = _runs(db)
+    assert len(after) == len(kids) and _racing_json(client, parent) == racing  # its record as its end wrote it

@@ -61,6 +61,8 @@ def test_mean_fusion_has_no_parameters_and_averages_the_frames_maps(name):
     torch.testing.assert_close(mean.forward_features(x), one.pool(maps).flatten(1))
     with pytest.raises(ValueError, match="unknown fusion 'max'"):
         create_model(name, n_frames=2, fusion="max")
+    with pytest.raises(ValueError, match="built for 1 frame"):  # not silently averaged
+        one(x)
 
 
 # Worked out by hand, per network on a (1, 32, 32) frame with 27 classes (BN: 2 per channel).

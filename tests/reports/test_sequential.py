@@ -128,7 +128,7 @@ def test_the_adaptive_rule_needs_fewer_trials_for_the_power():
 BUDGETS = (0, 5, 40)  # trials after the first pass: none, a few, enough for most comparisons
 
 
-def budget_race(a, b, paired: bool, extra: int, schedule: str = "racing"):
+def budget_race(a, b, paired: bool, extra: int, schedule: str = "racing", effect=None):
     """The racing scheduler's rule (``orchestrator/racing.py``) on (sims, m, N_MAX) repeats of a
     family of m comparisons of value 0 against each other value: every comparison gets N_MIN
     repeats, then ``extra`` more trials go one repeat at a time to the open comparison (not
@@ -136,8 +136,9 @@ def budget_race(a, b, paired: bool, extra: int, schedule: str = "racing"):
     that fits; a repeat costs a trial of the comparison's other cell, and one of value 0's when no
     comparison has had that repeat yet.  Then every comparison's last look is closed out.
     ``schedule="freeze"`` is the scheduler the close-out must not have: it stops racing a
-    comparison as soon as the close-out would resolve it, and races the others.
-    Returns (resolved, repeats per comparison)."""
+    comparison as soon as the close-out would resolve it, and races the others.  ``effect``: the
+    paper's difference futility judges by, as racing does where the paper gives one (None: the
+    observed difference).  Returns (resolved, repeats per comparison)."""
     sims, m, _ = a.shape
     p = seq.look_pvalues(a, b, paired)
     at_look = [t_tests(a[..., :k], b[..., :k], paired, interval=False) for k in LOOKS]
@@ -149,7 +150,8 @@ def budget_race(a, b, paired: bool, extra: int, schedule: str = "racing"):
         d, s = np.take_along_axis(diffs, look, -1)[..., 0], np.take_along_axis(sds, look, -1)[..., 0]
         open_in = np.maximum(1, m - done.sum(-1, keepdims=True))
         cost = 1 + (n + 1 > n.max(-1, keepdims=True))
-        ok = ~done & ~seq.futile(n, d, s, paired, None, open_in) & (n < seq.N_MAX) & (cost <= left[:, None])
+        futile = seq.futile(n, d, s, paired, effect=effect, open_comparisons=open_in)
+        ok = ~done & ~futile & (n < seq.N_MAX) & (cost <= left[:, None])
         if schedule == "racing":
             v = seq.lookahead_value(n, d, s, paired, cost.astype(float), open_comparisons=open_in)
         else:
@@ -165,17 +167,27 @@ def budget_race(a, b, paired: bool, extra: int, schedule: str = "racing"):
     return seq.resolved(a, b, paired, n=n, final=True), n
 
 
+# The paper's difference, in spreads of the paired differences (or of one cell, unpaired), that
+# futility may judge by: none (the observed one), one each way.  Against a true difference of 0,
+# a stated +1 keeps comparisons whose data lean its way and drops, as futile, the ones that lean
+# the other way, hard, whose last look is then closed out: the case where a drop can resolve.
+EFFECTS = (None, 1.0, -1.0)
+
+
 @functools.cache
 def budget_null_rates(seed=10) -> tuple[dict, dict]:
-    """Family-wise false-resolution rate per (paired, k, extra) with no true difference, racing and
-    closed out; and the freezing scheduler's at the middle budget, on the same studies."""
+    """Family-wise false-resolution rate per (paired, k, extra, effect) with no true difference,
+    racing and closed out; and the freezing scheduler's at the middle budget, on the same studies."""
     rng = np.random.default_rng(seed)
     ours, frozen = {}, {}
     for paired in (True, False):
+        sd = np.sqrt(2 * (1 - SHARED)) if paired else 1.0
         for k in FAMILIES:
             a, b = _split(_study(rng, SIMS, k, seq.N_MAX, paired))
             for extra in BUDGETS:
-                ours[(paired, k, extra)] = budget_race(a, b, paired, extra)[0].any(-1).mean()
+                for e in EFFECTS if extra else (None,):  # no trial past the first pass: futility is moot
+                    got = budget_race(a, b, paired, extra, effect=None if e is None else e * sd)[0]
+                    ours[(paired, k, extra, e)] = got.any(-1).mean()
             frozen[(paired, k)] = budget_race(a, b, paired, BUDGETS[1], "freeze")[0].any(-1).mean()
     return ours, frozen
 
@@ -184,7 +196,10 @@ def test_a_budgeted_race_closed_out_resolves_at_most_5_percent_of_null_studies()
     ours = budget_null_rates()[0]
     print({key: round(float(v), 4) for key, v in ours.items()})
     assert max(ours.values()) <= BOUND, max(ours.items(), key=lambda kv: kv[1])
-    assert np.mean(list(ours.values())) <= ALPHA
+    # pooled per budget, so that the first pass's conservative designs do not hide the others
+    for extra in BUDGETS:
+        pooled = np.mean([v for key, v in ours.items() if key[2] == extra])
+        assert pooled <= ALPHA, (extra, pooled)
 
 
 def test_stopping_where_the_closeout_would_pass_breaks_the_rate():
@@ -246,7 +261,7 @@ def test_the_closeout_spends_the_rest_of_the_level_at_any_last_look():
             # repeats is, and spends 3.5% to 4.8% there, measured)
             if last[k] < ALPHA:
                 assert rate >= ALPHA - tol, (paired, k, rate)
-        assert np.all(last >= interim) and np.all(last <= ALPHA)
+        assert np.all(last >= interim)  # the last look may spend what the interim ones kept
         assert last[-1] == pytest.approx(interim[-1], abs=5e-4)  # the planned last look: the same up to Monte Carlo
         table = seq.level_table(8, paired, last=True)  # Holm's hand-on needs it to widen with the level
         assert np.all(np.diff(table, axis=0) <= 0)
@@ -283,6 +298,8 @@ def test_a_resolved_comparison_stays_resolved_and_looks_past_the_maximum_are_ref
     assert before.any() and np.all(after[before])
     with pytest.raises(ValueError):
         seq.crossed(np.zeros((3, seq.N_MAX - seq.N_MIN + 2)), True)
+    with pytest.raises(ValueError, match="last look at index 2 of 2"):  # a last look not taken
+        seq.crossed(np.zeros((3, 2)), True, last=np.array([0, 1, 2]))
     assert not seq.resolved(a[..., :2], b[..., :2], True).any()  # no look before N_MIN repeats
     # a constant nonzero difference has no spread: resolved, as stats.compare_paired says
     ones = np.ones((1, 1, 4))
