@@ -80,12 +80,13 @@ def _racing_json(client, parent) -> dict:
 
 
 def test_a_budget_the_first_pass_does_not_fit_runs_the_headline_studies_first(tmp_path, ray_address, data_cache):
-    """20 s on one slot for the smoke grid's 39 first-pass trials (about 80 s of them): the run
-    says so before it starts, runs the studies one after another, the headline one first, starts
-    no trial after the budget, and reports the studies it did not reach."""
+    """40 s on one slot for the smoke grid's 39 first-pass trials (about 80 s of them on an idle
+    machine; the command's start counts against the budget, and under load 20 s left no trial at
+    all): the run says so before it starts, runs the studies one after another, the headline one
+    first, starts no trial after the budget, and reports the studies it did not reach."""
     (tmp_path / ".tactile_tune").symlink_to(data_cache, target_is_directory=True)
     db, name = tmp_path / "mlflow.db", "short"
-    args = ["run", "glove_grid", "--profile", "smoke", "--repeats", "auto", "--budget", "20s", "--max-concurrent", "1"]
+    args = ["run", "glove_grid", "--profile", "smoke", "--repeats", "auto", "--budget", "40s", "--max-concurrent", "1"]
     proc = _start(tmp_path, ray_address, name, command=(TACTILE_TUNE,), args=args)
     out = proc.communicate(timeout=300)[0]
     assert proc.returncode == 0, out
@@ -104,7 +105,7 @@ def test_a_budget_the_first_pass_does_not_fit_runs_the_headline_studies_first(tm
     blocks = [s for i, s in enumerate(studies) if i == 0 or s != studies[i - 1]]
     assert blocks[0] == "nframes" and len(blocks) == len(set(blocks)), studies
     # No trial started after the budget's end (the command started before its parent run did).
-    assert max(k.info.start_time for k in kids) <= parent.info.start_time + 20_000
+    assert max(k.info.start_time for k in kids) <= parent.info.start_time + 40_000
     # A race that has ended is not raced again: its verdicts spent the level at each last look.
     again = _start(tmp_path, ray_address, name, "--resume", command=(TACTILE_TUNE,), args=args)
     text = again.communicate(timeout=300)[0]
