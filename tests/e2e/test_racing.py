@@ -80,13 +80,16 @@ def _racing_json(client, parent) -> dict:
 
 
 def test_a_budget_the_first_pass_does_not_fit_runs_the_headline_studies_first(tmp_path, ray_address, data_cache):
-    """40 s on one slot for the smoke grid's 39 first-pass trials (about 80 s of them on an idle
-    machine; the command's start counts against the budget, and under load 20 s left no trial at
-    all): the run says so before it starts, runs the studies one after another, the headline one
-    first, starts no trial after the budget, and reports the studies it did not reach."""
+    """40 s on one slot for the smoke grid's 39 first-pass trials, each drawing 4 times the smoke
+    profile's samples an epoch, so that they take minutes on an idle machine (at the profile's
+    own 54 they took 35 s there and all fit) and a loaded one still starts some (under load 20 s
+    went on the command's own start): the run says so before it starts, runs the studies one
+    after another, the headline one first, starts no trial after the budget, and reports the
+    studies it did not reach."""
     (tmp_path / ".tactile_tune").symlink_to(data_cache, target_is_directory=True)
     db, name = tmp_path / "mlflow.db", "short"
     args = ["run", "glove_grid", "--profile", "smoke", "--repeats", "auto", "--budget", "40s", "--max-concurrent", "1"]
+    args += ["--set", "samples_per_epoch=216"]
     proc = _start(tmp_path, ray_address, name, command=(TACTILE_TUNE,), args=args)
     out = proc.communicate(timeout=300)[0]
     assert proc.returncode == 0, out
