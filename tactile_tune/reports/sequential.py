@@ -143,12 +143,12 @@ def closeout_levels(level: float, paired: bool, n_min: int = N_MIN, n_max: int =
     Read off the same simulated null comparisons as ``nominal_levels``: among those that have not
     crossed at the looks before n, the largest p-value that lets the rest of the error cross at n.
     At the first look it is the fixed test's ``level`` (no look before it has spent any); at
-    ``n_max`` the last look's ``nominal_levels``.  A comparison whose
-    repeats end before ``n_max`` (the budget ran out, or racing dropped it) is tested at its last
-    look with this level: the
-    Lan-DeMets argument that any look may be made the last holds when that choice does not
-    depend on the comparison's own data; racing's choices do, so ``tests/reports/test_sequential.py``
-    simulates the racing itself and checks the family-wise rate."""
+    ``n_max`` the last look's ``nominal_levels``.  A comparison whose repeats end before
+    ``n_max`` (the budget ran out, or racing dropped it) is tested at its last look with this
+    level: the Lan-DeMets argument that any look may be made the last holds when that choice
+    does not depend on the comparison's own data; racing's choices do, so
+    ``tests/reports/test_sequential.py`` simulates the racing itself and checks the family-wise
+    rate."""
     p = null_pvalues(paired, n_min, n_max)
     interim = nominal_levels(level, paired, n_min, n_max)
     total = int(np.floor(level * len(p)))

@@ -128,6 +128,9 @@ SETTABLE = {  # key -> (type, low, high, low is open)
     # Fault injection, for testing a sweep's resilience: every trial raises at this epoch.
     "fail_at_epoch": (int, 1, None, False),
 }
+# Settings a trial's config carries only where a sweep sets them, so that plans without them
+# (and their digests, and the records built from them) stay as they were.
+WHEN_SET = ("normalization", "fusion")
 
 
 def study_names() -> list[str]:
@@ -251,7 +254,7 @@ def _study_trials(study: Study, prof: GloveProfile, over: dict, threads: int) ->
             values = (max(curve),)
     repeats = over.get("repeats", prof.repeats)
     fixed = {k: v for k, v in over.items() if k in BASE}
-    data = {k: over[k] for k in ("normalization", "fusion") if k in over}
+    data = {k: over[k] for k in WHEN_SET if k in over}
     trials = []
     for value in values:
         cfg = {**BASE, **study.fixed, **prof.study_fixed.get(study.name, {})}
@@ -367,7 +370,7 @@ def search_plan(
     )
     n_values = sorted({int(v) for v in _n_values(dists.get("n_frames"), base["n_frames"])})
     what = ", ".join(f"{k} {d.describe()}" for k, d in sorted(dists.items()))
-    base.update({k: over[k] for k in ("normalization", "fusion") if k in over})
+    base.update({k: over[k] for k in WHEN_SET if k in over})
     return SweepPlan(
         "glove_grid",
         name,

@@ -208,7 +208,7 @@ def _grid_plan(name: str, profile: str, grid: dict, fixed: dict, threads: int, w
                         "repeat": r,
                         "seed": r,
                         "samples_per_epoch": fixed.get("samples_per_epoch", prof.samples_per_epoch),
-                        **{k: fixed[k] for k in ("fail_at_epoch", "normalization", "fusion") if k in fixed},
+                        **{k: fixed[k] for k in ("fail_at_epoch", *glove_grid.WHEN_SET) if k in fixed},
                         "threads": threads,
                         "read_at": [cfg["epochs"]],
                     },
