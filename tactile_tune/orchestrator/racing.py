@@ -156,6 +156,9 @@ class RacingSearcher(Searcher):
         self.finished: str | None = None  # "budget" or "done" once FINISHED was returned
         # A resume of a race that had ended: it suggests nothing, and its record stays as it was.
         self.ended_before: str | None = None
+        # key -> the budget's seconds left when this command chose the trial: Ray may start it
+        # later (a worker's cold start), so this, not the run's start time, shows the budget kept.
+        self.chosen_left_s: dict[str, float] = {}
 
     # -- Ray Tune's interface ------------------------------------------------------------------
     def set_search_properties(self, metric, mode, config, **spec) -> bool:
@@ -174,6 +177,8 @@ class RacingSearcher(Searcher):
             self.finished = why
             return Searcher.FINISHED
         self.running[trial_id] = spec.key
+        if self.deadline is not None:
+            self.chosen_left_s[spec.key] = round(self.deadline - self.clock(), 1)
         return {"trial": {**spec.config, "key": spec.key, "run_name": spec.run_name}}
 
     def on_trial_result(self, trial_id: str, result: dict) -> None:

@@ -432,6 +432,9 @@ def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id
         # folder: the searcher is rebuilt from what finished, and the budget starts again.
         racer, deadline, search_kwargs = _racing(plan, prepared, opts, logger.client, exp_id, parent_id)
         param_space, resume = {}, False
+        if racer.ended_before:  # nothing to run: Tune is not started, and the record is kept as it is
+            logger.raced = racer.ended_before
+            return logger
     progress = ProgressLine(
         prepared.metric,
         plan.total,
@@ -500,8 +503,8 @@ def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id
         ) from None
     logger.interrupted = watch.interrupted
     try:
-        if racer is not None:  # an ended race's racing.json and tag are kept as its end wrote them
-            logger.raced = racer.ended_before or _record_racing(logger.client, parent_id, racer, plan.race)
+        if racer is not None:
+            logger.raced = _record_racing(logger.client, parent_id, racer, plan.race)
         repaired = logger.reconcile(results)
     except Exception as e:
         raise SweepFailure(
@@ -619,6 +622,7 @@ def _record_racing(client, parent_id: str, searcher, race) -> str:
             "seconds_per_unit": searcher.cost_s.rate,
             "first_seconds_per_unit": searcher.cost_s.first_rate,
             "stops": searcher.stops_json(),
+            "chosen_left_s": searcher.chosen_left_s,
         },
         "racing.json",
     )

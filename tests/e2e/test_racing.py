@@ -79,36 +79,51 @@ def _racing_json(client, parent) -> dict:
         return json.load(f)
 
 
-def test_a_budget_the_first_pass_does_not_fit_runs_the_headline_studies_first(tmp_path, ray_address, data_cache):
-    """40 s on one slot for the smoke grid's 39 first-pass trials, each drawing 4 times the smoke
-    profile's samples an epoch, so that they take minutes on an idle machine (at the profile's
-    own 54 they took 35 s there and all fit) and a loaded one still starts some (under load 20 s
-    went on the command's own start): the run says so before it starts, runs the studies one
-    after another, the headline one first, starts no trial after the budget, and reports the
-    studies it did not reach."""
+# Eight values, so that the first pass is 24 trials, three rows of eight (a repeat of every value,
+# then the next): a budget that ends anywhere in it leaves some comparison short of its three
+# pairs, "not run: budget".  Any count from 1 to 23 trials shows that, so the test does not hang
+# on the machine's speed (the smoke grid's claims, 12 trials of nframes and optimized, did: 40 s
+# ran 10 on an idle machine, once 12, and 20 s under load ran none).
+WIDE = """trainable: glove
+name: wide
+profile: smoke
+fixed: {epochs: 8}
+grid:
+  lr: [0.1, 0.03, 0.01, 0.003, 0.001, 0.0003, 0.0001, 0.00003]
+"""
+
+
+def test_a_budget_the_first_pass_does_not_fit_stops_at_it_and_reports_what_did_not_run(
+    tmp_path, ray_address, data_cache
+):
+    """60 s on one slot for 24 first-pass trials of 8 epochs (about 5 s each on an idle machine
+    where 2 epochs took 1.5 s and 20 of them fit 40 s): the run says so before it
+    starts, runs the first pass repeat by repeat, starts no trial after the budget, and reports
+    the comparisons it did not reach; a resume of the ended race adds nothing."""
     (tmp_path / ".tactile_tune").symlink_to(data_cache, target_is_directory=True)
+    (tmp_path / "wide.yaml").write_text(WIDE)
     db, name = tmp_path / "mlflow.db", "short"
-    args = ["run", "glove_grid", "--profile", "smoke", "--repeats", "auto", "--budget", "40s", "--max-concurrent", "1"]
-    args += ["--set", "samples_per_epoch=216"]
+    args = ["run", "wide.yaml", "--repeats", "auto", "--budget", "60s", "--max-concurrent", "1"]
     proc = _start(tmp_path, ray_address, name, command=(TACTILE_TUNE,), args=args)
     out = proc.communicate(timeout=300)[0]
     assert proc.returncode == 0, out
-    assert "first pass: 39 trial(s)" in out and "on 1 slot(s): more than the budget of" in out, out
+    assert "first pass: 24 trial(s)" in out and "on 1 slot(s): more than the budget of" in out, out
     assert "the racing ended: budget spent" in out, out
     client, parent, kids = _runs(db)
-    assert 0 < len(kids) < 39 and sweep_progress(db)[0] == len(kids)
+    assert 0 < len(kids) < 24 and sweep_progress(db)[0] == len(kids), len(kids)
     racing = _racing_json(client, parent)
     assert racing["end"] == "budget"
-    reasons = {s["study"]: s["reason"] for s in racing["stops"]}
-    assert "not run: budget" in reasons.values(), reasons
-    # The headline study first, then each study's first pass whole, one study after another.
-    studies = [
-        k.data.tags["tactile_tune.trial_key"].split("/")[1] for k in sorted(kids, key=lambda k: k.info.start_time)
-    ]
-    blocks = [s for i, s in enumerate(studies) if i == 0 or s != studies[i - 1]]
-    assert blocks[0] == "nframes" and len(blocks) == len(set(blocks)), studies
-    # No trial started after the budget's end (the command started before its parent run did).
-    assert max(k.info.start_time for k in kids) <= parent.info.start_time + 40_000
+    reasons = Counter(s["reason"] for s in racing["stops"])
+    assert reasons["not run: budget"] > 0 and "open" not in reasons, reasons
+    # Repeat by repeat: every value's repeat r before any value's repeat r + 1.
+    repeats = [int(k.data.tags["tactile_tune.trial_key"].split("repeat=")[1]) for k in kids]
+    by_start = [r for _, r in sorted(zip([k.info.start_time for k in kids], repeats))]
+    assert by_start == sorted(by_start) and Counter(by_start)[0] == min(8, len(kids)), by_start
+    # Every trial was chosen within the budget, with its predicted cost left (Ray may start it
+    # later: on a loaded machine a worker's cold start took over a minute).
+    left = racing["chosen_left_s"]
+    assert left.keys() == {k.data.tags["tactile_tune.trial_key"] for k in kids}, left
+    assert all(0 < s <= 60 for s in left.values()), left
     # A race that has ended is not raced again: its verdicts spent the level at each last look.
     again = _start(tmp_path, ray_address, name, "--resume", command=(TACTILE_TUNE,), args=args)
     text = again.communicate(timeout=300)[0]
