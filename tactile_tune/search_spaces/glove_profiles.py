@@ -62,8 +62,8 @@ PROFILES = {
                 "dropout": (0.1, 0.4),
                 "arch": ("resnet18", "resnet10_v1"),
             },
-            description="the default: 3 repeats per value, more where a verdict is open, "
-            "within --budget 15m; at a fixed 3 repeats about 9 minutes on 2 cores with bf16 units",
+            # The budget is the run's, said on the line after this one: not named here.
+            description="the default; its 3 repeats per value take about 9 minutes on 2 cores with bf16 units",
         ),
         GloveProfile(
             "paper",
