@@ -59,9 +59,10 @@ def first_pass_line(first_pass_s: float, slots: int, budget_s: float | None, tri
     head = f"first pass: {trials} trial(s), projected {duration(wall)} on {slots} slot(s)"
     if budget_s is None:
         return f"{head}; no budget: racing then runs until every comparison is settled"
+    order = "the headline studies run and are raced first, then the others"
     if wall <= budget_s:
-        return f"{head}, within the budget of {duration(budget_s)}; racing fills the rest"
+        return f"{head}, within the budget of {duration(budget_s)}; {order}, and racing fills the rest"
     return (
-        f"{head}: more than the budget of {duration(budget_s)}; the studies run in the order of the "
-        f"papers' headline findings, and those the budget does not reach are reported 'not run: budget'"
+        f"{head}: more than the budget of {duration(budget_s)}; {order}, and what the budget "
+        f"does not reach is reported 'not run: budget'"
     )

@@ -12,6 +12,10 @@ them run:
   ``findings.claims`` lists them, then any study without a claim.  Within a study it goes repeat
   by repeat, the longest trial first, so that a study cut short by the budget still has whole
   pairs.  A trial that two studies share (``glove_grid._shared``) runs once, for the first.
+  With ``headline_first``, the headline studies' open comparisons are raced as soon as their
+  first pass is done, before the other studies' first pass: a budget that cannot hold both
+  cuts the other studies ("not run: budget"), not the repeats of the findings the grid is run
+  for.  The other studies' first pass fills the slots while no headline repeat can start.
 - **Racing.**  Each study's family of comparisons is ``findings.claims``'s, judged on the same
   metrics as the report.  After every change it recomputes, with ``reports.sequential``, which
   comparisons are still open: resolved (group-sequential test, Holm over the family), futile
@@ -365,12 +369,15 @@ class Racing:
             if cell not in by_study.setdefault(study, []):
                 by_study[study].append(cell)
         out, seen = [], set()
+        self.headline_trials = 0  # the first pass's leading trials that are the headline studies'
         for study in self.study_order:
             cells = [c for c in by_study.get(study, []) if c not in seen]
             seen.update(cells)
             for r in range(self.n_min):
                 row = [self.cells[c][r] for c in cells if r in self.cells[c]]
                 out += sorted(row, key=lambda t: (-_cost_order(t.config), t.key))
+            if study in HEADLINE:
+                self.headline_trials = len(out)
         return out
 
     # -- the decisions ---------------------------------------------------------------------------
@@ -381,11 +388,34 @@ class Racing:
         "budget" when the next trial does not fit, "done" when nothing is open.  ``fits(config)``:
         whether a trial started now ends within the budget; ``cost_s(config)``: its seconds."""
         taken = results.keys() | running
-        for t in self.first_pass:
+        head = self.headline_trials if self.headline_first else len(self.first_pass)
+        # The headline studies' first pass, their racing, the other studies' first pass, then
+        # racing of every open comparison (the headline ones first while one is open and fits).
+        for t in self.first_pass[:head]:
             if t.key not in taken:
                 return (t, None) if fits(t.config) else (None, "budget")
+        blocked = False
+        if self.headline_first:
+            best, blocked = self._race(results, running, taken, fits, cost_s, HEADLINE)
+            if best is not None:
+                return best, None
+        for t in self.first_pass[head:]:
+            if t.key not in taken:
+                return (t, None) if fits(t.config) else (None, "budget")
+        best, blocked_any = self._race(results, running, taken, fits, cost_s)
+        if best is not None:
+            return best, None
+        if running:
+            return None, None
+        return None, "budget" if blocked or blocked_any else "done"
+
+    def _race(self, results, running, taken, fits, cost_s, studies=None) -> tuple[TrialSpec | None, bool]:
+        """(the next trial of the open comparison whose repeat is worth the most, or None; whether
+        an open one's repeat did not fit the budget), over ``studies`` (None: every study)."""
         best, best_key, blocked = None, (False, -1.0), False
         for st in self.analyse(results, running):
+            if studies is not None and st.comp.study not in studies:
+                continue
             if st.reason != OPEN or st.next_repeat is None or len(st.pairs) < self.n_min:
                 continue
             missing = sorted(self._missing(st.comp, st.next_repeat, taken), key=lambda t: -cost_s(t.config))
@@ -409,11 +439,7 @@ class Racing:
             key = (self.headline_first and st.comp.study in HEADLINE, value)
             if key > best_key:
                 best, best_key = missing[0], key
-        if best is not None:
-            return best, None
-        if running:
-            return None, None
-        return None, "budget" if blocked else "done"
+        return best, blocked
 
     def _missing(self, comp: Comparison, r: int, taken) -> list[TrialSpec]:
         """Repeat r's trials of the comparison's cells that have not run (one, or two where the cells differ)."""

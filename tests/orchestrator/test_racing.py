@@ -372,3 +372,44 @@ def test_the_headline_findings_are_raced_first():
     other = searcher(Clock(), headline_first=False)
     plain = [c for _, c in drive(other, Sim(**LARGE), other.clock) if c["repeat"] >= racing.N_MIN]
     assert plain[0]["study"] != "nframes"
+
+
+# N=2 against N=1 by 5 points with a paired sd of about 1.4: open at 3 repeats under the
+# sequential rule's first look, resolved after a few more.
+OPEN_HEADLINE = {"means": {**LARGE["means"], "nframes:2": 0.55}, "noise": LARGE["noise"]}
+
+
+def test_a_budget_short_of_the_first_pass_cuts_the_other_studies_not_the_headline_repeats():
+    """The headline studies' first pass, then their racing, then the other studies' first pass:
+    a budget with room for the headline findings' first pass and half the rest gives N=2 vs N=1
+    the repeats it needs and leaves other studies 'not run: budget'.  With the whole first pass
+    first (headline_first off), the same budget ends inside it and N=2 vs N=1 keeps 3 repeats."""
+    probe = searcher()
+    head = probe.racing.first_pass[: probe.racing.headline_trials]
+    rest = probe.racing.first_pass[probe.racing.headline_trials :]
+
+    def studies(t):  # the studies a trial stands for: its own and those that share it
+        return {t.config["study"]} | {a.split(":")[0] for a in t.config.get("aliases", [])}
+
+    assert all(studies(t) & set(racing.HEADLINE) for t in head) and rest
+    assert not any(studies(t) & set(racing.HEADLINE) for t in rest)
+    deadline = (sum(cost(t.config) for t in head) + 0.5 * sum(cost(t.config) for t in rest)) / 2
+
+    def run(**kw):
+        clock = Clock()
+        s = searcher(clock, deadline=deadline, **kw)
+        log = drive(s, Sim(**OPEN_HEADLINE), clock)
+        assert s.finished == "budget" and all(start + cost(c) <= deadline for start, c in log)
+        return stops(s), log
+
+    rows, log = run()
+    n2 = rows[("nframes", "N=2 vs N=1")]
+    assert n2.reason == racing.RESOLVED and n2.repeats > racing.N_MIN, n2
+    assert racing.NOT_RUN in {r.reason for k, r in rows.items() if k[0] not in racing.HEADLINE}
+    # every raced headline repeat started before the other studies' first pass ended
+    rest_keys = {t.key for t in rest}
+    started_rest = [i for i, (_, c) in enumerate(log) if c["key"] in rest_keys]
+    raced = [i for i, (_, c) in enumerate(log) if c["repeat"] >= racing.N_MIN]
+    assert raced and started_rest and min(raced) < max(started_rest)
+    plain, _ = run(headline_first=False)
+    assert plain[("nframes", "N=2 vs N=1")].repeats == racing.N_MIN
