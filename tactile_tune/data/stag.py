@@ -31,7 +31,7 @@ P_LOW, P_HIGH = NORMALIZATIONS["stag"]
 MAP_SHAPE = (32, 32)
 
 TRAIN, VAL, TEST = 0, 1, 2
-SPLITS = ("by_recording", "random_712")
+SPLITS = ("by_recording", "random_712", "holdout_recording")
 # The paper's random split: at most this many balanced frames per class.
 RANDOM_712_PER_CLASS = 2000
 
@@ -150,6 +150,11 @@ def partition(ds: GloveDataset, kind: str = "by_recording", seed: int = 0, val_f
     (a contiguous tail) are VAL and the rest TRAIN, so val frames neighbour train frames at
     one boundary only. Deterministic; ``seed`` is unused.
 
+    ``holdout_recording``: TEST as ``by_recording``; of each object's training recordings the
+    last (highest recording id) is VAL, whole, and the others are TRAIN, so validation, like
+    test, is a session the network never saw.  Each object needs two training recordings
+    (STAG's file has two per object; ``docs/protocol_glove.md``).  Deterministic.
+
     ``random_712`` (the paper's split): per class, at most 2000 balanced frames are shuffled
     with ``seed`` and cut 7:1:2 into TRAIN/VAL/TEST; balanced frames over the cap get -1; every
     other valid frame is drawn TRAIN/VAL/TEST with probabilities 0.7/0.1/0.2. This split leaks:
@@ -169,8 +174,11 @@ def partition(ds: GloveDataset, kind: str = "by_recording", seed: int = 0, val_f
         raise InputError(f"unknown split kind '{kind}' (choose from {', '.join(SPLITS)})")
     if not 0.0 <= val_fraction < 1.0:
         raise InputError(f"val_fraction must be in [0, 1), got {val_fraction}")
-    part = _by_recording(ds, val_fraction) if kind == "by_recording" else _random_712(ds, seed)
-    check_partitions(ds, part, kind, needs_val=val_fraction > 0 or kind == "random_712")
+    if kind == "holdout_recording":
+        part = _holdout_recording(ds)
+    else:
+        part = _by_recording(ds, val_fraction) if kind == "by_recording" else _random_712(ds, seed)
+    check_partitions(ds, part, kind, needs_val=val_fraction > 0 or kind != "by_recording")
     return part
 
 
@@ -223,6 +231,22 @@ def _by_recording(ds: GloveDataset, val_fraction: float) -> np.ndarray:
     n_val = np.floor(val_fraction * count + 0.5).astype(np.int64)
     is_val = rank >= np.repeat(count - n_val, count)
     part[idx] = np.where(is_val, VAL, TRAIN)
+    return part
+
+
+def _holdout_recording(ds: GloveDataset) -> np.ndarray:
+    part = np.full(len(ds.y), -1, np.int8)
+    part[ds.valid & (ds.split == 1)] = TEST
+    train = ds.valid & (ds.split == 0)
+    for c in range(ds.n_classes):
+        recs = np.unique(ds.recording[train & (ds.y == c)])
+        if len(recs) < 2:
+            raise InputError(
+                f"data file {ds.source}: split holdout_recording needs two training recordings of "
+                f"every object, and {ds.classes[c]!r} has {len(recs)}"
+            )
+        mine = train & (ds.y == c)
+        part[mine] = np.where(ds.recording[mine] == recs[-1], VAL, TRAIN)
     return part
 
 

@@ -99,6 +99,14 @@ def build(rec: SweepRecord, out: Path, timing: bool = True) -> tuple[Report, lis
 SPLIT_NAMES = {
     "by_recording": "by recording (STAG's: test recordings are never trained on)",
     "random_712": "random 7:1:2 of frames (the paper's, which leaks near-duplicate frames)",
+    "holdout_recording": "by recording, validation a held-out training recording per object",
+}
+VAL_NOTES = {
+    "by_recording": "Validation frames are the tail of the training recordings, so a "
+    "configuration chosen on validation reads optimistic on test.",
+    "random_712": "Validation frames are drawn from the same recordings as training and test.",
+    "holdout_recording": "Validation is one whole training recording per object, never trained "
+    "on, so each object trains on one recording.",
 }
 
 
@@ -106,9 +114,8 @@ def split_note(split: str) -> str:
     """What a reader must know before putting our numbers beside the paper's."""
     return (
         f"Split: {SPLIT_NAMES.get(split, split)}. The paper's numbers come from a random 7:1:2 "
-        f"split of frames, which puts near-duplicates of test frames in training. Validation "
-        f"frames are the tail of the training recordings, so a configuration chosen on "
-        f"validation reads optimistic on test."
+        f"split of frames, which puts near-duplicates of test frames in training. "
+        f"{VAL_NOTES.get(split, VAL_NOTES['by_recording'])}"
     )
 
 

@@ -29,7 +29,7 @@ import scipy.io
 import yaml
 
 from tactile_tune.data.materials import load_materials
-from tactile_tune.data.stag import SPLITS, load_stag, partition
+from tactile_tune.data.stag import load_stag, partition
 from tactile_tune.errors import InputError
 from tactile_tune.search_spaces import nshot, user
 from tests.data import bombs
@@ -336,9 +336,11 @@ def _text_cases(rng: random.Random):
 
 
 def glove_protocol(path: Path) -> None:
-    """What a glove sweep does with a file before its first trial: load it, partition it."""
+    """What a glove sweep does with a file before its first trial: load it, partition it (by
+    the two splits a file of one training recording an object can carry: holdout_recording's
+    refusal of such a file is tests/data/test_stag.py's)."""
     ds = load_stag(path)
-    for kind in SPLITS:
+    for kind in ("by_recording", "random_712"):
         partition(ds, kind)
 
 

@@ -220,8 +220,33 @@ def test_random_712_proportions(synth):
     np.testing.assert_array_equal(part, partition(synth, "random_712", seed=0))
 
 
+def test_holdout_recording_validates_on_a_whole_training_recording_per_object(synth):
+    part = partition(synth, "holdout_recording")
+    np.testing.assert_array_equal(part == TEST, partition(synth) == TEST)  # test as by_recording
+    for c in range(synth.n_classes):
+        mine = synth.y == c
+        val = set(synth.recording[mine & (part == VAL)])
+        train = set(synth.recording[mine & (part == TRAIN)])
+        fit = sorted(set(synth.recording[mine & synth.valid & (synth.split == 0)]))
+        assert val == {fit[-1]} and train == set(fit[:-1]) and train, (c, val, train)
+    # every object in every partition, by balanced frames
+    for k in (TRAIN, VAL, TEST):
+        assert set(synth.y[synth.balanced & (part == k)]) == set(range(synth.n_classes))
+    np.testing.assert_array_equal(part, partition(synth, "holdout_recording", seed=7))
+
+
+def test_holdout_recording_needs_two_training_recordings_of_each_object(tmp_path):
+    # the hand-made file: one training recording per object
+    scipy.io.savemat(tmp_path / "metadata.mat", _degenerate(lambda f: None))
+    ds = load_stag(tmp_path / "metadata.mat")
+    with pytest.raises(InputError) as err:
+        partition(ds, "holdout_recording")
+    assert str(err.value).startswith("data file metadata.mat: split holdout_recording needs two training"), err.value
+    assert "\n" not in str(err.value)
+
+
 def test_unknown_split_kind(synth):
-    assert SPLITS == ("by_recording", "random_712")
+    assert SPLITS == ("by_recording", "random_712", "holdout_recording")
     with pytest.raises(InputError, match="unknown split kind"):
         partition(synth, "by_frame")
     with pytest.raises(InputError, match="val_fraction"):
@@ -297,9 +322,11 @@ def test_a_file_whose_partitions_cannot_carry_the_protocol_is_refused(tmp_path, 
 
 
 def test_the_hand_made_file_with_validation_frames_passes_both_splits(tmp_path):
+    """by_recording and random_712 (holdout_recording needs two training recordings an object,
+    which this file does not have: the test above refuses it)."""
     scipy.io.savemat(tmp_path / "metadata.mat", _degenerate(lambda f: None))
     ds = load_stag(tmp_path / "metadata.mat")
-    for split in SPLITS:
+    for split in ("by_recording", "random_712"):
         part = partition(ds, split)
         for which in (TRAIN, VAL, TEST):
             assert (ds.balanced & (part == which)).any()
