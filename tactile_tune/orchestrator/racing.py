@@ -57,7 +57,7 @@ import numpy as np
 from ray.tune.search import Searcher
 
 from tactile_tune.reports import sequential
-from tactile_tune.reports.findings import claims
+from tactile_tune.reports.findings import NOT_RUN, claims  # NOT_RUN: the budget ended before its first pass
 from tactile_tune.reports.stats import t_tests
 from tactile_tune.search_spaces.base import TrialSpec
 
@@ -73,7 +73,6 @@ FUTILE = "futile"
 MAX_REPEATS = "max repeats"
 NO_RESULT = "no result"  # its first pass left fewer than n_min usable pairs (failed or diverged trials)
 BUDGET = "budget"  # open when the budget ran out
-NOT_RUN = "not run: budget"  # the budget ran out before its first pass
 
 
 @dataclass(frozen=True)

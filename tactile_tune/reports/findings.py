@@ -177,6 +177,32 @@ def glove_findings(
     return out
 
 
+NOT_RUN = "not run: budget"  # racing.json's stop of a comparison the budget did not reach
+NOT_RUN_CELLS = "no trial ran"
+
+
+def unreached(findings: list[Finding], racing: dict | None) -> list[dict]:
+    """A raced sweep's comparisons that have no row because none of their trials ran (the budget
+    ended before their first pass): each as ``Finding.data``'s CSV row, numbers empty, so the
+    table lists every claim the sweep planned."""
+    if not racing:
+        return []
+    have = {(f.study, f.comparison) for f in findings}
+    return [
+        {
+            "study": s["study"],
+            "comparison": s["comparison"],
+            "resolved": False,
+            "outcome": "not resolved",
+            "rule": "sequential",
+            "repeats": 0,
+            "stopped": NOT_RUN,
+        }
+        for s in racing.get("stops", [])
+        if s["reason"] == NOT_RUN and (s["study"], s["comparison"]) not in have
+    ]
+
+
 def _raced(found: list[Finding], family: list[Claim], finals: dict, racing: dict) -> list[Finding]:
     """The family's findings judged by the sequential rule on its pairs in repeat (seed) order."""
     from dataclasses import replace

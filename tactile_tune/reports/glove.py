@@ -23,7 +23,7 @@ from tactile_tune.errors import InputError  # noqa: E402
 from tactile_tune.reports import paper  # noqa: E402
 from tactile_tune.reports.document import Report, Section, Table, banner  # noqa: E402
 from tactile_tune.reports.findings import COLUMNS as FINDING_COLUMNS  # noqa: E402
-from tactile_tune.reports.findings import glove_findings
+from tactile_tune.reports.findings import NOT_RUN_CELLS, glove_findings, unreached
 from tactile_tune.reports.glove_tables import METRICS, collect, table_rows, value_order  # noqa: E402
 from tactile_tune.reports.record import SweepRecord  # noqa: E402
 from tactile_tune.reports.stats import fmt_cell, summarize  # noqa: E402
@@ -69,10 +69,12 @@ def build(rec: SweepRecord, out: Path, timing: bool = True) -> tuple[Report, lis
     epoch_of = _epoch_map(rec.tag("profile"))
     by = {(r["study"], r["value"], r["epoch"]): r for r in rows}
     split = json.loads(rec.tag("options", "{}")).get("split", "by_recording")
-    findings = glove_findings(groups, rec.synthetic, _references(rec), racing_of(rec))
+    racing = racing_of(rec)
+    findings = glove_findings(groups, rec.synthetic, _references(rec), racing)
+    missing = unreached(findings, racing)
     s = report.sections
-    if findings:
-        s.append(_findings(findings, split))
+    if findings or missing:
+        s.append(_findings(findings, split, missing))
     s += [
         _study(study, [r for r in rows if r["study"] == study], images)
         for study in STUDY_TITLES
@@ -93,7 +95,7 @@ def build(rec: SweepRecord, out: Path, timing: bool = True) -> tuple[Report, lis
     if timing:
         s.append(_inference(rec, rows))
     s.append(_appendix(rows))
-    return report, [f.row() for f in findings]
+    return report, [f.row() for f in findings] + [_unreached_row(m) for m in missing]
 
 
 SPLIT_NAMES = {
@@ -119,7 +121,11 @@ def split_note(split: str) -> str:
     )
 
 
-def _findings(findings, split: str) -> Section:
+def _unreached_row(m: dict) -> tuple[str, str, str, str]:
+    return (m["study"], m["comparison"], NOT_RUN_CELLS, f"not resolved; {m['stopped']}")
+
+
+def _findings(findings, split: str, missing: list[dict] = ()) -> Section:
     return Section(
         "Findings: what this sweep resolves",
         [
@@ -138,7 +144,14 @@ def _findings(findings, split: str) -> Section:
             "where the paper gives none, at the observed one. Nothing is picked on validation.",
             split_note(split),
         ],
-        [Table("findings", list(FINDING_COLUMNS), [list(f.row()) for f in findings], data=_finding_data(findings))],
+        [
+            Table(
+                "findings",
+                list(FINDING_COLUMNS),
+                [list(f.row()) for f in findings] + [list(_unreached_row(m)) for m in missing],
+                data=_finding_data(findings) + list(missing),
+            )
+        ],
     )
 
 

@@ -215,3 +215,27 @@ def test_a_raced_sweep_is_judged_by_the_sequential_rule_and_says_its_stop():
     racing["stops"][0]["reason"] = "resolved"
     raced = {f.comparison: f for f in glove_findings(rows, racing=racing)}["N=2 vs N=1"]
     assert raced.resolved and raced.outcome == "supported" and raced.data()["repeats"] == 10
+
+
+def test_a_comparison_the_budget_never_reached_is_listed_not_dropped():
+    """A study none of whose trials ran has no group, so no finding: ``unreached`` gives it a
+    row from racing.json's stops, 'not run: budget', and leaves the studies that ran alone."""
+    from tactile_tune.reports.findings import NOT_RUN, glove_findings, unreached
+
+    stops = [
+        {"study": "nframes", "comparison": "N=2 vs N=1", "reason": "resolved"},
+        {"study": "optimized", "comparison": "after vs before", "reason": NOT_RUN},
+        {"study": "epochs", "comparison": "epoch 5 vs epoch 1", "reason": NOT_RUN},
+    ]
+    racing = {"n_min": 3, "n_max": 10, "end": "budget", "stops": stops}
+    findings = glove_findings(_paired_rows([0.050, 0.060, 0.055]), racing=racing)
+    rows = unreached(findings, racing)
+    assert [(r["study"], r["comparison"]) for r in rows] == [
+        ("optimized", "after vs before"),
+        ("epochs", "epoch 5 vs epoch 1"),
+    ]
+    assert all(r["stopped"] == NOT_RUN and r["repeats"] == 0 and not r["resolved"] for r in rows)
+    # a study that ran, even short of its first pass, keeps its own row and is not listed again
+    stops[0]["reason"] = NOT_RUN
+    assert [r["study"] for r in unreached(findings, racing)] == ["optimized", "epochs"]
+    assert unreached(findings, None) == []  # a sweep of fixed repeats runs every trial it plans
