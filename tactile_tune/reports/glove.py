@@ -108,7 +108,7 @@ VAL_NOTES = {
     "configuration chosen on validation reads optimistic on test.",
     "random_712": "Validation frames are drawn from the same recordings as training and test.",
     "holdout_recording": "Validation is one whole training recording per object, never trained "
-    "on, so each object trains on one recording.",
+    "on, so an object with two (STAG's file has two) trains on one.",
 }
 
 
