@@ -375,7 +375,7 @@ class Racing:
             for r in range(self.n_min):
                 row = [self.cells[c][r] for c in cells if r in self.cells[c]]
                 out += sorted(row, key=lambda t: (-_cost_order(t.config), t.key))
-            if study in HEADLINE:
+            if study in HEADLINE and study in self.families:  # those come first in study_order
                 self.headline_trials = len(out)
         return out
 

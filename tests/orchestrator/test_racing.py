@@ -413,3 +413,15 @@ def test_a_budget_short_of_the_first_pass_cuts_the_other_studies_not_the_headlin
     assert raced and started_rest and min(raced) < max(started_rest)
     plain, _ = run(headline_first=False)
     assert plain[("nframes", "N=2 vs N=1")].repeats == racing.N_MIN
+
+
+def test_a_headline_study_without_claims_does_not_take_other_studies_into_the_headline_block():
+    """On smoke data the lr study has no claim (2 values, the paper's best not among them), so
+    it comes after the claimed studies: the headline block is nframes' trials alone."""
+    smoke = glove_grid.plan("all", "smoke", {"repeats": "10"}).trials
+    r = RacingSearcher(smoke, cost_s=cost, clock=Clock()).racing
+    assert "lr" not in r.families and r.study_order.index("lr") > r.study_order.index("optimized")
+    head = r.first_pass[: r.headline_trials]
+    assert head and all(
+        "nframes" in {t.config["study"]} | {a.split(":")[0] for a in t.config.get("aliases", [])} for t in head
+    )
