@@ -239,13 +239,13 @@ def _holdout_recording(ds: GloveDataset) -> np.ndarray:
     part[ds.valid & (ds.split == 1)] = TEST
     train = ds.valid & (ds.split == 0)
     for c in range(ds.n_classes):
-        recs = np.unique(ds.recording[train & (ds.y == c)])
+        mine = train & (ds.y == c)
+        recs = np.unique(ds.recording[mine])
         if len(recs) < 2:
             raise InputError(
                 f"data file {ds.source}: split holdout_recording needs two training recordings of "
                 f"every object, and {ds.classes[c]!r} has {len(recs)}"
             )
-        mine = train & (ds.y == c)
         part[mine] = np.where(ds.recording[mine] == recs[-1], VAL, TRAIN)
     return part
 

@@ -393,26 +393,28 @@ class Racing:
         for t in self.first_pass[:head]:
             if t.key not in taken:
                 return (t, None) if fits(t.config) else (None, "budget")
+        statuses = self.analyse(results, running)
         blocked = False
         if self.headline_first:
-            best, blocked = self._race(results, running, taken, fits, cost_s, HEADLINE)
+            best, blocked = self._race(statuses, taken, fits, cost_s, HEADLINE)
             if best is not None:
                 return best, None
         for t in self.first_pass[head:]:
             if t.key not in taken:
                 return (t, None) if fits(t.config) else (None, "budget")
-        best, blocked_any = self._race(results, running, taken, fits, cost_s)
+        best, blocked_any = self._race(statuses, taken, fits, cost_s)
         if best is not None:
             return best, None
         if running:
             return None, None
         return None, "budget" if blocked or blocked_any else "done"
 
-    def _race(self, results, running, taken, fits, cost_s, studies=None) -> tuple[TrialSpec | None, bool]:
+    def _race(self, statuses, taken, fits, cost_s, studies=None) -> tuple[TrialSpec | None, bool]:
         """(the next trial of the open comparison whose repeat is worth the most, or None; whether
-        an open one's repeat did not fit the budget), over ``studies`` (None: every study)."""
+        an open one's repeat did not fit the budget), over ``analyse``'s ``statuses`` of
+        ``studies`` (None: every study)."""
         best, best_key, blocked = None, (False, -1.0), False
-        for st in self.analyse(results, running):
+        for st in statuses:
             if studies is not None and st.comp.study not in studies:
                 continue
             if st.reason != OPEN or st.next_repeat is None or len(st.pairs) < self.n_min:

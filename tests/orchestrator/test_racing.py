@@ -95,6 +95,11 @@ def drive(s: RacingSearcher, sim: Sim, clock: Clock, slots: int = 2, until: int 
         ended += 1
 
 
+def studies(t) -> set[str]:
+    """The studies a trial stands for: its own and those that share it."""
+    return {t.config["study"]} | {a.split(":")[0] for a in t.config.get("aliases", [])}
+
+
 def stops(s: RacingSearcher) -> dict:
     return {(x.study, x.comparison): x for x in s.stops()}
 
@@ -387,10 +392,6 @@ def test_a_budget_short_of_the_first_pass_cuts_the_other_studies_not_the_headlin
     probe = searcher()
     head = probe.racing.first_pass[: probe.racing.headline_trials]
     rest = probe.racing.first_pass[probe.racing.headline_trials :]
-
-    def studies(t):  # the studies a trial stands for: its own and those that share it
-        return {t.config["study"]} | {a.split(":")[0] for a in t.config.get("aliases", [])}
-
     assert all(studies(t) & set(racing.HEADLINE) for t in head) and rest
     assert not any(studies(t) & set(racing.HEADLINE) for t in rest)
     deadline = (sum(cost(t.config) for t in head) + 0.5 * sum(cost(t.config) for t in rest)) / 2
@@ -422,6 +423,4 @@ def test_a_headline_study_without_claims_does_not_take_other_studies_into_the_he
     r = RacingSearcher(smoke, cost_s=cost, clock=Clock()).racing
     assert "lr" not in r.families and r.study_order.index("lr") > r.study_order.index("optimized")
     head = r.first_pass[: r.headline_trials]
-    assert head and all(
-        "nframes" in {t.config["study"]} | {a.split(":")[0] for a in t.config.get("aliases", [])} for t in head
-    )
+    assert head and all("nframes" in studies(t) for t in head)
