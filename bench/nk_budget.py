@@ -1,15 +1,17 @@
-"""Is NK's step budget enough?  NK's accuracy at 1x, 2x, 4x and 8x a profile's budget, per n.
+"""Is NK's step budget enough?  NK's accuracy at 1x, 2x, 4x and 8x a profile's budget, per n,
+on the knowledge classes only.
 
-Issue 15 asks for a budget that lets NK reach what a from-scratch TactNet-II can reach at each
-n.  For one split of the synthetic set, each run's support set is trained by the NK method
-(``methods.scratch``: its learning-rate search on the knowledge classes, then ``steps_for``'s
-budget), and again, at the learning rate it chose, for each multiple of that budget.  Accuracy
-is on the split's task classes (every query the trainable uses), the mean over runs; the ± is
-the 95% binomial half-width over the pooled queries, a lower bound on the run-to-run spread.
-Seconds are the training's own, summed over runs (the search is left out: it is the same for
-every multiple).
+NK's floors (``nk_steps``) must be chosen without the classes the protocol tests on, as its
+learning rate is.  For one split of the synthetic set, NK's learning-rate search
+(``methods.scratch``: ``nk_search_episodes`` knowledge episodes at the profile's budget) picks
+the rate; then ``--episodes`` other 6-way n-shot episodes, drawn from the same split's
+knowledge classes with a different seed, each every remaining sample of its classes as
+queries, are trained at that rate at each multiple of the budget.  The first multiple's cell is
+the mean accuracy over the episodes with its Student t 95% half-width; each other multiple's is
+its mean and its gain over the first, paired by episode (same support set, same seed), with
+the gain's Student t 95% interval.  No task-class sample is read.
 
-    python bench/nk_budget.py [--profile quick] [--shots 1,5,10] [--runs 2] [--split 0]
+    python bench/nk_budget.py [--profile quick] [--shots 1,5,10] [--episodes 5] [--split 0]
                               [--mult 1,2,4,8] [--nk-steps S] [--nk-epochs E]
 
 ``--nk-steps`` / ``--nk-epochs`` replace the profile's values, to measure a candidate budget.
@@ -19,35 +21,43 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
-import time
 from pathlib import Path
 
 import numpy as np
 import torch
+from scipy import stats
 
 from tactile_tune.data.materials import synthetic_materials
 from tactile_tune.methods.base import KnowledgeContext
 from tactile_tune.methods.knowledge import train_knowledge
 from tactile_tune.methods.registry import create_method
-from tactile_tune.methods.scratch import epochs_for, steps_for
+from tactile_tune.methods.scratch import epochs_for, knowledge_episode, steps_for
 from tactile_tune.models.tactnet import tactnet2
 from tactile_tune.search_spaces.nshot import DEFAULTS, PROFILES
-from tactile_tune.trainables.nshot import class_rows, run_draws, support_query
+from tactile_tune.trainables.nshot import class_rows
 from tactile_tune.trials import draw_split
 
+EVAL_SEED = 7919  # the evaluation episodes' draw, apart from the search's (seed * 1009 + n)
 
-def correct(net, qx, qy) -> int:
+
+def accuracy(net, qx, qy) -> float:
     with torch.no_grad():
         pred = torch.cat([net(qx[i : i + 256]).argmax(1) for i in range(0, len(qx), 256)])
-    return int((pred == qy).sum())
+    return float((pred == qy).float().mean())
+
+
+def interval(values: np.ndarray) -> tuple[float, float]:
+    """Mean and Student t 95% half-width, in points."""
+    v = 100 * np.asarray(values)
+    half = stats.t.ppf(0.975, len(v) - 1) * v.std(ddof=1) / np.sqrt(len(v)) if len(v) > 1 else float("nan")
+    return float(v.mean()), float(half)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--profile", default="quick", choices=sorted(PROFILES))
     ap.add_argument("--shots", default="1,5,10")
-    ap.add_argument("--runs", type=int, default=2)
+    ap.add_argument("--episodes", type=int, default=5)
     ap.add_argument("--split", type=int, default=0)
     ap.add_argument("--mult", default="1,2,4,8")
     ap.add_argument("--nk-steps", type=int)
@@ -62,50 +72,48 @@ def main() -> None:
     )
     mults = [int(v) for v in args.mult.split(",")]
     ds = synthetic_materials(Path("/tmp/tactile_tune_bench"), seed=0, samples_per_class=prof.samples_per_class)
-    task, know = draw_split(args.split, len(ds.classes))
-    X = torch.from_numpy(ds.X)
-    kx, ky = class_rows(X, ds.y, np.array(know))
-    tx, ty = class_rows(X, ds.y, np.array(task))
+    _, know = draw_split(args.split, len(ds.classes))
+    kx, ky = class_rows(torch.from_numpy(ds.X), ds.y, np.array(know))
+    ky = torch.from_numpy(ky)
     l2 = DEFAULTS["l2"]
     k = KnowledgeContext(
         model=tactnet2(len(know)),
         knowledge_x=kx,
-        knowledge_y=torch.from_numpy(ky),
+        knowledge_y=ky,
         seed=args.split,
         l2_default=l2,
         nk_epochs=prof.nk_epochs,
         nk_steps=prof.nk_steps,
+        nk_search_episodes=prof.nk_search_episodes,
     )
-    draws = run_draws(ty, args.split, args.split, args.runs)
     print(
-        f"profile {prof.name}: nk_steps {prof.nk_steps}, nk_epochs {prof.nk_epochs}; "
-        f"split {args.split}, {args.runs} runs, {torch.get_num_threads()} thread"
+        f"profile {prof.name}: nk_steps {prof.nk_steps}, nk_epochs {prof.nk_epochs}, lr searched over "
+        f"{prof.nk_search_episodes} knowledge episodes; split {args.split}, {args.episodes} evaluation "
+        f"episodes of its knowledge classes, {torch.get_num_threads()} thread"
     )
-    print("| n | lr | " + " | ".join(f"{m}x: steps, % ± CI, s" for m in mults) + " |")
+    head = " | ".join(f"{m}x: steps, %, gain [95% CI]" for m in mults[1:])
+    print(f"| n | lr (search acc) | {mults[0]}x: steps, % ± CI | {head} |")
     print("|---|---|" + "---|" * len(mults))
     for n in [int(v) for v in args.shots.split(",")]:
-        hits = {m: 0 for m in mults}
-        secs = {m: 0.0 for m in mults}
-        total, lrs, steps = 0, set(), {}
-        for r, perms in enumerate(draws):
-            s, sy, q, qy = (torch.from_numpy(a) for a in support_query(perms, n))
-            sx, qx = tx[s], tx[q]
-            lr = create_method("NK", k, seed=args.split * 1000 + r).search(6, n)["lr"]
-            lrs.add(lr)
-            total += len(q)
+        chosen = create_method("NK", k, seed=args.split).search(6, n)
+        gen = torch.Generator().manual_seed(EVAL_SEED * 1000 + args.split * 100 + n)
+        episodes = [knowledge_episode(ky, 6, n, gen, queries=10_000) for _ in range(args.episodes)]
+        acc = {m: [] for m in mults}
+        steps = {}
+        for e, (s_idx, s_y, q_idx, q_y) in enumerate(episodes):
             for m in mults:
-                epochs = epochs_for(len(s), m * steps_for(len(s), prof.nk_steps, prof.nk_epochs))
-                steps[m] = epochs * math.ceil(len(s) / min(16, len(s)))
-                t0 = time.perf_counter()
-                net = train_knowledge(sx, sy, 6, epochs, lr, l2, args.split * 1000 + r, batch_size=16)
-                secs[m] += time.perf_counter() - t0
-                hits[m] += correct(net, qx, qy)
-        cells = []
-        for m in mults:
-            p = hits[m] / total
-            ci = 1.96 * math.sqrt(p * (1 - p) / total)
-            cells.append(f"{steps[m]}, {100 * p:.1f} ± {100 * ci:.1f}, {secs[m]:.1f}")
-        print(f"| {n} | {'/'.join(f'{v:g}' for v in sorted(lrs))} | " + " | ".join(cells) + " |", flush=True)
+                epochs = epochs_for(len(s_idx), m * steps_for(len(s_idx), prof.nk_steps, prof.nk_epochs))
+                steps[m] = epochs * -(-len(s_idx) // min(16, len(s_idx)))
+                net = train_knowledge(kx[s_idx], s_y, 6, epochs, chosen["lr"], l2, args.split * 1000 + e, batch_size=16)
+                acc[m].append(accuracy(net, kx[q_idx], q_y))
+        cells = [f"{steps[mults[0]]}: {a:.1f} ± {h:.1f}" for a, h in [interval(acc[mults[0]])]]
+        for m in mults[1:]:
+            gain, half = interval(np.array(acc[m]) - np.array(acc[mults[0]]))
+            cells.append(
+                f"{steps[m]}: {100 * np.mean(acc[m]):.1f}, {gain:+.1f} [{gain - half:+.1f}, {gain + half:+.1f}]"
+            )
+        lr = f"{chosen['lr']:g} ({100 * chosen['search_accuracy']:.1f})"
+        print(f"| {n} | {lr} | " + " | ".join(cells) + " |", flush=True)
 
 
 if __name__ == "__main__":

@@ -45,6 +45,8 @@ class KnowledgeContext:
         nk_epochs: NK's epoch floor: its from-scratch training runs at least this many epochs.
         nk_steps: NK's optimiser-step floor at every n (``methods.scratch.steps_for``); 0, as
             in contexts built before it, leaves the epoch budget alone.
+        nk_search_episodes: knowledge-class episodes that score each of NK's learning rates;
+            1, as in contexts built before it, is one episode.
         cache: per-trial memo (features of support/query sets, the OL prior,
             NK's hyperparameters per n); start each trial with a fresh dict.
     """
@@ -60,6 +62,7 @@ class KnowledgeContext:
     epochs_finetune: int = 100
     nk_epochs: int = 30
     nk_steps: int = 0
+    nk_search_episodes: int = 1
     cache: dict = field(default_factory=dict)
 
 

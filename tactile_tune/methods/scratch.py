@@ -7,8 +7,10 @@ hyperparameter search for each n".  The budget is in optimiser steps
 ``knowledge.nk_epochs`` epochs, so that n = 1 (6 samples, one batch an epoch)
 is not left with a handful of steps.  The search is over the learning rate
 (``LR_GRID``) at that budget (the cosine decay to 0 ends every budget
-converged), scored on an n-shot episode drawn from the knowledge classes only
-(never the task data), and memoised per (n_way, n) in ``knowledge.cache``.
+converged), scored by the mean accuracy over ``knowledge.nk_search_episodes``
+n-shot episodes drawn from the knowledge classes only (never the task data), and
+memoised per (n_way, n) in ``knowledge.cache``.  The step floors themselves were
+chosen on knowledge episodes too (``bench/nk_budget.py``).
 """
 
 from __future__ import annotations
@@ -43,13 +45,13 @@ def epochs_for(n_support: int, steps: int, batch_size: int = BATCH_SIZE) -> int:
 
 
 def knowledge_episode(
-    y: Tensor, n_way: int, n_shot: int, gen: torch.Generator
+    y: Tensor, n_way: int, n_shot: int, gen: torch.Generator, queries: int = _QUERY_PER_CLASS
 ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
     """An n_way n_shot episode from labelled knowledge data.
 
     Returns:
         (support_idx, support_y, query_idx, query_y): indices into the
-        knowledge set, labels relabelled to 0..n_way-1; up to 10 queries per class.
+        knowledge set, labels relabelled to 0..n_way-1; up to ``queries`` queries per class.
     """
     n_classes = int(y.max().item()) + 1
     classes = torch.randperm(n_classes, generator=gen)[:n_way]
@@ -58,7 +60,7 @@ def knowledge_episode(
         idx = torch.nonzero(y == c).flatten()
         idx = idx[torch.randperm(idx.numel(), generator=gen)]
         n_s = min(n_shot, idx.numel() - 1)
-        n_q = min(_QUERY_PER_CLASS, idx.numel() - n_s)
+        n_q = min(queries, idx.numel() - n_s)
         s_idx.append(idx[:n_s])
         q_idx.append(idx[n_s : n_s + n_q])
         s_y.append(torch.full((n_s,), new))
@@ -72,8 +74,9 @@ class NoKnowledge(FewShotMethod):
 
     Bäuml & Tulbure (seed 001), Sec. III-A, the no-pre-knowledge baseline.
     Hyperparameters ``lr`` and ``epochs`` (both given) skip the search;
-    ``search_episodes`` (default 1, up to 30 queries a class) sets how many
-    knowledge episodes score each learning rate; ``batch_size`` defaults to 16.
+    ``search_episodes`` (default the context's ``nk_search_episodes``, up to 30
+    queries a class each) sets how many knowledge episodes score each learning
+    rate; ``batch_size`` defaults to 16.
     """
 
     name = "NK"
@@ -91,11 +94,11 @@ class NoKnowledge(FewShotMethod):
         k: KnowledgeContext = self.knowledge
         bs = int(self.hparams.get("batch_size", BATCH_SIZE))
         epochs = epochs_for(n_way * n_shot, steps_for(n_way * n_shot, k.nk_steps, k.nk_epochs, bs), bs)
-        key = ("NK-hparams", n_way, n_shot, epochs, bs)
+        n_episodes = int(self.hparams.get("search_episodes", k.nk_search_episodes))
+        key = ("NK-hparams", n_way, n_shot, epochs, bs, n_episodes)
         if key in k.cache:
             return k.cache[key]
         gen = torch.Generator().manual_seed(k.seed * 1009 + n_shot)
-        n_episodes = int(self.hparams.get("search_episodes", 1))
         episodes = [knowledge_episode(k.knowledge_y, n_way, n_shot, gen) for _ in range(n_episodes)]
         best, best_acc = None, -1.0
         for lr in LR_GRID:

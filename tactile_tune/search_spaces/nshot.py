@@ -43,6 +43,10 @@ class NShotProfile:
     # gaining beyond the CI on the splits measured (bench/nk_budget.py, docs/benchmarks.md); 40 left
     # NK 20 points short at n = 10.
     nk_steps: int = 160
+    # Knowledge-class episodes that score each of NK's learning rates (methods/scratch.py): one
+    # episode's 180 queries put a standard error of about 3.5 points on an accuracy, more than
+    # the gaps between the rates it chose from.
+    nk_search_episodes: int = 5
     # The sample-efficiency study (Sec. IV-D): OL-mean against NK over an n grid up to 80. Quick's
     # 6 splits: the report's bootstrap interval needs MIN_BOOTSTRAP_SPLITS = 5, and 6 + 4 transfer
     # trials pack 2 cores evenly.
@@ -69,6 +73,7 @@ PROFILES = {
             l2_grid=(1e-4, 1e-2),
             l2_epochs=1,
             nk_steps=4,
+            nk_search_episodes=2,
             efficiency_splits=1,
             efficiency_runs=2,
             efficiency_shots=(1, 3),
@@ -120,6 +125,7 @@ SETTABLE = {  # key -> (type, low, high, low is open)
     "finetune_steps": (int, 1, 100_000, False),
     "nk_epochs": (int, 1, 10_000, False),
     "nk_steps": (int, 1, 1_000_000, False),
+    "nk_search_episodes": (int, 1, 1000, False),
     "siamese_epochs": (int, 1, 10_000, False),
     "siamese_pairs": (int, 2, 10_000_000, False),
     "margin": (float, 0.0, None, True),
@@ -211,6 +217,7 @@ def plan(
         "finetune_steps": prof.finetune_steps,
         "nk_epochs": prof.nk_epochs,
         "nk_steps": prof.nk_steps,
+        "nk_search_episodes": prof.nk_search_episodes,
         "siamese_epochs": prof.siamese_epochs,
         "siamese_pairs": prof.siamese_pairs,
         # Without l2, searched on the split's knowledge classes over l2_grid; --set l2=X fixes it.

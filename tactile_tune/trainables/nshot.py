@@ -140,6 +140,7 @@ def train_nshot(config: dict, data: MaterialDataset, done: frozenset = frozenset
         epochs_finetune=cfg["finetune_steps"],
         nk_epochs=cfg["nk_epochs"],
         nk_steps=cfg.get("nk_steps", 0),  # older records: the epoch budget alone
+        nk_search_episodes=cfg.get("nk_search_episodes", 1),  # older records: one episode
     )
     rows, metrics = evaluate(knowledge, tx, ty, cfg)
     with tempfile.TemporaryDirectory() as d:

@@ -89,10 +89,12 @@ def test_plans_are_the_ones_recorded_sweeps_were_built_from():
     # Re-pinned on 2026-12-17: the transfer trials gained l2_grid, l2_epochs and nk_steps (OL's
     # default L2 searched on the knowledge set, NK's step floor), and `all` adds the efficiency study;
     # again the same day for quick's NK floor, 40 -> 160 steps (bench/nk_budget.py), and for quick's
-    # 6 efficiency splits (the bootstrap interval needs 5). Smoke's is unchanged.
-    assert digest(plan("quick", threads=1)) == "d8def9dd92d80195"
-    assert digest(plan("quick", threads=1, study="transfer")) == "43913e88cd5d0803"
-    assert digest(plan("smoke", methods="OL-mean,NN", shots="1,3", threads=2)) == "8dd52f5b5a10c92d"
+    # 6 efficiency splits (the bootstrap interval needs 5). Smoke's is unchanged.  Re-pinned on
+    # 2026-12-25, smoke's too: every trial gained nk_search_episodes (NK's learning rate scored
+    # over 5 knowledge episodes in quick and paper, 2 in smoke, where it was one).
+    assert digest(plan("quick", threads=1)) == "fa19a9a9615d5924"
+    assert digest(plan("quick", threads=1, study="transfer")) == "b131bcc6fbf98d7b"
+    assert digest(plan("smoke", methods="OL-mean,NN", shots="1,3", threads=2)) == "ba049c1ed208e21f"
 
 
 def test_the_efficiency_study_is_ol_mean_against_nk_up_to_80_shots():
