@@ -288,8 +288,9 @@ def claims(finals: dict, references: dict[str, str]) -> dict[str, list[Claim]]:
 
 def _paper_diff(study: str, other: str) -> float | None:
     """The paper's own top-1 difference where its tables give one: Table 2 for the architectures."""
-    if study == "arch" and other in paper.GLOVE_TABLE_2:
-        return (paper.GLOVE_TABLE_2["resnet10_v1"][0] - paper.GLOVE_TABLE_2[other][0]) / 100
+    row = paper.glove_table_2(other) if study == "arch" else None
+    if row is not None:
+        return (paper.GLOVE_TABLE_2["resnet10_v1"][0] - row[0]) / 100
     return None
 
 

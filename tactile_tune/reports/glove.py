@@ -308,13 +308,15 @@ def _table_2(by: dict, split: str) -> Section | None:
     text = [
         "Read at the end of each architecture's longest run (the paper: 200 epochs). ResNet18 and "
         "ResNet50 are the standard structures (7x7/2 stem); the paper's ResNet10-v1 has a 3x3/1 "
-        "stem and two stages.",
+        "stem and two stages. The paper's ResNet18 number is the one it credits to Sundaram et "
+        "al. (2019), whose network had the 3x3 stem, so it stands beside both readings: resnet18 "
+        "(7x7/2) and resnet18_3x3.",
         split_note(split),
     ]
     return _beside_paper(
         by,
         "arch",
-        {a: paper.GLOVE_TABLE_2[a] for a in paper.GLOVE_TABLE_3_ARCHS},
+        {a: paper.glove_table_2(a) for a in paper.GLOVE_REPORTED_ARCHS},
         ("arch", "epoch"),
         TEST4,
         Section("Table 2: architectures on the four test metrics", text),
@@ -323,7 +325,7 @@ def _table_2(by: dict, split: str) -> Section | None:
 
 
 def _table_3(by: dict, epoch_of: dict[int, int], split: str) -> Section | None:
-    archs = [a for a in paper.GLOVE_TABLE_3_ARCHS if any(k[0] == "arch" and k[1] == a for k in by)]
+    archs = [a for a in paper.GLOVE_REPORTED_ARCHS if any(k[0] == "arch" and k[1] == a for k in by)]
     if not archs:
         return None
     rows = []
@@ -331,7 +333,7 @@ def _table_3(by: dict, epoch_of: dict[int, int], split: str) -> Section | None:
         cells = [by.get(("arch", a, ours)) for a in archs]
         if all(c is None for c in cells):
             continue
-        papers = dict(zip(paper.GLOVE_TABLE_3_ARCHS, paper.GLOVE_TABLE_3[pe]))
+        papers = {a: paper.glove_table_3(a, pe) for a in archs}
         rows.append(
             [str(pe), str(ours)]
             + [f"{c['_test_top1']} / {papers[a]:.1f}" if c else f"— / {papers[a]:.1f}" for a, c in zip(archs, cells)]

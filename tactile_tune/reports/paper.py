@@ -11,6 +11,25 @@ GLOVE_TABLE_2 = {  # arch -> test top1, top3, cluster top1, cluster top3
     "resnet18": (77.671, 86.793, 81.806, 91.099),
     "resnet10_v1": (80.098, 92.723, 84.906, 94.280),
 }
+# The paper's "ResNet18 [14]" row is the number it credits to Sundaram et al. 2019, whose
+# network had ResNet10-v1's 3x3/1 stem, so the row has two readings: the standard 7x7/2 stem
+# (``resnet18``) and the 3x3 stem (``resnet18_3x3``).  Both are shown beside it.
+GLOVE_TABLE_2_READINGS = {"resnet18_3x3": "resnet18"}
+
+
+def glove_table_2(arch: str) -> tuple | None:
+    """Table 2's row for ``arch``, or for the paper row it is a reading of; None if neither."""
+    return GLOVE_TABLE_2.get(GLOVE_TABLE_2_READINGS.get(arch, arch))
+
+
+def glove_table_3(arch: str, paper_epochs: int) -> float | None:
+    """Table 3's test top-1 for ``arch`` (or the paper column it is a reading of) at ``paper_epochs``."""
+    arch = GLOVE_TABLE_2_READINGS.get(arch, arch)
+    if arch not in GLOVE_TABLE_3_ARCHS or paper_epochs not in GLOVE_TABLE_3:
+        return None
+    return GLOVE_TABLE_3[paper_epochs][GLOVE_TABLE_3_ARCHS.index(arch)]
+
+
 GLOVE_TABLE_3 = {  # paper epochs -> test top1 of resnet50, resnet18, resnet10_v1
     1: (32.667, 33.554, 40.333),
     30: (60.445, 63.309, 67.220),
@@ -19,6 +38,8 @@ GLOVE_TABLE_3 = {  # paper epochs -> test top1 of resnet50, resnet18, resnet10_v
     200: (78.926, 77.671, 80.098),
 }
 GLOVE_TABLE_3_ARCHS = ("resnet50", "resnet18", "resnet10_v1")
+# The rows and columns our reports show beside Tables 2 and 3: the paper's, with both readings of its ResNet18.
+GLOVE_REPORTED_ARCHS = ("resnet50", "resnet18", "resnet18_3x3", "resnet10_v1")
 GLOVE_DROPOUT_BEST = (0.4, 42.484, 64.255)  # p, val top1, val top3
 GLOVE_T_GPU_S = 0.058  # Table 4; the paper does not say per what
 

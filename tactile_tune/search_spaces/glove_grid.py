@@ -89,7 +89,9 @@ STUDIES = {
         Study(
             "arch",
             "arch",
-            ("resnet50", "resnet18", "resnet10_v1"),
+            # resnet18_3x3 beside resnet18: the paper's ResNet18 number has two readings
+            # (reports/paper.py, GLOVE_TABLE_2_READINGS), and both are run.
+            ("resnet50", "resnet18", "resnet18_3x3", "resnet10_v1"),
             {"lr": 1e-3, "batch_size": 64, "dropout": 0.4, "n_frames": 7, "epochs": 200},
             curve=(1, 30, 50, 100, 200),
             summary="architectures by epochs (Tables 2 and 3)",

@@ -45,7 +45,8 @@ PROFILES = {
         # chosen to test one of the paper's findings: the lr range's two ends and its usual best;
         # the batch sizes' ends and middle; dropout's 0.1 against the paper's best 0.4.  The
         # architecture study runs on one frame and without ResNet50 (at 60 samples/s on a CPU
-        # core it alone would take longer than the rest of the sweep); the epochs study runs on
+        # core it alone would take longer than the rest of the sweep), with both readings of the
+        # paper's ResNet18 (the 7x7/2 stem and the 3x3 one); the epochs study runs on
         # one frame too (at N = 3 it was a sixth of the sweep).
         GloveProfile(
             "quick",
@@ -60,7 +61,7 @@ PROFILES = {
                 "lr": (1e-1, 1e-3, 1e-6),
                 "batch_size": (16, 64, 256),
                 "dropout": (0.1, 0.4),
-                "arch": ("resnet18", "resnet10_v1"),
+                "arch": ("resnet18", "resnet18_3x3", "resnet10_v1"),
             },
             # The budget is the run's, said on the line after this one: not named here.
             description="the default; its 3 repeats per value take about 9 minutes on 2 cores with bf16 units",

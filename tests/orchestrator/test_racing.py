@@ -152,10 +152,14 @@ def test_null_comparisons_are_raced_until_futile_or_max(full_run):
     assert all(r.reason in (racing.FUTILE, racing.MAX_REPEATS) for r in nulls)
     # the paper's 2.4-point difference keeps the architecture study worth racing past the first
     # pass, until the repeats so far leave it under a 10% chance (here: 6 repeats, at -0.2 points)
-    arch = rows[("arch", "resnet10_v1 vs resnet18")]
-    assert arch.reason == racing.FUTILE and arch.repeats > racing.N_MIN
+    arch = {k[1]: r for k, r in rows.items() if k[0] == "arch"}
+    assert set(arch) == {"resnet10_v1 vs resnet18", "resnet10_v1 vs resnet18_3x3"}
+    assert all(r.reason == racing.FUTILE and r.repeats > racing.N_MIN for r in arch.values())
     n_arch = Counter(c["value"] for _, c in log if c["study"] == "arch")
-    assert n_arch == {"resnet10_v1": arch.repeats, "resnet18": arch.repeats}
+    assert n_arch["resnet10_v1"] == max(r.repeats for r in arch.values())  # the cell both share
+    for other in ("resnet18", "resnet18_3x3"):
+        # one repeat of a cell may be running when its comparison stops, and end after
+        assert arch[f"resnet10_v1 vs {other}"].repeats <= n_arch[other] <= arch[f"resnet10_v1 vs {other}"].repeats + 1
     assert s.finished == "done"
     assert max(c["repeat"] for _, c in log) == 9  # repeat keys 0..9, never 10
 
@@ -191,8 +195,11 @@ def test_a_paired_comparisons_cells_share_each_repeats_seed(full_run):
             assert ra & rb == set(range(stops(s)[(comp.study, comp.comparison)].repeats)) | (ra & rb)
             assert all(seeds[(comp.a.cell, r)] == seeds[(comp.b.cell, r)] == r for r in ra & rb)
     assert all(s.racing.paired.values())
-    # a raced repeat runs both cells of the comparison: arch's two values went to 10 together
-    assert {r for (c, r) in seeds if c == "arch:resnet18"} == {r for (c, r) in seeds if c == "arch:resnet10_v1"}
+    # a raced repeat runs both cells of the comparison (the shared resnet10_v1 cell as far as the
+    # longer race); at most one repeat of a cell was running when its comparison stopped
+    shared = {r for (c, r) in seeds if c == "arch:resnet10_v1"}
+    for other in ("arch:resnet18", "arch:resnet18_3x3"):
+        assert len({r for (c, r) in seeds if c == other} - shared) <= 1
 
 
 def test_the_deadline_stops_it_within_the_budget():

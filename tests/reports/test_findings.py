@@ -239,3 +239,10 @@ def test_a_comparison_the_budget_never_reached_is_listed_not_dropped():
     stops[0]["reason"] = NOT_RUN
     assert [r["study"] for r in unreached(findings, racing)] == ["optimized", "epochs"]
     assert unreached(findings, None) == []  # a sweep of fixed repeats runs every trial it plans
+
+
+def test_the_3x3_reading_of_resnet18_is_sized_by_the_papers_resnet18_row():
+    from tactile_tune.reports.findings import _paper_diff
+
+    assert _paper_diff("arch", "resnet18_3x3") == _paper_diff("arch", "resnet18") == pytest.approx(0.02427)
+    assert _paper_diff("arch", "resnet50_3x3") is None and _paper_diff("lr", "resnet18") is None

@@ -24,7 +24,7 @@ def test_studies_that_share_a_configuration_share_its_trials():
         )
         for t in p.trials
     )
-    studies = {"lr": 6, "epochs": 1, "batch_size": 5, "dropout": 5, "nframes": 8, "arch": 3, "optimized": 2}
+    studies = {"lr": 6, "epochs": 1, "batch_size": 5, "dropout": 5, "nframes": 8, "arch": 4, "optimized": 2}
     assert len(p.trials) == 10 * (sum(studies.values()) - 3)  # 3 configurations x 10 repeats run once
 
     # The record reads a shared run once per study that owns it, at the run's last epoch.

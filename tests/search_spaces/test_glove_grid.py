@@ -33,7 +33,7 @@ def test_learning_curve_studies_run_once_per_repeat():
     assert ep.trials[0].config["epochs"] == 100
     assert ep.trials[0].read_at == (1, 30, 50, 100)
     arch = plan("arch", "paper", {})
-    assert len(arch.trials) == 3 * 10
+    assert len(arch.trials) == 4 * 10  # ResNet50, both readings of ResNet18, ResNet10-v1
     assert arch.trials[0].read_at == (1, 30, 50, 100, 200)
 
 
@@ -93,9 +93,11 @@ def _rows_digest(trials) -> str:
 def test_plans_are_the_ones_recorded_sweeps_were_built_from():
     # Digests of the plans the code built before the shared-trial signature and the best repeats
     # read the config through TrialConfig: the same trials, configs and key order.
-    assert _rows_digest(plan("all", "quick", {}, threads=1).trials) == "0f4b4630178c046a"
+    # Re-pinned on 2026-12-25: quick's and paper's architecture study gained resnet18_3x3 (the
+    # second reading of the paper's ResNet18); smoke's first two architectures are unchanged.
+    assert _rows_digest(plan("all", "quick", {}, threads=1).trials) == "32100831f57df99e"
     assert _rows_digest(plan("all", "smoke", {}, threads=2).trials) == "2a530861e20a753a"
-    assert _rows_digest(plan("all", "paper", {}, threads=1).trials) == "31a209d7e3ae2762"
+    assert _rows_digest(plan("all", "paper", {}, threads=1).trials) == "f5537ebcf1657383"
     sets = {"repeats": "2", "normalization": "paper", "fail_at_epoch": "2"}
     assert _rows_digest(plan("lr", "smoke", sets, threads=1).trials) == "3b458b12c302ec8d"
 
