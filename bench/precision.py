@@ -36,7 +36,7 @@ from tactile_tune.runtime import autocast
 from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU, _train_epoch, precise_bn
 
 CPU = torch.device("cpu")
-CASES = [("resnet10_v1", 1), ("resnet10_v1", 3), ("resnet18", 1), ("resnet50", 1)]
+CASES = [("resnet10_v1", 1), ("resnet10_v1", 3), ("resnet10_v1", 7), ("resnet18", 1), ("resnet50", 1)]
 
 
 def _model(arch: str, n: int, precision: str) -> torch.nn.Module:

@@ -95,15 +95,27 @@ def native_bf16(device: torch.device) -> bool:
     )
 
 
-def resolve_precision(requested: str, device: torch.device) -> str:
-    """``auto`` -> ``bf16`` where the device has it natively, else ``fp32``; the others are checked.
+def bf16_path(device: torch.device) -> str | None:
+    """The device's native bf16 path: ``cuda``, ``amx`` (AMX tiles), ``avx512_bf16``, or None."""
+    if not native_bf16(device):
+        return None
+    if device.type == "cuda":
+        return "cuda"
+    return "amx" if getattr(torch.cpu, "_is_amx_tile_supported", lambda: False)() else "avx512_bf16"
+
+
+def resolve_precision(requested: str, device: torch.device, bf16_paths: tuple[str, ...] | None = None) -> str:
+    """``auto`` -> ``bf16`` where the device has it natively (and, given ``bf16_paths``, by one
+    of those paths: where bf16 was measured not to move the results), else ``fp32``; the others
+    are checked.
 
     Raises:
         RuntimeError: fp16 off CUDA, or bf16 on a device without native bf16 (a trial
             scheduled on such a node fails with this message instead of crawling).
     """
     if requested == "auto":
-        return "bf16" if native_bf16(device) else "fp32"
+        path = bf16_path(device)
+        return "bf16" if path is not None and (bf16_paths is None or path in bf16_paths) else "fp32"
     if requested == "fp16" and device.type != "cuda":
         raise RuntimeError("precision fp16 needs a CUDA GPU; use bf16 or fp32 on a CPU")
     if requested == "bf16" and not native_bf16(device):

@@ -62,3 +62,28 @@ def test_process_usage_reports_this_process_cpu_and_memory():
     out = usage.since_last()
     assert set(out) == {"sys_cpu_percent", "sys_rss_mb"}  # no GPU number on a CPU
     assert out["sys_cpu_percent"] > 0 and out["sys_rss_mb"] > 10
+
+
+@pytest.mark.parametrize(
+    "avx512_bf16, amx, path, glove_auto",
+    [
+        (True, False, "avx512_bf16", "bf16"),
+        (True, True, "amx", "fp32"),
+        (False, True, "amx", "fp32"),
+        (False, False, None, "fp32"),
+    ],
+)
+def test_glove_auto_trains_in_bf16_only_on_the_path_where_it_was_measured_faithful(
+    monkeypatch, avx512_bf16, amx, path, glove_auto
+):
+    from tactile_tune.trainables.glove import GLOVE_BF16_PATHS
+
+    monkeypatch.delenv(runtime.NO_BF16_ENV, raising=False)
+    monkeypatch.setattr(runtime.torch.cpu, "_is_avx512_bf16_supported", lambda: avx512_bf16)
+    monkeypatch.setattr(runtime.torch.cpu, "_is_amx_tile_supported", lambda: amx)
+    assert runtime.bf16_path(CPU) == path
+    assert resolve_precision("auto", CPU, GLOVE_BF16_PATHS) == glove_auto
+    # without paths (nshot's auto) any native bf16 trains in it; bf16 asked for is bf16 on both paths
+    assert resolve_precision("auto", CPU) == ("bf16" if path else "fp32")
+    if path:
+        assert resolve_precision("bf16", CPU, GLOVE_BF16_PATHS) == "bf16"

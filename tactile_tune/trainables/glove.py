@@ -57,7 +57,7 @@ def train_glove(config: dict, bundle: GloveBundle, done: frozenset = frozenset()
     if cfg["key"] in done:  # recorded as finished already: nothing to compute
         return
     device = trial_device(cfg)
-    precision = resolve_precision(trial_precision(cfg), device)
+    precision = resolve_precision(trial_precision(cfg), device, GLOVE_BF16_PATHS)
     torch.manual_seed(cfg["seed"])
     model = build_model(cfg, bundle.n_classes).to(device)
     if device.type == "cpu" and cfg["arch"] in CHANNELS_LAST_ON_CPU.get(precision, ()):
@@ -104,6 +104,14 @@ def train_glove(config: dict, bundle: GloveBundle, done: frozenset = frozenset()
             if last:
                 write_glove_final(Path(d), evals["_confusion"], bundle.classes)
             tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(d))
+
+
+# ``auto``'s bf16 paths for glove training: those where bf16 was measured, paired by seed
+# against fp32, not to move test top-1 (each interval holding 0: docs/benchmarks.md, "Does bf16
+# change results"): a CPU with AVX512-BF16 and no AMX tiles, at N = 1, 3 and 7.  With AMX tiles
+# it moved N = 3 by -2.3 [-3.3, -1.3] points; on CUDA it was never measured.  Elsewhere ``auto``
+# trains in fp32, and ``--precision bf16`` is the opt-in.
+GLOVE_BF16_PATHS = ("avx512_bf16",)
 
 
 def trial_precision(cfg: dict) -> str:
@@ -222,7 +230,7 @@ def epoch_seconds(bundle: GloveBundle, config: dict) -> float:
     torch.set_num_threads(max(1, int(cfg.get("threads", 1))))
     try:
         device = torch.device("cpu")
-        precision = resolve_precision(trial_precision(cfg), device)
+        precision = resolve_precision(trial_precision(cfg), device, GLOVE_BF16_PATHS)
         torch.manual_seed(cfg["seed"])
         model = build_model(cfg, bundle.n_classes).to(device)
         if cfg["arch"] in CHANNELS_LAST_ON_CPU.get(precision, ()):
