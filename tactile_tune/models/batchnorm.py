@@ -5,7 +5,9 @@ by ``momentum`` per step.  When training stops early (a few dozen steps of a qui
 NK's few steps on six samples) they have not converged, and where the inputs' variance is
 far from 1 (normalised glove maps are mostly zeros, near 1e-4 per pixel) an evaluation in
 eval mode collapses to one class.  One pass over training data with cumulative averaging
-gives the exact statistics of that data under the final weights; on long runs it changes little.
+gives the exact statistics of that data under the final weights.  Neither paper's code does
+this; on the quick glove set it adds 8 to 22 points of test top-1 over the running averages
+through 8 epochs (docs/protocol_glove.md, "Deviation").
 """
 
 from __future__ import annotations
