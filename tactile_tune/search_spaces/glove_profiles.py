@@ -64,7 +64,7 @@ PROFILES = {
                 "arch": ("resnet18", "resnet18_3x3", "resnet10_v1"),
             },
             # The budget is the run's, said on the line after this one: not named here.
-            description="the default; its 3 repeats per value take about 9 minutes on 2 cores with bf16 units",
+            description="the default; 3 repeats per value in its first pass",
         ),
         GloveProfile(
             "paper",
