@@ -93,9 +93,8 @@ PROFILES = {
             nk_epochs=10,
             siamese_epochs=2,
             siamese_pairs=1500,
-            # Measured 2026-12-17 with the L2 search, NK's floor of 160 and 6 efficiency splits
-            # (docs/data_materials.md): 7 min 36 s in bf16 on 2 cores with avx512_bf16.
-            description="the default; --methods all in about 11 minutes on 2 cores with bf16 units",
+            # Its wall time is measured in docs/data_materials.md, not named here.
+            description="the default",
         ),
         NShotProfile(
             "paper",
