@@ -39,9 +39,9 @@ class NShotProfile:
     l2_grid: tuple[float, ...] = (1e-5, 1e-4, 1e-3, 1e-2)
     l2_epochs: int = 2
     # NK's optimiser-step floor at every n (methods/scratch.py, steps_for): budgets in epochs gave
-    # n = 1 a step or two per epoch.  Quick's 160 and paper's 800 are where longer training stopped
-    # gaining beyond the CI on the splits measured (bench/nk_budget.py, docs/benchmarks.md); 40 left
-    # NK 20 points short at n = 10.
+    # n = 1 a step or two per epoch.  Measured on the knowledge classes (bench/nk_budget.py,
+    # docs/benchmarks.md): the paper's 800 gains nothing resolved from twice the steps; quick's 160
+    # is about 4 points short at n = 5 of 1280 steps, kept as a cost choice (docs/protocol_nshot.md).
     nk_steps: int = 160
     # Knowledge-class episodes that score each of NK's learning rates (methods/scratch.py): one
     # episode's 180 queries put a standard error of about 3.5 points on an accuracy, more than
