@@ -98,7 +98,8 @@ def test_plan_digests_through_without_runtime_are_the_recorded_ones():
     # Computed by sweep._plan_digest (``k != "threads"``) before the groups had names: a resume
     # of a sweep recorded then must still match.
     plans = {
-        "6083d15b15f2d425": glove_grid.plan("all", "quick", {}, threads=1),
+        # glove quick re-pinned 2026-12-25: resnet18_3x3 joined its architecture study.
+        "be8689ccaab81e81": glove_grid.plan("all", "quick", {}, threads=1),
         "a542985f06a4fb27": glove_grid.plan("all", "smoke", {}, threads=2),
         "5c22659f66402b9a": glove_grid.plan(
             "lr", "smoke", {"repeats": "2", "normalization": "paper", "fail_at_epoch": "2"}, threads=1
@@ -106,10 +107,10 @@ def test_plan_digests_through_without_runtime_are_the_recorded_ones():
         # nshot re-pinned 2026-12-17: l2 searched on the knowledge set, NK's step floor, `all`
         # with the efficiency study (the search: its confirmation runs that protocol); an older
         # sweep's --resume gets the "different plan" error. Quick again the same day: NK's floor
-        # 40 -> 160 steps, and 6 efficiency splits.
-        "2baa0bb3869dc410": nshot.plan("quick", threads=1),
-        "426df2dd53a676e6": nshot.plan("quick", threads=1, study="transfer"),
-        "2f6605a473b3bc1b": nshot.plan("smoke", methods="OL-mean,NN", shots="1,3", threads=2),
+        # 40 -> 160 steps, and 6 efficiency splits. Again 2026-12-25, smoke too: nk_search_episodes.
+        "b3dfe56589d28013": nshot.plan("quick", threads=1),
+        "b131ca8c57f2e9af": nshot.plan("quick", threads=1, study="transfer"),
+        "c18c1b88e17316b3": nshot.plan("smoke", methods="OL-mean,NN", shots="1,3", threads=2),
         "d844bd5d4ba67791": glove_grid.search_plan("smoke", {}, 1, 4, "tpe", "fifo"),
         "f47cafa3b9b7d0b3": nshot_search.search_plan("smoke", {"method": "OL-mean"}, 1, 3, "tpe", "fifo"),
     }
