@@ -221,6 +221,9 @@ class OutputLayerFCL(FewShotMethod):
 
     name = "OL-FCL"
     hparam_names = ("steps", "lr")
+    # ``steps`` is a safety cap on a fit that stops at its loss plateau, not a budget to tune:
+    # searched over the usual step range it would stop every fit at 25 to 400 steps.
+    unsearched = ("steps",)
 
     def fit(self, support_x: Tensor, support_y: Tensor) -> None:
         n_way, _ = self._check_support(support_x, support_y)

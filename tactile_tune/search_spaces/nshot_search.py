@@ -59,8 +59,10 @@ FIXABLE = ("knowledge_epochs", "knowledge_lr", "l2", "finetune_steps", "nk_epoch
 
 
 def knobs_of(method: str) -> list[str]:
-    """The method's searchable knobs, in its ``hparam_names`` order (NK's search_episodes has none)."""
-    return [k for k in method_class(method).hparam_names if k in KNOBS]
+    """The method's searchable knobs, in its ``hparam_names`` order (NK's search_episodes has none;
+    what a method lists as ``unsearched``, e.g. OL-FCL's step cap, is left out)."""
+    cls = method_class(method)
+    return [k for k in cls.hparam_names if k in KNOBS and k not in getattr(cls, "unsearched", ())]
 
 
 def searchable_methods() -> list[str]:

@@ -19,7 +19,7 @@ def _plan(sets, **kw):
 
 def test_knobs_come_from_each_methods_hparam_names():
     assert knobs_of("OL-mean") == ["steps", "s"]
-    assert knobs_of("OL-FCL") == ["steps", "lr"]
+    assert knobs_of("OL-FCL") == ["lr"]  # its steps cap a fit that stops at its loss plateau
     assert knobs_of("NK") == ["lr", "epochs", "batch_size"]  # search_episodes: moot with lr and epochs given
     assert knobs_of("NN") == [] and knobs_of("Siamese") == []
 
