@@ -25,7 +25,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from scipy import stats
 
 from tactile_tune.data.materials import synthetic_materials
 from tactile_tune.methods.base import KnowledgeContext
@@ -33,6 +32,7 @@ from tactile_tune.methods.knowledge import train_knowledge
 from tactile_tune.methods.registry import create_method
 from tactile_tune.methods.scratch import epochs_for, knowledge_episode, steps_for
 from tactile_tune.models.tactnet import tactnet2
+from tactile_tune.reports.stats import summarize
 from tactile_tune.search_spaces.nshot import DEFAULTS, PROFILES
 from tactile_tune.trainables.nshot import class_rows
 from tactile_tune.trials import draw_split
@@ -48,9 +48,8 @@ def accuracy(net, qx, qy) -> float:
 
 def interval(values: np.ndarray) -> tuple[float, float]:
     """Mean and Student t 95% half-width, in points."""
-    v = 100 * np.asarray(values)
-    half = stats.t.ppf(0.975, len(v) - 1) * v.std(ddof=1) / np.sqrt(len(v)) if len(v) > 1 else float("nan")
-    return float(v.mean()), float(half)
+    s = summarize(100 * np.asarray(values))
+    return s["mean"], s["ci95"]
 
 
 def main() -> None:

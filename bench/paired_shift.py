@@ -24,17 +24,17 @@ from collections import defaultdict
 
 import mlflow
 import numpy as np
-from scipy import stats
+
+from tactile_tune.reports.stats import summarize
 
 METRICS = ("test_top1", "test_cluster_top1")
 
 
 def interval(d: list[float]) -> str:
-    v = 100 * np.asarray(d)
-    if len(v) < 2:
-        return f"{v.mean():+.2f} (one pair)"
-    half = stats.t.ppf(0.975, len(v) - 1) * v.std(ddof=1) / np.sqrt(len(v))
-    return f"{v.mean():+.2f} [{v.mean() - half:+.2f}, {v.mean() + half:+.2f}]"
+    s = summarize(100 * np.asarray(d))
+    if s["n"] < 2:
+        return f"{s['mean']:+.2f} (one pair)"
+    return f"{s['mean']:+.2f} [{s['mean'] - s['ci95']:+.2f}, {s['mean'] + s['ci95']:+.2f}]"
 
 
 def main() -> None:

@@ -22,11 +22,11 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from scipy import stats
 
 from tactile_tune.checkpoints import build_model
 from tactile_tune.data.glove_synth import synthetic_dataset
 from tactile_tune.glove_bundle import prepare_bundle
+from tactile_tune.reports.stats import summarize
 from tactile_tune.runtime import autocast, resolve_precision
 from tactile_tune.trainables.glove import (
     CHANNELS_LAST_ON_CPU,
@@ -87,10 +87,9 @@ def main() -> None:
     print("|---|---|---|---|")
     for e in range(1, a.epochs + 1):
         r, p = 100 * np.array(top1[(e, "running")]), 100 * np.array(top1[(e, "precise")])
-        d = p - r
-        half = stats.t.ppf(0.975, len(d) - 1) * d.std(ddof=1) / np.sqrt(len(d))
-        ci = f"[{d.mean() - half:+.1f}, {d.mean() + half:+.1f}]"
-        print(f"| {e} | {r.mean():.1f} | {p.mean():.1f} | {d.mean():+.1f} {ci} |")
+        d = summarize(p - r)
+        ci = f"[{d['mean'] - d['ci95']:+.1f}, {d['mean'] + d['ci95']:+.1f}]"
+        print(f"| {e} | {r.mean():.1f} | {p.mean():.1f} | {d['mean']:+.1f} {ci} |")
 
 
 if __name__ == "__main__":
