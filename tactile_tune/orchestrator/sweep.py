@@ -449,6 +449,10 @@ def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id
         tune.with_parameters(prepared.trainable, done=done, **prepared.params),
         {"cpu": opts.cpus_per_trial, "gpu": opts.gpus_per_trial},
     )
+    # Ray warns once per trial that never started (it has no result file), both when
+    # Tuner.restore reads the stopped sweep back and when fit ends after a Ctrl-C: forty lines
+    # of noise under the resume command. The MLflow record says what ran.
+    logging.getLogger("ray.tune.analysis.experiment_analysis").setLevel(logging.ERROR)
     if resume:
         state_folder.check_trusted(storage, name)  # again, as late as can be: restore runs its pickles
         tuner = tune.Tuner.restore(
@@ -480,9 +484,6 @@ def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id
                 failure_config=tune.FailureConfig(max_failures=opts.max_failures),
             ),
         )
-    # After a Ctrl-C, Ray warns once per trial that never started (it has no result file):
-    # forty lines of noise under the resume command. The MLflow record says what ran.
-    logging.getLogger("ray.tune.analysis.experiment_analysis").setLevel(logging.ERROR)
     with sigint_watch() as watch, disk_full.watch() as disk:
         logger.disk = disk
         try:

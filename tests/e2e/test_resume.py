@@ -115,6 +115,7 @@ def test_interrupted_at_every_point_the_sweep_resumes_exactly_once(tmp_path, ray
         proc = _start(tmp_path, ray_address, name, *extra)
         out = interrupt_when(proc, db, sig, points[sig], timeout=600)
         assert "Traceback" not in out, out
+        assert "Failed to fetch metrics" not in out, out  # Ray's warning per trial never started
         if sig != signal.SIGKILL:
             _check_stopped(client, proc, out, name, 128 + sig)
         if i == 0:  # as if the Ctrl-C had come while Ray Tune wrote its state: cut short
@@ -129,6 +130,7 @@ def test_interrupted_at_every_point_the_sweep_resumes_exactly_once(tmp_path, ray
     text = again.communicate(timeout=300)[0]
     assert again.returncode == 0, text
     assert "4 of 4 trials finished" in text
+    assert "Failed to fetch metrics" not in text, text
     _check_exactly_once(tmp_path, name, 4, before)
     # Nothing outside the sweep's own files was touched.
     assert (tmp_path / "notes.txt").read_text() == "the user's own"
