@@ -30,23 +30,32 @@ from dataclasses import dataclass
 @dataclass
 class Watch:
     interrupted: bool = False
+    # The marker itself fired: a Ctrl-C before Ray Tune's handler was in place, or a second one
+    # after it gave the marker back.  The marker's KeyboardInterrupt can be lost: raised while
+    # the main thread runs a weakref callback or a ``__del__`` (as the garbage collector calls
+    # them while Ray Tune starts), Python prints "Exception ignored in" and carries on.
+    requested: bool = False
+    resent: bool = False
 
 
 @contextlib.contextmanager
-def sigint_watch():
+def sigint_watch(watch: Watch | None = None):
     """``with sigint_watch() as w: tuner.fit()``, then ``w.interrupted``.
 
     Off the main thread (a driver on the head node through ``ray://``) or with Ray's
     handler disabled (``TUNE_DISABLE_SIGINT_HANDLER``) nothing is installed and
     ``interrupted`` stays False: a SIGINT there raises KeyboardInterrupt as usual.
+    Pass a ``Watch`` that a Ray Tune callback calls :func:`resend_if_lost` with, so that a
+    Ctrl-C whose KeyboardInterrupt was lost still stops the sweep.
     """
-    watch = Watch()
+    watch = watch or Watch()
     if not _main_thread() or int(os.getenv("TUNE_DISABLE_SIGINT_HANDLER", "0")):
         yield watch
         return
     previous = signal.getsignal(signal.SIGINT)
 
-    def marker(sig, frame):  # a second Ctrl-C, after Ray gave the handler back
+    def marker(sig, frame):  # before Ray's handler, or a second Ctrl-C after Ray gave it back
+        watch.requested = True
         signal.signal(signal.SIGINT, previous)
         raise KeyboardInterrupt
 
@@ -54,8 +63,29 @@ def sigint_watch():
     try:
         yield watch
     finally:
-        watch.interrupted = signal.getsignal(signal.SIGINT) is marker
+        watch.interrupted = signal.getsignal(signal.SIGINT) is marker or watch.requested
         signal.signal(signal.SIGINT, previous)
+
+
+def resend_if_lost(watch: Watch) -> None:
+    """At each step of Ray Tune's loop (its handler is in place by then): if the marker fired
+    and the run is still going, its KeyboardInterrupt was lost, so send the Ctrl-C again, once.
+    Ray Tune's handler then stops the run as for any Ctrl-C, and ``interrupted`` is True."""
+    if watch.requested and not watch.resent:
+        watch.resent = True
+        signal.raise_signal(signal.SIGINT)
+
+
+def lost_ctrl_c_callback(watch: Watch):
+    """A Ray Tune callback that calls :func:`resend_if_lost` at the start of every step (built
+    here, so that importing this module does not import Ray Tune)."""
+    from ray.tune import Callback
+
+    class ResendLostCtrlC(Callback):
+        def on_step_begin(self, iteration, trials, **info):
+            resend_if_lost(watch)
+
+    return ResendLostCtrlC()
 
 
 # The stop signals this process received, oldest first (the CLI's exit code reads them).

@@ -24,7 +24,7 @@ from typing import Any
 
 from tactile_tune.errors import InputError, Interrupted, SweepFailure
 from tactile_tune.orchestrator import disk_full, state_folder, storage_uri
-from tactile_tune.orchestrator.interrupt import sigint_watch
+from tactile_tune.orchestrator.interrupt import Watch, lost_ctrl_c_callback, sigint_watch
 from tactile_tune.orchestrator.lock import sweep_lock
 from tactile_tune.orchestrator.spaces import Prepared, Space
 from tactile_tune.search_spaces.base import SweepPlan
@@ -444,7 +444,8 @@ def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id
         raced=racer is not None,
         deadline=deadline,
     )
-    callbacks = [logger, progress]
+    watch = Watch()
+    callbacks = [logger, progress, lost_ctrl_c_callback(watch)]
     trainable = tune.with_resources(
         tune.with_parameters(prepared.trainable, done=done, **prepared.params),
         {"cpu": opts.cpus_per_trial, "gpu": opts.gpus_per_trial},
@@ -484,7 +485,7 @@ def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id
                 failure_config=tune.FailureConfig(max_failures=opts.max_failures),
             ),
         )
-    with sigint_watch() as watch, disk_full.watch() as disk:
+    with sigint_watch(watch), disk_full.watch() as disk:
         logger.disk = disk
         try:
             results = tuner.fit()

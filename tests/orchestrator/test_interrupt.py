@@ -3,7 +3,7 @@ import signal
 
 import pytest
 
-from tactile_tune.orchestrator.interrupt import sigint_watch
+from tactile_tune.orchestrator.interrupt import Watch, resend_if_lost, sigint_watch
 
 
 def _ray_like_handler():
@@ -39,6 +39,38 @@ def test_a_second_ctrl_c_raises_as_usual():
             _ray_like_handler()
             os.kill(os.getpid(), signal.SIGINT)  # Ray's: gives the marker back
             os.kill(os.getpid(), signal.SIGINT)  # the marker: KeyboardInterrupt
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")  # the lost one
+def test_a_ctrl_c_whose_keyboard_interrupt_was_lost_is_sent_again_to_ray_tunes_handler():
+    """A Ctrl-C before Ray Tune's handler is in place: the marker raises KeyboardInterrupt, but
+    inside a weakref callback (as the garbage collector runs them while Ray Tune starts) Python
+    only prints "Exception ignored in" and carries on. The first step of Ray Tune's loop then
+    sends the Ctrl-C again, once, and Ray's handler takes it."""
+    import weakref
+
+    class Obj:
+        pass
+
+    before = signal.getsignal(signal.SIGINT)
+    with sigint_watch(Watch()) as w:
+        obj = Obj()
+        ref = weakref.ref(obj, lambda _: os.kill(os.getpid(), signal.SIGINT))
+        del obj  # the callback runs, the marker fires inside it, and its exception is lost
+        assert ref() is None and w.requested
+        got = []
+        original = signal.getsignal(signal.SIGINT)
+
+        def ray_tunes(sig, frame):
+            got.append(sig)
+            signal.signal(signal.SIGINT, original)
+
+        signal.signal(signal.SIGINT, ray_tunes)  # tune.run starts: its handler is in place
+        resend_if_lost(w)
+        resend_if_lost(w)  # a later step: nothing more is sent
+    assert got == [signal.SIGINT]
+    assert w.interrupted
+    assert signal.getsignal(signal.SIGINT) is before
 
 
 def test_without_ray_s_handler_nothing_is_claimed(monkeypatch):
