@@ -127,7 +127,7 @@ def main() -> None:
     type=click.Choice(["auto", "fp32", "bf16", "fp16"]),
     help="arithmetic of training (glove_grid: and scoring); auto (the default) is bf16 "
     "where it was measured not to move results (nshot: native bf16; glove_grid: a CPU with "
-    "AVX512-BF16 and no AMX), else fp32; fp16 needs CUDA and glove_grid",
+    "AVX512-BF16 and no AMX, up to 8 epochs a trial), else fp32; fp16 needs CUDA and glove_grid",
 )
 @click.option("--amp", is_flag=True, help="the same as --precision fp16 (CUDA mixed precision)")
 @click.option("--quiet", is_flag=True, help="print only errors and the final summary")

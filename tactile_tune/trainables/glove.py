@@ -14,8 +14,8 @@ replays exactly the epochs a straight run would have.
 ``fp32``; ``bf16``, the forward pass under ``torch.autocast`` in bfloat16 with no
 loss scaling (bf16 has fp32's exponent range), on a CPU or GPU with native bf16;
 ``fp16``, CUDA only, with a ``GradScaler`` whose state is checkpointed with the
-rest; ``auto``, bf16 where the device has it natively, else fp32.  The precision a
-trial resolved to is tagged on its run.  Evaluation runs in the training
+rest; ``auto``, bf16 where it was measured not to move results (``glove_precision``),
+else fp32.  The precision a trial resolved to is tagged on its run.  Evaluation runs in the training
 precision (``docs/benchmarks.md``, "Precision", measured it as faithful as fp32
 scoring: the same predictions up to ties).  Trials recorded before the option
 existed have no ``precision`` and ran in fp32 (or fp16 with the old ``amp``).
@@ -57,7 +57,7 @@ def train_glove(config: dict, bundle: GloveBundle, done: frozenset = frozenset()
     if cfg["key"] in done:  # recorded as finished already: nothing to compute
         return
     device = trial_device(cfg)
-    precision = resolve_precision(trial_precision(cfg), device, GLOVE_BF16_PATHS)
+    precision = glove_precision(cfg, device)
     torch.manual_seed(cfg["seed"])
     model = build_model(cfg, bundle.n_classes).to(device)
     if device.type == "cpu" and cfg["arch"] in CHANNELS_LAST_ON_CPU.get(precision, ()):
@@ -112,12 +112,26 @@ def train_glove(config: dict, bundle: GloveBundle, done: frozenset = frozenset()
 # it moved N = 3 by -2.3 [-3.3, -1.3] points; on CUDA it was never measured.  Elsewhere ``auto``
 # trains in fp32, and ``--precision bf16`` is the opt-in.
 GLOVE_BF16_PATHS = ("avx512_bf16",)
+# ... and only for trials of at most this many epochs, the longest measured there.  The paired
+# shift grows with the length: at N = 3 it is -0.40 [-1.87, +1.07] after 3 epochs and -1.58
+# [-3.50, +0.34] after 8 (cluster top-1 -2.20 [-4.32, -0.09], p_Holm 0.09 over the two), each
+# of the 5 seeds lower in bf16; the paper profile's 30 to 200 epochs were never measured.
+GLOVE_BF16_MAX_EPOCHS = 8
 
 
 def trial_precision(cfg: dict) -> str:
     """The precision a trial asked for; a record from before ``precision`` existed ran fp32,
     or fp16 when it had the old ``amp`` flag."""
     return cfg.get("precision") or ("fp16" if cfg.get("amp") else "fp32")
+
+
+def glove_precision(cfg: dict, device: torch.device) -> str:
+    """What a glove trial trains in: its precision, ``auto`` resolved on this device's bf16 path
+    and for the trial's length (``GLOVE_BF16_PATHS``, ``GLOVE_BF16_MAX_EPOCHS``)."""
+    requested = trial_precision(cfg)
+    if requested == "auto" and cfg["epochs"] > GLOVE_BF16_MAX_EPOCHS:
+        requested = "fp32"
+    return resolve_precision(requested, device, GLOVE_BF16_PATHS)
 
 
 def _restore(model, opt, sched, scaler, device) -> int:
@@ -230,7 +244,7 @@ def epoch_seconds(bundle: GloveBundle, config: dict) -> float:
     torch.set_num_threads(max(1, int(cfg.get("threads", 1))))
     try:
         device = torch.device("cpu")
-        precision = resolve_precision(trial_precision(cfg), device, GLOVE_BF16_PATHS)
+        precision = glove_precision(cfg, device)
         torch.manual_seed(cfg["seed"])
         model = build_model(cfg, bundle.n_classes).to(device)
         if cfg["arch"] in CHANNELS_LAST_ON_CPU.get(precision, ()):
