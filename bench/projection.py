@@ -107,9 +107,12 @@ def main() -> None:
     torch.set_num_threads(1)
     torch.manual_seed(0)
     cores = os.cpu_count() or 1
+    profiles = tuple(dict.fromkeys(("quick", a.profile)))
+    # Every network the walked plans train (the architecture study names them), none left out.
+    archs = sorted({t.config["arch"] for p in profiles for t in glove_grid.plan("all", p, {}, 1).trials})
     for precision in ("fp32", "bf16"):
         table = {}
-        for arch in ("resnet10_v1", "resnet18", "resnet50"):
+        for arch in archs:
             for n in (1, 7):
                 table[(arch, n)] = speeds(arch, n, a.batch, a.seconds, precision)
                 print(
@@ -117,7 +120,7 @@ def main() -> None:
                     f"{table[(arch, n)][1]:.1f} samples/s (1 thread)",
                     flush=True,
                 )
-        for profile in dict.fromkeys(("quick", a.profile)):
+        for profile in profiles:
             trials, seconds = project(profile, table)
             wall = seconds / cores
             print(
