@@ -8,7 +8,9 @@ its epochs x (its training samples / training speed + the val anchors scored eve
 epoch), plus, at each epoch the study reads, the val and test anchors with both
 selections.  A ``--max-concurrent`` of ``cores`` trials at once divides the sum.
 
-It prints the projection for the quick profile too, so it can be checked
+It prints the projection in fp32, in bf16, and in what ``auto`` trains on a CPU whose bf16
+path it uses (bf16 up to ``GLOVE_BF16_MAX_EPOCHS`` a trial, fp32 beyond), and for the quick
+profile too, so it can be checked
 against the quick sweep's measured wall time (``docs/benchmarks.md``).
 
     python bench/projection.py [--profile paper] [--seconds 2]
@@ -31,7 +33,7 @@ import torch.nn.functional as F
 from tactile_tune.models.registry import create_model
 from tactile_tune.runtime import autocast
 from tactile_tune.search_spaces import glove_grid
-from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU
+from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU, GLOVE_BF16_MAX_EPOCHS
 
 CLASSES = 27
 PAPER_TRAIN, PAPER_TEST, VAL_FRACTION = 1353 * CLASSES, 597 * CLASSES, 0.125
@@ -81,8 +83,9 @@ def per_sample(table: dict, arch: str, n: int, which: int) -> float:
     return t1 + (n - 1) * (t7 - t1) / 6
 
 
-def project(profile: str, table: dict) -> tuple[int, float]:
-    """(trials, single-thread seconds) of a profile's whole grid."""
+def project(profile: str, tables: dict, precision: str) -> tuple[int, float]:
+    """(trials, single-thread seconds) of a profile's whole grid, every trial in ``precision``,
+    or for ``auto`` in what it resolves to on a bf16 path ``auto`` trains in (by its length)."""
     plan = glove_grid.plan("all", profile, {}, 1)
     if profile == "paper":
         train, val, test = PAPER_TRAIN * (1 - VAL_FRACTION), PAPER_TRAIN * VAL_FRACTION, PAPER_TEST
@@ -91,6 +94,10 @@ def project(profile: str, table: dict) -> tuple[int, float]:
     total = 0.0
     for t in plan.trials:
         c = t.config
+        resolved = precision
+        if precision == "auto":
+            resolved = "bf16" if c["epochs"] <= GLOVE_BF16_MAX_EPOCHS else "fp32"
+        table = tables[resolved]
         fit, score = (per_sample(table, c["arch"], c["n_frames"], w) for w in (0, 1))
         selections = 1 if c["n_frames"] == 1 else 2  # random and cluster selection are both scored
         reads = len(set(t.read_at) | {c["epochs"]})
@@ -110,8 +117,9 @@ def main() -> None:
     profiles = tuple(dict.fromkeys(("quick", a.profile)))
     # Every network the walked plans train (the architecture study names them), none left out.
     archs = sorted({t.config["arch"] for p in profiles for t in glove_grid.plan("all", p, {}, 1).trials})
+    tables = {}
     for precision in ("fp32", "bf16"):
-        table = {}
+        table = tables[precision] = {}
         for arch in archs:
             for n in (1, 7):
                 table[(arch, n)] = speeds(arch, n, a.batch, a.seconds, precision)
@@ -120,8 +128,9 @@ def main() -> None:
                     f"{table[(arch, n)][1]:.1f} samples/s (1 thread)",
                     flush=True,
                 )
+    for precision in ("fp32", "bf16", "auto"):
         for profile in profiles:
-            trials, seconds = project(profile, table)
+            trials, seconds = project(profile, tables, precision)
             wall = seconds / cores
             print(
                 f"{precision} {profile}: {trials} trials, {seconds / 3600:,.1f} h of one thread; on this "
