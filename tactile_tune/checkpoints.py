@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from tactile_tune.models.batchnorm import batchnorm_in_fp32
 from tactile_tune.models.registry import create_model
 from tactile_tune.models.tactnet import TactNet2, tactnet2
 
@@ -32,7 +33,8 @@ SPLIT_FILE = "split.json"
 def build_model(cfg: dict, n_classes: int) -> torch.nn.Module:
     """The network of a glove trial's config, the one its checkpointed weights fit."""
     extra = {"fusion": cfg["fusion"]} if "fusion" in cfg else {}  # only where a sweep set one
-    return create_model(cfg["arch"], n_classes=n_classes, n_frames=cfg["n_frames"], dropout=cfg["dropout"], **extra)
+    model = create_model(cfg["arch"], n_classes=n_classes, n_frames=cfg["n_frames"], dropout=cfg["dropout"], **extra)
+    return batchnorm_in_fp32(model) if cfg.get("batchnorm") == "fp32" else model
 
 
 def save_glove_state(d: Path, model, opt, sched, epoch: int, scaler=None) -> None:

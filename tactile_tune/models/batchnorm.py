@@ -41,3 +41,23 @@ def recalibrate_batchnorm(
         run(batch)
     for m, mom in zip(bns, saved):
         m.momentum = mom
+
+
+BATCHNORMS = ("autocast", "fp32")  # where a glove trial's BatchNorm computes under autocast
+
+
+class FP32BatchNorm2d(nn.BatchNorm2d):
+    """BatchNorm2d that normalises in fp32 under autocast: its input is cast up, its output stays
+    fp32 (the next convolution casts it back down).  The same parameters and state dict."""
+
+    def forward(self, x: Tensor) -> Tensor:
+        with torch.autocast(x.device.type, enabled=False):
+            return super().forward(x.float())
+
+
+def batchnorm_in_fp32(net: nn.Module) -> nn.Module:
+    """Every BatchNorm2d of ``net`` computes in fp32 under autocast from now on (in place)."""
+    for m in net.modules():
+        if type(m) is nn.BatchNorm2d:
+            m.__class__ = FP32BatchNorm2d
+    return net

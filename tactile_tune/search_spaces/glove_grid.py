@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 from tactile_tune.data.stag import NORMALIZATIONS, SPLITS
 from tactile_tune.errors import InputError
+from tactile_tune.models.batchnorm import BATCHNORMS
 from tactile_tune.models.registry import model_names
 from tactile_tune.models.resnet import FUSIONS
 from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, check_profile, fmt, shown, typed
@@ -127,12 +128,15 @@ SETTABLE = {  # key -> (type, low, high, low is open)
     # How N > 1 frames are fused (models/resnet.py): "conv", STAG's 1x1 head (the default, and
     # what a trial without the key trains), or "mean", the parameter-free mean of the frames' maps.
     "fusion": (str, None, None, False),
+    # Where BatchNorm computes under bf16 or fp16 autocast (models/batchnorm.py): "autocast", in
+    # whatever dtype arrives (the default, and what a trial without the key trains), or "fp32".
+    "batchnorm": (str, None, None, False),
     # Fault injection, for testing a sweep's resilience: every trial raises at this epoch.
     "fail_at_epoch": (int, 1, None, False),
 }
 # Settings a trial's config carries only where a sweep sets them, so that plans without them
 # (and their digests, and the records built from them) stay as they were.
-WHEN_SET = ("normalization", "fusion")
+WHEN_SET = ("normalization", "fusion", "batchnorm")
 
 
 def study_names() -> list[str]:
@@ -153,6 +157,7 @@ def parse_overrides(sets: dict[str, str]) -> dict:
         ("precision", PRECISIONS),
         ("normalization", NORMALIZATIONS),
         ("fusion", FUSIONS),
+        ("batchnorm", BATCHNORMS),
     ):
         if key in out and out[key] not in known:
             raise InputError(f"unknown {key} {out[key]!r}; known: {', '.join(known)}")
@@ -343,6 +348,7 @@ def search_plan(
             "samples_per_epoch",
             "precision",
             "normalization",
+            "batchnorm",
         ):
             raise InputError(
                 f"cannot search {shown(k)}; searchable: lr, batch_size, dropout, n_frames, epochs, lr_period, "

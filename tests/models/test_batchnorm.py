@@ -87,3 +87,38 @@ def test_knowledge_recalibration_is_the_old_pass():
     _recalibrate(new, x, torch.device("cpu"))
     _same_statistics(old, new)
     assert not new.training
+
+
+def test_batchnorm_in_fp32_normalises_in_fp32_under_bf16_autocast():
+    """The plain network's BatchNorm runs in bf16 under CPU autocast; converted, each one
+    normalises the upcast input in fp32, and the weights and state dict are the same."""
+    from tactile_tune.models.batchnorm import FP32BatchNorm2d, batchnorm_in_fp32
+    from tactile_tune.models.registry import create_model
+
+    torch.manual_seed(0)
+    plain = create_model("resnet10_v1", n_classes=5, n_frames=3, dropout=0.0)
+    converted = create_model("resnet10_v1", n_classes=5, n_frames=3, dropout=0.0)
+    converted.load_state_dict(plain.state_dict())
+    batchnorm_in_fp32(converted)
+    assert converted.state_dict().keys() == plain.state_dict().keys()
+    bns = [m for m in converted.modules() if isinstance(m, nn.BatchNorm2d)]
+    assert bns and all(type(m) is FP32BatchNorm2d for m in bns)
+
+    seen = {}
+    for name, net in (("plain", plain), ("fp32", converted)):
+        first_bn = next(m for m in net.modules() if isinstance(m, nn.BatchNorm2d))
+
+        def hook(mod, inp, out, name=name):
+            seen[name] = out.dtype  # returns None: the output is kept
+
+        first_bn.register_forward_hook(hook)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            net(torch.rand(4, 3, 32, 32))
+    assert seen == {"plain": torch.bfloat16, "fp32": torch.float32}
+
+    bn = FP32BatchNorm2d(8).eval()
+    x = torch.randn(2, 8, 4, 4).to(torch.bfloat16)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        out = bn(x)
+    ref = nn.BatchNorm2d(8).eval()(x.float())
+    assert out.dtype == torch.float32 and torch.equal(out, ref)

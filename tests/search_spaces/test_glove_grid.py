@@ -112,6 +112,14 @@ def test_a_fusion_is_set_on_every_trial_only_when_asked_for():
         plan("nframes", "smoke", {"fusion": "max"})
 
 
+def test_batchnorm_in_fp32_is_set_on_every_trial_only_when_asked_for():
+    assert not any("batchnorm" in t.config for t in plan("all", "smoke", {}).trials)
+    fp32 = plan("nframes", "smoke", {"batchnorm": "fp32"}).trials
+    assert fp32 and all(t.config["batchnorm"] == "fp32" for t in fp32)
+    with pytest.raises(InputError, match="unknown batchnorm 'fp16'; known: autocast, fp32"):
+        plan("nframes", "smoke", {"batchnorm": "fp16"})
+
+
 def test_the_best_configuration_repeats_with_fresh_seeds_as_recorded():
     base = search_plan("smoke", {}, 1, 4, "tpe", "fifo").search.base
     best = complete_spec({**base, "lr": 0.00123456, "batch_size": 64, "dropout": 0.25, "n_frames": 2}, "abc123")
