@@ -102,7 +102,7 @@ def main() -> None:
 @click.option("--study", default="all", show_default=True, help="one study (nshot: transfer, efficiency), or all")
 @click.option("--data", type=click.Path(path_type=Path), help="real data file (STAG .mat, materials .npz/.mat)")
 @click.option("--set", "sets", multiple=True, metavar="KEY=VALUE", help="override a fixed value")
-@click.option("--methods", help="nshot: comma-separated method names, or all")
+@click.option("--methods", help="nshot: comma-separated method names, or all: the profile's methods")
 @click.option("--shots", help="nshot: comma-separated n values, e.g. 1,5,10")
 @click.option("--splits", type=int, help="nshot: number of class splits S")
 @click.option("--runs", type=int, help="nshot: sample draws R per split")

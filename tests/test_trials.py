@@ -1,9 +1,6 @@
 """Trial identity, split draws and the config groups, pinned to what the code computed before
 they moved to ``tactile_tune.trials``: a recorded sweep's keys, seeds and splits must not change."""
 
-import hashlib
-import json
-
 from tactile_tune.search_spaces import glove_grid, nshot, nshot_search
 from tactile_tune.trials import BEST_SEED_BASE, TrialConfig, complete_spec, draw_split, inner_split, short_value
 
@@ -85,17 +82,8 @@ def test_each_group_filter_keeps_the_order_and_drops_only_its_keys():
     assert CFG["repeat"] == 2  # the wire dict itself is never changed
 
 
-def _digest(plan):
-    """sweep._plan_digest, reading the config through ``TrialConfig.without_runtime``."""
-    rows = [[t.key, TrialConfig(t.config).without_runtime()] for t in plan.trials]
-    text = json.dumps(rows, sort_keys=True, default=str)
-    if plan.search is not None:
-        text += plan.search.to_json()
-    return hashlib.sha1(text.encode()).hexdigest()[:16]
-
-
 def test_plan_digests_through_without_runtime_are_the_recorded_ones():
-    # Computed by sweep._plan_digest (``k != "threads"``) before the groups had names: a resume
+    # Computed by the plan digest (``k != "threads"``) before the groups had names: a resume
     # of a sweep recorded then must still match.
     plans = {
         # glove quick re-pinned 2026-12-25: resnet18_3x3 joined its architecture study.
@@ -114,7 +102,7 @@ def test_plan_digests_through_without_runtime_are_the_recorded_ones():
         "d844bd5d4ba67791": glove_grid.search_plan("smoke", {}, 1, 4, "tpe", "fifo"),
         "f47cafa3b9b7d0b3": nshot_search.search_plan("smoke", {"method": "OL-mean"}, 1, 3, "tpe", "fifo"),
     }
-    assert {d: _digest(p) for d, p in plans.items()} == {d: d for d in plans}
+    assert {d: p.digest() for d, p in plans.items()} == {d: d for d in plans}  # the one a resume checks
 
 
 def test_a_searched_trial_gets_a_stable_identity_from_its_ray_id():

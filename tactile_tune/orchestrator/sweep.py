@@ -10,7 +10,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import functools
-import hashlib
 import json
 import logging
 import os
@@ -30,7 +29,6 @@ from tactile_tune.orchestrator.spaces import Prepared, Space
 from tactile_tune.search_spaces.base import SweepPlan
 from tactile_tune.tracking import store
 from tactile_tune.tracking.store import TAG
-from tactile_tune.trials import TrialConfig
 
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
 
@@ -218,7 +216,7 @@ def _start_parent(client, exp_id: str, parent, plan: SweepPlan, prepared: Prepar
     if parent is None:
         parent = _create_parent(client, exp_id, plan, prepared, name)
     else:
-        digest = _plan_digest(plan)
+        digest = plan.digest()
         if parent.data.tags.get(f"{TAG}plan", digest) != digest:
             raise InputError(
                 f"--resume of {name!r} with a different plan (trials or their "
@@ -243,7 +241,7 @@ def _create_parent(client, exp_id: str, plan: SweepPlan, prepared: Prepared, nam
             f"{TAG}space": plan.space,
             f"{TAG}trials": str(plan.total),
             "mlflow.note.content": _description(plan, name),
-            f"{TAG}plan": _plan_digest(plan),
+            f"{TAG}plan": plan.digest(),
             **({f"{TAG}search": plan.search.to_json()} if plan.search else {}),
             **({f"{TAG}repeats": f"auto {plan.race.n_min} {plan.race.n_max}"} if plan.race else {}),
             f"{TAG}options": json.dumps(
@@ -685,15 +683,6 @@ def _space(plan: SweepPlan, opts: RunOptions, name: str, metric: str) -> tuple[d
         "metric": metric,
         "mode": "max",
     }
-
-
-def _plan_digest(plan: SweepPlan) -> str:
-    """What a resume must match: every trial's key and config (precision included), the search."""
-    rows = [[t.key, TrialConfig(t.config).without_runtime()] for t in plan.trials]
-    text = json.dumps(rows, sort_keys=True, default=str)
-    if plan.search is not None:
-        text += plan.search.to_json()
-    return hashlib.sha1(text.encode()).hexdigest()[:16]
 
 
 def _check_local_cpus(cpus: float) -> None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import reprlib
 from collections.abc import Mapping
@@ -9,6 +11,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from tactile_tune.errors import InputError
+from tactile_tune.trials import TrialConfig
 
 
 @dataclass(frozen=True)
@@ -56,6 +59,17 @@ class SweepPlan:
     def total(self) -> int:
         """Trials the sweep will run: the grid's, or the search's plus its confirmation repeats."""
         return len(self.trials) if self.search is None else self.search.trials + self.search.repeats
+
+    def digest(self) -> str:
+        """What a resume must match: every trial's key and config (precision included), the search.
+
+        A sweep's parent run records it; it depends only on what the plan runs, never on what
+        else is registered (a profile names its methods, ``search_spaces/nshot.py``)."""
+        rows = [[t.key, TrialConfig(t.config).without_runtime()] for t in self.trials]
+        text = json.dumps(rows, sort_keys=True, default=str)
+        if self.search is not None:
+            text += self.search.to_json()
+        return hashlib.sha1(text.encode()).hexdigest()[:16]
 
     def __post_init__(self):
         keys = [t.key for t in self.trials]

@@ -20,6 +20,12 @@ from tactile_tune.trials import TASK_CLASSES
 # Fig. 5: OL-mean's accuracy at these multiples of the computed strength s.
 S_FACTORS = (0.01, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0)
 
+# What a profile runs when --methods is not given, or is ``all``: Table I's seven, then the two
+# episodic baselines.  Named here, not read from the method registry, so that registering a
+# method leaves every plan, and so every recorded sweep's digest, as it was; a method registered
+# later runs when --methods names it.
+TABLE_METHODS = ("NK", "NN", "Siamese", "OL-FCL", "OL", "OL-opt", "OL-mean", "ProtoNet", "SimpleShot")
+
 
 @dataclass(frozen=True)
 class NShotProfile:
@@ -53,6 +59,7 @@ class NShotProfile:
     efficiency_splits: int = 6
     efficiency_runs: int = 2
     efficiency_shots: tuple[int, ...] = (1, 2, 5, 10, 20, 40, 80)
+    methods: tuple[str, ...] = TABLE_METHODS  # the transfer study's, unless --methods names others
 
 
 PROFILES = {
@@ -196,7 +203,7 @@ def plan(
     if study not in (*STUDIES, "all"):
         raise InputError(f"unknown study {study!r} for nshot; known: {', '.join(STUDIES)}, all")
     prof = PROFILES[profile]
-    names = parse_methods(methods or "all")
+    names = parse_methods(",".join(prof.methods) if methods is None or methods.strip().lower() == "all" else methods)
     n_values = parse_shots(shots, prof.shots)
     check_counts(splits, runs)
     over = {}

@@ -136,3 +136,37 @@ def test_l2_is_searched_unless_set():
     assert "l2" not in cfg and cfg["l2_grid"] == [1e-5, 1e-4, 1e-3, 1e-2] and cfg["l2_epochs"] == 2
     fixed = plan("quick", sets={"l2": "0.003"}).trials
     assert all(t.config["l2"] == 0.003 and t.config["l2_grid"] == [] for t in fixed)
+
+
+def test_registering_a_method_leaves_every_plan_as_it_was(monkeypatch):
+    # The default plan once ran every registered method: one more method changed the digest of
+    # every recorded default sweep, and each --resume was refused.  A profile names its methods.
+    from tactile_tune.methods import registry
+    from tactile_tune.methods.base import FewShotMethod
+    from tactile_tune.search_spaces.nshot import PROFILES, STUDIES
+
+    def digests():
+        return {
+            (profile, study, methods): plan(profile, methods=methods, study=study, threads=1).digest()
+            for profile in PROFILES
+            for study in (*STUDIES, "all")
+            for methods in (None, "all", "OL-mean,NK")
+        }
+
+    before = digests()
+    monkeypatch.setattr(registry, "_METHODS", dict(registry._METHODS))  # a scratch registry
+
+    @registry.register_method
+    class Median(FewShotMethod):  # never built: a plan only names it
+        name = "OL-median"
+
+        def fit(self, support_x, support_y):  # pragma: no cover
+            raise AssertionError
+
+        def predict(self, query_x):  # pragma: no cover
+            raise AssertionError
+
+    assert "OL-median" in registry.method_names()
+    assert digests() == before
+    named = plan("smoke", methods="OL-median,NK", study="transfer")
+    assert named.trials[0].config["methods"] == ["OL-median", "NK"]
