@@ -351,8 +351,8 @@ def sweep(args, uri: str, work: Path, server_sid: int) -> dict:
 
     import tactile_tune.tracking.mlflow_callback as callback
     from tactile_tune.orchestrator import sweep as sw
-    from tactile_tune.orchestrator.spaces import Prepared
     from tactile_tune.search_spaces.base import SweepPlan, TrialSpec
+    from tactile_tune.search_spaces.registry import Prepared
     from tactile_tune.tracking import store
     from tactile_tune.tracking.store import TAG
 

@@ -307,8 +307,8 @@ def _ask_before_discarding(what: str) -> None:
 def _check_fp16(space: str, gpus_per_trial: float) -> None:
     """fp16 before the plan is built: the spaces that train in it, and on CUDA only.  A space file
     passes here; its trainable's space checks the precision with its other settings."""
-    from tactile_tune.orchestrator.spaces import all_spaces
     from tactile_tune.search_spaces import user
+    from tactile_tune.search_spaces.registry import all_spaces
 
     fp16 = [sp.name for sp in all_spaces().values() if "fp16" in sp.precisions]
     if space not in fp16 and not space.endswith(user.SUFFIXES):
@@ -320,8 +320,8 @@ def _check_fp16(space: str, gpus_per_trial: float) -> None:
 def _plan(space, profile, study, sets, threads, search, trials, sampler, scheduler, **options):
     """The search space and its plan: a named space's grid or search, or a space file.
     ``options`` are the CLI's space options (``--methods``...), each space's to take or refuse."""
-    from tactile_tune.orchestrator.spaces import all_spaces, get_space
     from tactile_tune.search_spaces import user
+    from tactile_tune.search_spaces.registry import all_spaces, get_space
 
     explicit = click.get_current_context().get_parameter_source
     if user.is_space_file(space):
@@ -482,11 +482,11 @@ def status(name, tracking_uri):
 )
 def report(space, sweep, fmt, out, tracking_uri, log):
     """The paper's tables and figures for a sweep of SPACE, from its MLflow record."""
-    from tactile_tune.orchestrator.spaces import get_space
     from tactile_tune.reports import log_report, render
     from tactile_tune.reports.console import print_summary
     from tactile_tune.reports.document import status_line
     from tactile_tune.reports.record import open_sweep
+    from tactile_tune.search_spaces.registry import get_space
 
     get_space(space)
     with open_sweep(tracking_uri, sweep, space) as rec:
@@ -581,8 +581,8 @@ def list_() -> None:
     """Search spaces, studies, models, profiles and methods."""
     from tactile_tune.methods.registry import method_names
     from tactile_tune.models.registry import model_names
-    from tactile_tune.orchestrator.spaces import all_spaces
     from tactile_tune.search_spaces.nshot_search import knobs_of, searchable_methods
+    from tactile_tune.search_spaces.registry import all_spaces
 
     for sp in all_spaces().values():
         click.echo(f"search space {sp.name}: {sp.summary}")

@@ -13,7 +13,7 @@ from click.testing import CliRunner
 
 from tactile_tune.cli import main
 from tactile_tune.errors import InputError
-from tactile_tune.orchestrator.spaces import all_spaces
+from tactile_tune.search_spaces.registry import all_spaces
 
 # The imports of a run (torch, ray, mlflow, the reports) here, not in a timed test.
 all_spaces()

@@ -6,10 +6,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from tactile_tune.errors import InputError
-from tactile_tune.orchestrator.spaces import Prepared, Space
 from tactile_tune.search_spaces import glove_grid, user
 from tactile_tune.search_spaces.base import SweepPlan
 from tactile_tune.search_spaces.glove_profiles import PROFILES
+from tactile_tune.search_spaces.registry import Prepared, Space
 
 if TYPE_CHECKING:
     from tactile_tune.reports.document import Report
@@ -143,4 +143,5 @@ SPACE = Space(
     best_trials=glove_grid.best_trials,
     check_record=check_record,
     rerun_options=rerun_options,
+    cost=glove_grid.relative_cost,
 )

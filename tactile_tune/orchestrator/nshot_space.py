@@ -10,9 +10,9 @@ import numpy as np
 from tactile_tune import trials
 from tactile_tune.data.materials import MATERIAL_NAMES, declared_samples
 from tactile_tune.errors import InputError
-from tactile_tune.orchestrator.spaces import Prepared, Space
 from tactile_tune.search_spaces import nshot, nshot_search
 from tactile_tune.search_spaces.base import SweepPlan, typed
+from tactile_tune.search_spaces.registry import Prepared, Space
 
 if TYPE_CHECKING:
     from tactile_tune.reports.document import Report

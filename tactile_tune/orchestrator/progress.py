@@ -4,7 +4,7 @@ far, and an ETA.
 In a terminal it is one live rich progress bar, with a line kept on screen for each failed
 trial; when stdout is not a terminal (CI, ``nohup``, a log file) it is one plain line per
 trial that ends; ``quiet`` prints nothing.  The ETA weighs each trial that has not finished
-by its expected cost (``expected_cost``: epochs x N frames x the network's measured
+by its expected cost (its space's ``Space.cost``: epochs x N frames x the network's measured
 per-sample cost for the glove grid, one unit per split for nshot), at the seconds per unit
 the finished trials took, spread over the trials running at once.
 """
@@ -18,15 +18,6 @@ import time
 from ray.tune import Callback
 
 from tactile_tune.trials import trial_spec
-
-
-def expected_cost(cfg: dict) -> float:
-    """A trial's expected cost in relative units: the glove grid's model of it, else 1."""
-    if all(k in cfg for k in ("epochs", "n_frames", "arch")):
-        from tactile_tune.search_spaces.glove_grid import relative_cost
-
-        return relative_cost(cfg)
-    return 1.0
 
 
 def duration(seconds: float | None) -> str:

@@ -127,7 +127,7 @@ class RacingSearcher(Searcher):
     the grid's own config with its ``key`` and ``run_name``, as the grid's ``param_space`` has.
 
     ``trials``: the grid at ``n_max`` repeats.  ``cost_s(config)``: a trial's expected seconds
-    (the ETA's cost model: seconds per unit times ``progress.expected_cost``).  A rate common
+    (the ETA's cost model: seconds per unit times the space's ``Space.cost``).  A rate common
     to all trials changes only what fits the budget, not which repeat is worth the most, so a
     resumed run with a newly measured rate still makes the same choices.  ``deadline``:
     ``clock()`` seconds; None for no budget.  ``references``: a user study's reference value,
@@ -150,7 +150,7 @@ class RacingSearcher(Searcher):
         headline_first: bool = True,
     ):
         super().__init__(metric=metric, mode=mode)
-        self.racing = Racing(trials, references, n_min, n_max, value, headline_first)
+        self.racing = Racing(trials, references, n_min, n_max, value, headline_first, cost_s)
         self.cost_s, self.deadline, self.clock = cost_s, deadline, clock
         self.running: dict[str, str] = {}  # Ray trial id -> key
         self.partial: dict[str, dict[str, dict[str, float]]] = {}  # trial id -> values read so far
@@ -182,7 +182,7 @@ class RacingSearcher(Searcher):
         self.running[trial_id] = spec.key
         if self.deadline is not None:
             self.chosen_left_s[spec.key] = round(self.deadline - self.clock(), 1)
-        return {"trial": {**spec.config, "key": spec.key, "run_name": spec.run_name}}
+        return {"trial": spec.wire()}
 
     def on_trial_result(self, trial_id: str, result: dict) -> None:
         key = self.running.get(trial_id)
@@ -302,11 +302,13 @@ class Racing:
         n_max: int = N_MAX,
         value: Callable = sequential.lookahead_value,
         headline_first: bool = True,
+        cost: Callable[[dict], float] = lambda config: 1.0,
     ):
         if not 2 <= n_min <= n_max:
             raise ValueError(f"need 2 <= n_min <= n_max, got {n_min} and {n_max}")
         self.n_min, self.n_max, self.value = n_min, n_max, value
         self.headline_first = headline_first
+        self.cost = cost  # a trial's expected cost: a round of the first pass runs the dearest first
         self.cells: dict[str, dict[int, TrialSpec]] = {}  # cell -> repeat -> trial
         self.by_key: dict[str, TrialSpec] = {}
         members: dict[tuple[str, str], tuple[str, int]] = {}  # (study, value) -> (cell, epoch read)
@@ -374,7 +376,7 @@ class Racing:
             seen.update(cells)
             for r in range(self.n_min):
                 row = [self.cells[c][r] for c in cells if r in self.cells[c]]
-                out += sorted(row, key=lambda t: (-_cost_order(t.config), t.key))
+                out += sorted(row, key=lambda t: (-self.cost(t.config), t.key))
             if study in HEADLINE and study in self.families:  # those come first in study_order
                 self.headline_trials = len(out)
         return out
@@ -529,9 +531,3 @@ def _value(values: dict, side: Side) -> float | None:
 
 def _finite(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def _cost_order(cfg: dict) -> float:
-    from tactile_tune.orchestrator.progress import expected_cost
-
-    return expected_cost(cfg)

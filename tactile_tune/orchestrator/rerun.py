@@ -18,10 +18,10 @@ from pathlib import Path
 
 from tactile_tune.errors import InputError
 from tactile_tune.methods.registry import parse_methods
-from tactile_tune.orchestrator.spaces import Space, all_spaces, get_space
 from tactile_tune.search_spaces import nshot
 from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, check_profile, shown, typed
 from tactile_tune.search_spaces.nshot_search import searchable_methods
+from tactile_tune.search_spaces.registry import Space, all_spaces, get_space
 from tactile_tune.tracking.store import TAG, open_store, redact
 
 

@@ -25,8 +25,8 @@ from tactile_tune.errors import InputError, Interrupted, SweepFailure
 from tactile_tune.orchestrator import disk_full, state_folder, storage_uri
 from tactile_tune.orchestrator.interrupt import Watch, lost_ctrl_c_callback, sigint_watch
 from tactile_tune.orchestrator.lock import sweep_lock
-from tactile_tune.orchestrator.spaces import Prepared, Space
 from tactile_tune.search_spaces.base import SweepPlan
+from tactile_tune.search_spaces.registry import Prepared, Space
 from tactile_tune.tracking import store
 from tactile_tune.tracking.store import TAG
 
@@ -261,7 +261,11 @@ def _phases(space, plan, prepared, opts, name, storage, uri, client, exp_id, par
     fit = functools.partial(fit_on_head, _fit) if via_client else _fit
     # What the state folders' markers say: whose they are (see state_folder).
     owner = state_folder.Owner(name, name, plan.space, parent_id, store.redact(uri))
-    loggers = [fit(plan, prepared, opts, name, storage, uri, exp_id, parent_id, resume=tune_resume, owner=owner)]
+    # The space's cost model goes alone, not the Space: a module function travels by name to a head.
+    cost = space.cost
+    loggers = [
+        fit(plan, prepared, opts, name, storage, uri, exp_id, parent_id, resume=tune_resume, owner=owner, cost=cost)
+    ]
     if plan.search is not None and not getattr(loggers[0], "interrupted", False):
         confirm = _confirmation(space, plan, client, exp_id, parent_id)
         if confirm is not None:
@@ -281,6 +285,7 @@ def _phases(space, plan, prepared, opts, name, storage, uri, client, exp_id, par
                     parent_id,
                     resume=storage_uri.exists(storage, f"{name}-best", "tuner.pkl"),
                     owner=dataclasses.replace(owner, folder=f"{name}-best", phase="best"),
+                    cost=cost,
                 )
             )
     try:
@@ -403,10 +408,10 @@ def _finish(
     )
 
 
-def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id, resume: bool, owner=None):
+def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id, resume: bool, cost, owner=None):
     from ray import tune
 
-    from tactile_tune.orchestrator.progress import ProgressLine, expected_cost
+    from tactile_tune.orchestrator.progress import ProgressLine
     from tactile_tune.tracking.mlflow_callback import MlflowSweepLogger
 
     logger = MlflowSweepLogger(
@@ -428,7 +433,7 @@ def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id
     if plan.race is not None:
         # A raced sweep resumes from its MLflow record alone, as a new Tune experiment in its
         # folder: the searcher is rebuilt from what finished, and the budget starts again.
-        racer, deadline, search_kwargs = _racing(plan, prepared, opts, logger.client, exp_id, parent_id)
+        racer, deadline, search_kwargs = _racing(plan, prepared, opts, logger.client, exp_id, parent_id, cost)
         param_space, resume = {}, False
         if racer.ended_before:  # nothing to run: Tune is not started, and the record is kept as it is
             logger.raced = racer.ended_before
@@ -436,7 +441,7 @@ def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id
     progress = ProgressLine(
         prepared.metric,
         plan.total,
-        {t.key: expected_cost(t.config) for t in plan.trials},
+        {t.key: cost(t.config) for t in plan.trials},
         skip=done,
         mode=opts.progress,
         raced=racer is not None,
@@ -516,7 +521,7 @@ def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id
     return logger
 
 
-def _racing(plan: SweepPlan, prepared: Prepared, opts: RunOptions, client, exp_id: str, parent_id: str):
+def _racing(plan: SweepPlan, prepared: Prepared, opts: RunOptions, client, exp_id: str, parent_id: str, cost):
     """``--repeats auto``: (the racing searcher, the budget's deadline or None, TuneConfig's
     settings).  The searcher starts from the record (``racing.rebuild``); the cost model from
     one epoch measured here; the deadline counts from the command's start."""
@@ -530,12 +535,12 @@ def _racing(plan: SweepPlan, prepared: Prepared, opts: RunOptions, client, exp_i
     slots = _slots(opts)
     ended = client.get_run(parent_id).data.tags.get(f"{TAG}racing")
     # An ended race runs no trial, so there is no rate to time (and none is recorded for it).
-    rate = 1.0 if ended in ENDED else budget.calibrate(plan.trials, prepared.params["bundle"])[0]
+    rate = 1.0 if ended in ENDED else budget.calibrate(plan.trials, prepared.params["bundle"], cost)[0]
     deadline = None if race.budget_s is None else opts.started + race.budget_s
     searcher = rebuild(
         plan.trials,
         _raced_records(client, exp_id, parent_id, plan, opts.retry_errored),
-        cost_s=budget.CostModel(rate),
+        cost_s=budget.CostModel(rate, cost),
         deadline=deadline,
         references=race.references,
         n_min=race.n_min,
@@ -650,7 +655,7 @@ def _space(plan: SweepPlan, opts: RunOptions, name: str, metric: str) -> tuple[d
 
     if plan.search is None:
         return (
-            {"trial": tune.grid_search([{**t.config, "key": t.key, "run_name": t.run_name} for t in plan.trials])},
+            {"trial": tune.grid_search([t.wire() for t in plan.trials])},
             {"max_concurrent_trials": opts.max_concurrent},
         )
     import optuna

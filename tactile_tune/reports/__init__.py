@@ -15,7 +15,7 @@ from tactile_tune.reports.record import SweepRecord, record_of
 
 def builder(space: str):
     """The space's report builder (its ``Space.report``), from the registry of spaces."""
-    from tactile_tune.orchestrator.spaces import all_spaces
+    from tactile_tune.search_spaces.registry import all_spaces
 
     spaces = all_spaces()
     if space not in spaces:

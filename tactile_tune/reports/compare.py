@@ -31,7 +31,7 @@ class Comparison:
 def cells(rec: SweepRecord) -> tuple[tuple[str, ...], dict[tuple, dict[str, dict]]]:
     """Configuration key -> metric -> summary (n, mean, std, ci95), as the report computes them:
     the sweep's space reads them (its ``compare_cells``)."""
-    from tactile_tune.orchestrator.spaces import all_spaces
+    from tactile_tune.search_spaces.registry import all_spaces
 
     space = all_spaces().get(rec.space)
     if space is None:

@@ -30,6 +30,13 @@ class TrialSpec:
     config: dict[str, Any]
     read_at: tuple[int, ...] = ()  # epochs at which a learning-curve study is read
 
+    def wire(self) -> dict[str, Any]:
+        """What Ray Tune hands the trainable as ``config["trial"]``: the config with the trial's
+        identity (key, run name, study, repeat) from these fields, so that the MLflow writer and
+        the reports find it whatever keys a space's configs hold.  A config that holds the study
+        and repeat already keeps its key order: every built-in plan's wire dict is what it was."""
+        return {**self.config, "key": self.key, "run_name": self.run_name, "study": self.study, "repeat": self.repeat}
+
 
 @dataclass(frozen=True)
 class Race:

@@ -47,7 +47,7 @@ def is_space_file(arg: str) -> bool:
 
 def load(path: Path, threads: int = 1, sets: dict[str, str] | None = None) -> SweepPlan:
     """The plan of a space file, built by the registered space whose trainable it names."""
-    from tactile_tune.orchestrator.spaces import all_spaces
+    from tactile_tune.search_spaces.registry import all_spaces
 
     text = _read(path)
     spec = _parse(path, text)

@@ -5,7 +5,8 @@ import pytest
 from tactile_tune.cli import _race, parse_duration
 from tactile_tune.errors import InputError
 from tactile_tune.orchestrator.budget import CostModel, first_pass_line, per_epoch_units
-from tactile_tune.orchestrator.progress import ProgressLine, expected_cost
+from tactile_tune.orchestrator.progress import ProgressLine
+from tactile_tune.search_spaces.glove_grid import relative_cost
 
 
 @pytest.mark.parametrize("text, seconds", [("90s", 90), ("15m", 900), ("2h", 7200), ("1h30m", 5400), (" 2m 5s", 125)])
@@ -62,15 +63,15 @@ CFG = {"epochs": 3, "n_frames": 2, "arch": "resnet18"}
 
 
 def test_the_cost_model_starts_from_its_measured_epoch_and_then_learns_the_rate():
-    cost = CostModel(0.5)
-    assert cost(CFG) == pytest.approx(0.5 * expected_cost(CFG))
-    assert per_epoch_units(CFG) == 2 * 2.0  # N frames x the network's cost
-    cost.observe(CFG, 2 * expected_cost(CFG))  # it took 2 s per unit
+    cost = CostModel(0.5, relative_cost)
+    assert cost(CFG) == pytest.approx(0.5 * relative_cost(CFG))
+    assert per_epoch_units(CFG, relative_cost) == 2 * 2.0  # N frames x the network's cost
+    cost.observe(CFG, 2 * relative_cost(CFG))  # it took 2 s per unit
     cost.observe(CFG, None)  # no time reported: ignored
     cost.observe(CFG, float("nan"))
     assert cost.rate == pytest.approx(2.0)
     with pytest.raises(ValueError):
-        CostModel(0.0)
+        CostModel(0.0, relative_cost)
 
 
 def test_the_first_pass_is_projected_against_the_budget():
@@ -107,7 +108,7 @@ def test_the_first_rate_is_one_real_epoch_of_the_cheapest_trial(tiny_bundle, mon
     real = glove.epoch_seconds
     monkeypatch.setattr(glove, "epoch_seconds", lambda b, cfg: timed.append(cfg) or real(b, cfg))
     threads = torch.get_num_threads()
-    rate, cfg = budget.calibrate([dear, cheap], tiny_bundle(2))
+    rate, cfg = budget.calibrate([dear, cheap], tiny_bundle(2), relative_cost)
     assert torch.get_num_threads() == threads
     assert [c["arch"] for c in timed] == ["resnet10_v1"] and cfg["n_frames"] == 1
     assert 0 < rate < 60  # seconds per unit of a 16-sample epoch: finite and positive

@@ -2,7 +2,8 @@
 
 from types import SimpleNamespace
 
-from tactile_tune.orchestrator.progress import Eta, ProgressLine, duration, expected_cost
+from tactile_tune.orchestrator.progress import Eta, ProgressLine, duration
+from tactile_tune.search_spaces.registry import get_space
 
 
 def test_eta_weighs_what_is_left_by_its_cost():
@@ -34,10 +35,12 @@ def test_a_search_whose_trials_are_not_planned_counts_one_unit_each():
     assert eta.seconds_left(12.0, 2) == 10.0
 
 
-def test_costs_follow_the_glove_model_and_default_to_one():
+def test_costs_are_each_space_s_glove_s_model_and_one_a_split_for_nshot():
     small = {"epochs": 3, "n_frames": 1, "arch": "resnet10_v1"}
-    assert expected_cost({**small, "n_frames": 3}) == 3 * expected_cost(small)
-    assert expected_cost({"split": 0}) == 1.0
+    glove, nshot = get_space("glove_grid").cost, get_space("nshot").cost
+    assert glove({**small, "n_frames": 3}) == 3 * glove(small)
+    assert glove({**small, "arch": "resnet50"}) > glove(small)
+    assert nshot({"split": 0}) == nshot({"split": 1, "shots": [1, 80]}) == 1.0
     assert [duration(s) for s in (None, 38, 245, 3720)] == ["?", "38s", "4m05s", "1h02m"]
 
 

@@ -39,6 +39,10 @@ def _as_recorded(options: dict, spec: dict) -> dict:
     return options
 
 
+def _one_unit(config: dict) -> float:
+    return 1.0
+
+
 @dataclass(frozen=True)
 class Space:
     """One search space: its plans, its data and trainable, its report, and its record's checks."""
@@ -79,6 +83,10 @@ class Space:
     check_record: Callable[[str, dict], None] | None = None
     # rerun: (the sweep's recorded data options, the trial's config) -> the options one trial needs.
     rerun_options: Callable[[dict, dict], dict] = _as_recorded
+    # A trial config -> its expected cost in relative units: what the ETA, --budget and the
+    # racing's first-pass order weigh trials by (glove: epochs x N frames x the network's
+    # measured cost).  A common factor changes nothing: only ratios between trials are read.
+    cost: Callable[[dict], float] = _one_unit
 
 
 # The built-in spaces: each module defines ``SPACE``.  A new space is one module and one line here.

@@ -9,11 +9,12 @@ import pytest
 
 from tactile_tune import reports
 from tactile_tune.errors import InputError
-from tactile_tune.orchestrator import rerun, spaces
-from tactile_tune.orchestrator.spaces import Space, all_spaces, get_space, register_space
+from tactile_tune.orchestrator import rerun
 from tactile_tune.reports import compare
+from tactile_tune.search_spaces import registry as spaces
 from tactile_tune.search_spaces import user
 from tactile_tune.search_spaces.base import SweepPlan
+from tactile_tune.search_spaces.registry import Space, all_spaces, get_space, register_space
 
 NAMES = list(all_spaces())
 # What the CLI passes every space's plan, given or not (its --methods, --shots, --splits, --runs).
