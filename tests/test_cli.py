@@ -135,7 +135,8 @@ def test_the_console_script_keeps_exit_codes_and_runs_exit_handlers(tmp_path):
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 2
-    assert out.stderr.strip().splitlines() == ["error: unknown search space 'no_such_space'; known: glove_grid, nshot"]
+    known = ", ".join(all_spaces())
+    assert out.stderr.strip().splitlines() == [f"error: unknown search space 'no_such_space'; known: {known}"]
     assert marker.exists()
 
 

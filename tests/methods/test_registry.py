@@ -10,7 +10,9 @@ PAPER_ORDER = ["NK", "NN", "Siamese", "OL-FCL", "OL", "OL-opt", "OL-mean", "Prot
 
 
 def test_names_in_table_order():
-    assert method_names() == PAPER_ORDER
+    # The built-in methods first, in Table I's order; a method registered later follows them.
+    names = method_names()
+    assert names[: len(PAPER_ORDER)] == PAPER_ORDER and sorted(names[len(PAPER_ORDER) :]) == names[len(PAPER_ORDER) :]
 
 
 def test_unknown_method_lists_the_known(tiny_knowledge):
@@ -21,8 +23,8 @@ def test_unknown_method_lists_the_known(tiny_knowledge):
 
 
 def test_parse_all_and_lists():
-    assert parse_methods("all") == PAPER_ORDER
-    assert parse_methods(" ALL ") == PAPER_ORDER
+    assert parse_methods("all") == method_names()
+    assert parse_methods(" ALL ") == method_names()
     assert parse_methods("OL-mean,NK") == ["OL-mean", "NK"]
     assert parse_methods("ol-mean, nk ,OL-mean") == ["OL-mean", "NK"]
 
@@ -48,4 +50,4 @@ def test_a_second_class_under_a_taken_name_is_refused():
     with pytest.raises(ValueError, match="'NN' is registered twice"):
         register_method(OtherNN)
     assert method_class("NN") is original  # the first registration stands
-    assert method_names() == PAPER_ORDER
+    assert method_names().count("NN") == 1

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pytest
+import torch
 import torch.nn as nn
 
 from tactile_tune.errors import InputError
@@ -15,9 +16,24 @@ GLOVE = ["resnet10_v1", "resnet18", "resnet18_3x3", "resnet50", "resnet50_3x3"]
 
 
 def test_names_by_family():
-    assert model_names("glove") == GLOVE
-    assert model_names("nshot") == ["tactnet2"]
-    assert model_names() == sorted(GLOVE + ["tactnet2"])
+    # The built-in networks of each family; a network registered later is listed beside them.
+    glove, nshot = model_names("glove"), model_names("nshot")
+    assert set(GLOVE) <= set(glove) and "tactnet2" in nshot and not set(glove) & set(nshot)
+    assert model_names() == sorted(glove + nshot)
+
+
+def meets_the_glove_contract(name: str) -> None:
+    """What the glove trainable asks of a network (checkpoints.build_model): built from n_classes,
+    n_frames and dropout, it maps (batch, N frames, 32, 32) maps to (batch, n_classes) scores."""
+    for n_frames in (1, 3):
+        net = create_model(name, n_classes=5, n_frames=n_frames, dropout=0.1).eval()
+        assert isinstance(net, nn.Module) and any(p.requires_grad for p in net.parameters())
+        assert net(torch.randn(2, n_frames, 32, 32)).shape == (2, 5)
+
+
+@pytest.mark.parametrize("name", model_names("glove"))
+def test_every_glove_network_meets_the_contract(name):
+    meets_the_glove_contract(name)
 
 
 def test_create_builds_the_registered_network_with_its_arguments():
@@ -49,5 +65,6 @@ def test_a_second_builder_under_a_taken_name_is_refused():
 def test_registering_the_same_builder_again_is_harmless():
     model_names()
     builder = registry._MODELS["tactnet2"]
+    before = model_names("nshot")
     assert register_model("nshot")(builder) is builder
-    assert model_names("nshot") == ["tactnet2"]
+    assert model_names("nshot") == before and before.count("tactnet2") == 1

@@ -4,11 +4,13 @@ import torch
 from tactile_tune.errors import InputError
 from tactile_tune.models.registry import create_model, model_names
 
-GLOVE = model_names("glove")
+# The ResNets of models/resnet.py: what these tests check the internals of.  Any glove network
+# meets the contract of tests/models/test_registry.py; a new one need not be a ResNet.
+GLOVE = ["resnet10_v1", "resnet18", "resnet18_3x3", "resnet50", "resnet50_3x3"]
 
 
 def test_registry_has_the_papers_models():
-    assert set(GLOVE) == {"resnet10_v1", "resnet18", "resnet50", "resnet18_3x3", "resnet50_3x3"}
+    assert set(GLOVE) <= set(model_names("glove"))
     with pytest.raises(InputError, match="unknown model 'resnet11'"):
         create_model("resnet11")
 
@@ -120,7 +122,7 @@ ARCHS = {
 }
 
 
-def test_every_registered_network_has_a_worked_out_structure():
+def test_every_resnet_has_a_worked_out_structure():
     assert set(ARCHS) == set(GLOVE)
 
 

@@ -18,6 +18,7 @@ from mlflow.tracking import MlflowClient
 from tactile_tune.errors import InputError
 from tactile_tune.orchestrator import state_folder
 from tactile_tune.orchestrator.sweep import _discard
+from tactile_tune.search_spaces.registry import all_spaces
 from tactile_tune.tracking import store
 
 RUN = [sys.executable, "-c", "from tactile_tune.cli import entry; entry()"]
@@ -35,7 +36,7 @@ def empty_store(tmp_path_factory) -> Path:
     migrations take seconds): each test works on a copy."""
     db = tmp_path_factory.mktemp("store") / "mlflow.db"
     client = MlflowClient(f"sqlite:///{db}")
-    for space in ("glove_grid", "nshot"):
+    for space in all_spaces():
         store.experiment_id(client, space)
     return db
 

@@ -105,7 +105,7 @@ def test_each_space_file_trainable_names_one_space():
 
 
 def test_an_unknown_space_keeps_its_message():
-    with pytest.raises(InputError, match=r"^unknown search space 'banana'; known: glove_grid, nshot"):
+    with pytest.raises(InputError, match=rf"^unknown search space 'banana'; known: {', '.join(NAMES)}$"):
         get_space("banana")
 
 
@@ -150,5 +150,5 @@ def test_a_record_of_an_unregistered_space_is_refused_by_name():
     rec = SimpleNamespace(space="driver_scale")
     with pytest.raises(InputError, match=r"^cannot compare sweeps of search space 'driver_scale'$"):
         compare.cells(rec)
-    with pytest.raises(InputError, match=r"^no report for search space 'driver_scale'; known: glove_grid, nshot$"):
+    with pytest.raises(InputError, match=rf"^no report for search space 'driver_scale'; known: {', '.join(NAMES)}$"):
         reports.builder("driver_scale")
