@@ -6,22 +6,33 @@ tested by ``tests/models/test_registry.py``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
-
-import torch.nn as nn
+from typing import TYPE_CHECKING
 
 from tactile_tune.errors import InputError
 
+if TYPE_CHECKING:  # torch is imported by the modules that build networks, not by their names
+    import torch.nn as nn
+
 _MODELS: dict[str, Callable[..., nn.Module]] = {}
 _FAMILIES: dict[str, str] = {}
+_COSTS: dict[str, float] = {}
 
 
-def register_model(family: str) -> Callable[[Callable[..., nn.Module]], Callable[..., nn.Module]]:
+def register_model(
+    family: str, cost: float | None = None
+) -> Callable[[Callable[..., nn.Module]], Callable[..., nn.Module]]:
     """Register a builder under its function name; ``family`` is ``glove`` or ``nshot``.
 
+    A glove network states its ``cost``: seconds per training sample relative to ResNet10-v1 at
+    N = 1 (measured, ``docs/benchmarks.md``), which the ETA, ``--budget`` and the grid's trial
+    order weigh it by; without one it is refused rather than guessed.
     A second builder under a taken name is refused, as :func:`~tactile_tune.methods.registry.register_method`
     refuses a second method: overwriting would silently change what a recorded trial's model name builds.
     """
+    if family == "glove" and not (isinstance(cost, (int, float)) and math.isfinite(cost) and cost > 0):
+        raise ValueError(f"a glove network states its cost relative to resnet10_v1 (a positive number), got {cost!r}")
 
     def deco(fn: Callable[..., nn.Module]) -> Callable[..., nn.Module]:
         name = fn.__name__
@@ -30,6 +41,8 @@ def register_model(family: str) -> Callable[[Callable[..., nn.Module]], Callable
             raise ValueError(f"model {name!r} is registered twice: by {old.__module__} and {fn.__module__}")
         _MODELS[name] = fn
         _FAMILIES[name] = family
+        if cost is not None:
+            _COSTS[name] = float(cost)
         return fn
 
     return deco
@@ -38,6 +51,14 @@ def register_model(family: str) -> Callable[[Callable[..., nn.Module]], Callable
 def model_names(family: str | None = None) -> list[str]:
     _load_builtin()
     return sorted(n for n in _MODELS if family is None or _FAMILIES[n] == family)
+
+
+def model_cost(name: str) -> float:
+    """A glove network's training cost per sample, relative to resnet10_v1 (``register_model``)."""
+    _load_builtin()
+    if name not in _COSTS:
+        raise InputError(f"unknown glove network {name!r}; known: {', '.join(model_names('glove'))}")
+    return _COSTS[name]
 
 
 def create_model(name: str, **kwargs) -> nn.Module:

@@ -173,33 +173,35 @@ class ResNet(nn.Module):
         return self.forward_head(self.forward_features(x))
 
 
-@register_model("glove")
+# cost: seconds per training sample relative to ResNet10-v1 at N = 1, measured on a CPU core in
+# bf16 (docs/benchmarks.md, "Precision"); the ETA and the grid's trial order read their ratios.
+@register_model("glove", cost=1)
 def resnet10_v1(n_classes: int = 27, n_frames: int = 1, dropout: float = 0.4, fusion: str = "conv") -> ResNet:
     """The glove paper's ResNet10-v1: stem, 2x64 BasicBlocks, dropout, 2x128 BasicBlocks, FC."""
     return ResNet(BasicBlock, [2, 2], [64, 128], n_classes, n_frames, dropout, fusion=fusion)
 
 
-@register_model("glove")
+@register_model("glove", cost=2)
 def resnet18(n_classes: int = 27, n_frames: int = 1, dropout: float = 0.4, fusion: str = "conv") -> ResNet:
     """The paper's ResNet18 baseline: torchvision's stem (7x7/2 + max-pool) and BasicBlock [2,2,2,2]."""
     widths = [64, 128, 256, 512]
     return ResNet(BasicBlock, [2, 2, 2, 2], widths, n_classes, n_frames, dropout, stem="7x7", fusion=fusion)
 
 
-@register_model("glove")
+@register_model("glove", cost=6)
 def resnet50(n_classes: int = 27, n_frames: int = 1, dropout: float = 0.4, fusion: str = "conv") -> ResNet:
     """The paper's ResNet50 baseline: torchvision's stem (7x7/2 + max-pool) and Bottleneck [3,4,6,3]."""
     widths = [64, 128, 256, 512]
     return ResNet(Bottleneck, [3, 4, 6, 3], widths, n_classes, n_frames, dropout, stem="7x7", fusion=fusion)
 
 
-@register_model("glove")
+@register_model("glove", cost=3)
 def resnet18_3x3(n_classes: int = 27, n_frames: int = 1, dropout: float = 0.4, fusion: str = "conv") -> ResNet:
     """Ablation: ResNet18's stages behind ResNet10-v1's 3x3/1 stem (depth without the stem change)."""
     return ResNet(BasicBlock, [2, 2, 2, 2], [64, 128, 256, 512], n_classes, n_frames, dropout, fusion=fusion)
 
 
-@register_model("glove")
+@register_model("glove", cost=10)
 def resnet50_3x3(n_classes: int = 27, n_frames: int = 1, dropout: float = 0.4, fusion: str = "conv") -> ResNet:
     """Ablation: ResNet50's stages behind ResNet10-v1's 3x3/1 stem."""
     return ResNet(Bottleneck, [3, 4, 6, 3], [64, 128, 256, 512], n_classes, n_frames, dropout, fusion=fusion)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from tactile_tune.data.stag import NORMALIZATIONS, SPLITS
 from tactile_tune.errors import InputError
 from tactile_tune.models.batchnorm import BATCHNORMS
-from tactile_tune.models.registry import model_names
+from tactile_tune.models.registry import model_cost, model_names
 from tactile_tune.models.resnet import FUSIONS
 from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, check_profile, fmt, shown, typed
 from tactile_tune.search_spaces.glove_profiles import PROFILES, GloveProfile
@@ -213,14 +213,10 @@ def plan(study: str, profile: str, sets: dict[str, str], threads: int = 1) -> Sw
     )
 
 
-# Seconds per training sample relative to ResNet10-v1 at N = 1, measured on a CPU core in bf16
-# (docs/benchmarks.md, "Precision"); only their order matters here.
-ARCH_COST = {"resnet10_v1": 1.0, "resnet18": 2.0, "resnet50": 6.0, "resnet18_3x3": 3.0, "resnet50_3x3": 10.0}
-
-
 def relative_cost(cfg: dict) -> float:
-    """A trial's expected cost, in units of one ResNet10-v1 epoch at N = 1 (plus one for its start)."""
-    return (cfg["epochs"] + 1) * cfg["n_frames"] * ARCH_COST.get(cfg["arch"], 1.0)
+    """A trial's expected cost, in units of one ResNet10-v1 epoch at N = 1 (plus one for its start):
+    the network's cost is the one it was registered with (``models.registry.model_cost``)."""
+    return (cfg["epochs"] + 1) * cfg["n_frames"] * model_cost(cfg["arch"])
 
 
 def _shared(trials: list[TrialSpec]) -> list[TrialSpec]:

@@ -8,7 +8,7 @@ import torch.nn as nn
 
 from tactile_tune.errors import InputError
 from tactile_tune.models import registry
-from tactile_tune.models.registry import create_model, model_names, register_model
+from tactile_tune.models.registry import create_model, model_cost, model_names, register_model
 from tactile_tune.models.resnet import ResNet
 from tactile_tune.models.tactnet import TactNet2
 
@@ -57,9 +57,22 @@ def test_a_second_builder_under_a_taken_name_is_refused():
         return nn.Identity()
 
     with pytest.raises(ValueError, match="'resnet18' is registered twice"):
-        register_model("glove")(resnet18)
+        register_model("glove", cost=2)(resnet18)
     assert registry._MODELS["resnet18"] is original  # the first registration stands
     assert isinstance(create_model("resnet18", n_classes=3), ResNet)
+
+
+def test_a_glove_network_states_its_cost_and_the_grid_weighs_trials_by_it():
+    from tactile_tune.search_spaces.glove_grid import relative_cost
+
+    for bad in (None, 0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="a glove network states its cost"):
+            register_model("glove", cost=bad)
+    assert model_cost("resnet10_v1") == 1.0 and model_cost("resnet50") > model_cost("resnet18")
+    cfg = {"epochs": 2, "n_frames": 3}
+    assert relative_cost({**cfg, "arch": "resnet50"}) == 3 * 3 * model_cost("resnet50")
+    with pytest.raises(InputError, match="unknown glove network 'tactnet2'"):
+        model_cost("tactnet2")
 
 
 def test_registering_the_same_builder_again_is_harmless():
