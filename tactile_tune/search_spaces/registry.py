@@ -1,9 +1,10 @@
 """The search-space registry: one ``Space`` per space, everything the tool needs of it.
 
 A search space is what ``tactile-tune run NAME`` names.  The CLI, the sweep, the reports,
-``compare``, space files and ``rerun`` all ask this registry, so a new space is one module
-that builds a ``Space`` and one line in :func:`_load_builtin` (``docs/design.md``, "Adding a
-search space"); ``tests/orchestrator/test_spaces.py`` then runs it through the contract.
+``compare``, space files and ``rerun`` all ask this registry, so a new space is a plan builder,
+a module that builds a ``Space``, and one line in ``BUILTIN`` (``docs/design.md``, "Adding a
+space, a network, a method"); ``tests/search_spaces/test_registry.py`` then runs it through
+the contract.  It imports only ``errors`` and ``search_spaces.base``: every layer may ask it.
 """
 
 from __future__ import annotations
