@@ -67,6 +67,13 @@ def report(rec: SweepRecord, out: Path) -> tuple[Report, list[tuple]]:
     return build(rec, out)
 
 
+def finish(rec: SweepRecord) -> None:
+    """At the sweep's end, before its report: the inference times the report shows."""
+    from tactile_tune.tracking.inference import record_inference
+
+    record_inference(rec)
+
+
 def compare_cells(rec: SweepRecord) -> tuple[tuple[str, ...], dict[tuple, dict[str, dict]]]:
     """A glove sweep's configurations (study, value, epoch read), on the four test metrics."""
     from tactile_tune.reports.glove import TEST4
@@ -144,4 +151,5 @@ SPACE = Space(
     check_record=check_record,
     rerun_options=rerun_options,
     cost=glove_grid.relative_cost,
+    finish=finish,
 )

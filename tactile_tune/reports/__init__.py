@@ -112,7 +112,13 @@ def _prune(folder: ReportFolder, files: list[str]) -> None:
 
 def publish(rec: SweepRecord) -> list[tuple]:
     """The end of a sweep (through ``publish_sweep``): the report
-    in every format, logged under ``report/`` on the parent run.  Returns the console summary rows."""
+    in every format, logged under ``report/`` on the parent run, after what the space records
+    at a sweep's end (``Space.finish``).  Returns the console summary rows."""
+    from tactile_tune.search_spaces.registry import all_spaces
+
+    space = all_spaces().get(rec.space)
+    if space is not None and space.finish is not None:
+        space.finish(rec)
     with tempfile.TemporaryDirectory() as d:
         out = Path(d) / "report"
         _, summary = render(rec, out)

@@ -49,7 +49,7 @@ _LABEL = {
 }
 
 
-def build(rec: SweepRecord, out: Path, timing: bool = True) -> tuple[Report, list[tuple]]:
+def build(rec: SweepRecord, out: Path) -> tuple[Report, list[tuple]]:
     """The report (images written to ``out/images``) and the console's summary rows."""
     images = out / "images"
     images.mkdir(parents=True, exist_ok=True)
@@ -92,8 +92,7 @@ def build(rec: SweepRecord, out: Path, timing: bool = True) -> tuple[Report, lis
     models = _best_models(rec)
     if models is not None:
         s.append(models)
-    if timing:
-        s.append(_inference(rec, rows))
+    s.append(_inference(rec))
     s.append(_appendix(rows))
     return report, [f.row() for f in findings] + [_unreached_row(m) for m in missing]
 
@@ -540,32 +539,34 @@ def _best_models(rec: SweepRecord) -> Section | None:
     )
 
 
-def _inference(rec: SweepRecord, rows: list[dict]) -> Section:
-    from tactile_tune.reports.inference import device_name, time_per_sample
+def _inference(rec: SweepRecord) -> Section:
+    """The times the sweep recorded at its end (``tracking/inference.py``): read, never measured."""
+    from tactile_tune.tracking.inference import INFERENCE_FILE, recorded_inference
 
-    configs = sorted({(r.data.params["arch"], int(r.data.params["n_frames"])) for r in rec.finished})
-    table_rows, data = [], []
-    for arch, n in configs:
-        t = time_per_sample(arch, n)
-        table_rows.append(
-            [arch, str(n), f"{1e3 * t['batch1']:.2f}", f"{1e3 * t['batch16']:.2f}", f"{paper.GLOVE_T_GPU_S * 1e3:.0f}"]
+    data = recorded_inference(rec)
+    if data is None:
+        return Section(
+            "Inference time per sample",
+            [f"Not recorded: this sweep's parent run has no {INFERENCE_FILE} (a sweep records it at its end)."],
         )
-        data.append(
-            {
-                "arch": arch,
-                "n_frames": n,
-                "s_per_sample_batch1": t["batch1"],
-                "s_per_sample_batch16": t["batch16"],
-                "device": t["device"],
-            }
-        )
-    dev = data[0]["device"] if data else device_name()
+    table_rows = [
+        [
+            d["arch"],
+            str(d["n_frames"]),
+            f"{1e3 * d['s_per_sample_batch1']:.2f}",
+            f"{1e3 * d['s_per_sample_batch16']:.2f}",
+            f"{paper.GLOVE_T_GPU_S * 1e3:.0f}",
+        ]
+        for d in data
+    ]
+    devices = ", ".join(sorted({d["device"] for d in data}))
     return Section(
         "Inference time per sample",
         [
-            f"Measured now on this machine ({dev}), untrained weights of each architecture and N "
-            f"of this sweep (time depends on the shapes, not the weights); median over repeated "
-            f"forward passes. The paper's t_GPU is 0.058 s, for an unstated unit of work, on its GPU."
+            f"Measured at the end of the sweep on the machine that ran it ({devices}), untrained weights "
+            f"of each architecture and N of this sweep (time depends on the shapes, not the weights); "
+            f"median over repeated forward passes. The paper's t_GPU is 0.058 s, for an unstated unit "
+            f"of work, on its GPU."
         ],
         [
             Table(

@@ -88,6 +88,9 @@ class Space:
     # racing's first-pass order weigh trials by (glove: epochs x N frames x the network's
     # measured cost).  A common factor changes nothing: only ratios between trials are read.
     cost: Callable[[dict], float] = _one_unit
+    # The sweep's end, before its report is built: record -> None, what the space records on
+    # the parent run once (glove: inference time per sample).  A report only reads the record.
+    finish: Callable[[SweepRecord], None] | None = None
 
 
 # The built-in spaces: each module defines ``SPACE``.  A new space is one module and one line here.

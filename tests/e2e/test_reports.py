@@ -117,6 +117,10 @@ def test_glove_report_tables_equal_a_recomputation_from_mlflow(store, tmp_path):
     timing = _rows(tmp_path / "csv" / "tables" / "inference.csv")
     assert {(x["arch"], x["n_frames"]) for x in timing} == {("resnet10_v1", "1"), ("resnet10_v1", "2")}
     assert all(float(x["s_per_sample_batch1"]) > 0 for x in timing)
+    # the times the sweep recorded at its end: a rebuilt report reads them, to the digit
+    r = _in(store, "report", "glove_grid", "--sweep", "nframes", "--format", "csv", "--out", str(tmp_path / "again"))
+    assert r.exit_code == 0, r.output
+    assert _rows(tmp_path / "again" / "tables" / "inference.csv") == timing
 
 
 def test_glove_report_markdown_and_html_with_images(store, tmp_path):

@@ -35,7 +35,7 @@ def built(store, tmp_path_factory):
         if sweep not in done:
             out = tmp_path_factory.mktemp(f"report-{sweep}")
             with open_sweep(store.uri, sweep) as rec:
-                report, _ = glove.build(rec, out, timing=False)
+                report, _ = glove.build(rec, out)
             done[sweep] = report, {t.name: t for t in report.tables()}, out
         return done[sweep]
 
@@ -113,7 +113,7 @@ def test_a_sweep_with_nothing_finished_says_so(store, tmp_path):
     for k in copy.client.search_runs([copy.exp_id], f"tags.`mlflow.parentRunId` = '{copy.parents['lr']}'"):
         copy.client.update_run(k.info.run_id, "RUNNING")  # as a sweep stopped mid-way leaves them
     with open_sweep(copy.uri, "lr") as rec:
-        report, rows = glove.build(rec, tmp_path / "out", timing=False)
+        report, rows = glove.build(rec, tmp_path / "out")
     assert [s.title for s in report.sections] == ["No results yet"] and rows == []
 
 
