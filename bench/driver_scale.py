@@ -141,7 +141,7 @@ def instrumented(base):
             super().on_trial_complete(iteration, trials, trial, **info)
 
         def on_experiment_end(self, trials, **info):
-            PROBE.fit_end, PROBE.backlog = time.time(), self._queue.qsize()
+            PROBE.fit_end, PROBE.backlog = time.time(), self.writer.backlog()
             super().on_experiment_end(trials, **info)  # waits for the queue to drain
             PROBE.flushed = time.time()
 
@@ -153,7 +153,7 @@ def instrumented(base):
 
 
 def timed(with_retries):
-    """The writer thread's write call (``_with_retries``), timed."""
+    """The writer thread's write call (``writer.with_retries``), timed."""
 
     def write(fn, args, *rest):
         start = time.perf_counter()
@@ -204,7 +204,7 @@ class Sampler(threading.Thread):
     def run(self):
         while not self.stop.is_set():
             lg = PROBE.logger
-            self.rows.append((time.time(), PROBE.completed, rss(), lg._queue.qsize() if lg else 0))
+            self.rows.append((time.time(), PROBE.completed, rss(), lg.writer.backlog() if lg else 0))
             self.writer.update(writer_ticks())
             self.stop.wait(0.5)
         self.cpu_s = time.thread_time()
@@ -353,7 +353,7 @@ def sweep(args, uri: str, work: Path, server_sid: int) -> dict:
     from tactile_tune.orchestrator import sweep as sw
     from tactile_tune.search_spaces.base import SweepPlan, TrialSpec
     from tactile_tune.search_spaces.registry import Prepared
-    from tactile_tune.tracking import store
+    from tactile_tune.tracking import store, writer
     from tactile_tune.tracking.store import TAG
 
     mlflow.set_tracking_uri(uri)  # as run_sweep does; the model hook logs through it
@@ -388,7 +388,7 @@ def sweep(args, uri: str, work: Path, server_sid: int) -> dict:
     prepared = Prepared(trainable=idle_trial, params={}, data_tag="none", artifact_hook=hook, metric="val_top1")
     opts = sw.RunOptions(name=name, max_concurrent=args.concurrent, cache_dir=work / "cache")
     callback.MlflowSweepLogger = instrumented(callback.MlflowSweepLogger)  # _fit imports it at call time
-    callback._with_retries = timed(callback._with_retries)  # the writer looks it up at each write
+    writer.with_retries = timed(writer.with_retries)  # the writer thread looks it up at each write
 
     sampler = Sampler()
     poller = Poller(uri, args.poll, max(1, args.trials // args.sampled), args.epochs)

@@ -5,7 +5,7 @@ callback on the driver, so concurrent trials cannot interleave or lose writes,
 whatever the store (sqlite included).  Run creation happens inline (it is
 fast and the run id is needed at once); everything else, per-epoch metrics and
 the slow artifact and model logging (seconds per model), goes through one
-writer thread in order, so the Tune loop never waits on MLflow.
+writer thread in order (``tracking/writer.py``), so the Tune loop never waits on MLflow.
 
 It is idempotent by trial key: on a resumed sweep it finds the child run a key
 already has and reuses it, and it logs an epoch's metrics only if that step is
@@ -28,9 +28,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-import queue
 import sys
-import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -39,9 +37,9 @@ from mlflow.entities import LoggedModelStatus, Metric, Param, RunTag
 from mlflow.tracking import MlflowClient
 from ray.tune import Callback
 
-from tactile_tune.files import is_disk_full
 from tactile_tune.tracking import datasets as data_inputs
 from tactile_tune.tracking.store import FAILED, FINISHED, KILLED, TAG, children, linked, without_credentials
+from tactile_tune.tracking.writer import BatchingWriter
 from tactile_tune.trials import TrialConfig, complete_spec, trial_spec
 
 # What Ray Tune adds to every result; the rest is the trainable's own metrics.
@@ -91,15 +89,13 @@ class MlflowSweepLogger(Callback):
         self.diverged: set[str] = set()
         self.write_errors: list[str] = []
         self.interrupted = False  # set by the driver: Ray Tune stopped on Ctrl-C
-        self.down = False  # the store failed a write after all retries: try once, not 5 times
+        self.writer = BatchingWriter(self.client, self._write_failed)
         self.disk = None  # the driver's disk_full.Watch, while Tuner.fit runs
-        self._queue: queue.Queue = queue.Queue()
         self.terminated: set[str] = set()  # keys Ray Tune holds as finished, at the end
         # Trials this session saw start and saw complete: one started and never completed was
         # stopped by the experiment's end (Ctrl-C), even though Ray then calls it TERMINATED.
         self._started: set[str] = set()
         self._completed: set[str] = set()
-        self._writer: threading.Thread | None = None
         self._created: set[str] = set()  # child runs this session created
         self._open: dict[str, str] = {}  # Ray trial id -> the run this session created or reopened
         self._logged: set[str] = set()  # child runs whose artifacts this session logged
@@ -114,70 +110,18 @@ class MlflowSweepLogger(Callback):
     def __setstate__(self, state):
         self.__init__(state["uri"], state["exp_id"], state["parent_id"], state["run_tags"], state["hook"])
 
-    # -- the writer thread ------------------------------------------------------
+    # -- the writer thread (tracking/writer.py) ----------------------------------
     def _submit(self, fn, *args) -> None:
-        if self._writer is None:
-            self._writer = threading.Thread(target=self._drain, name="mlflow-writer", daemon=True)
-            self._writer.start()
-        self._queue.put((fn, args))
+        self.writer.submit(fn, *args)
 
-    def _drain(self) -> None:
-        while True:
-            items = [self._queue.get()]
-            # Whatever else is queued now, to coalesce; the stop mark is always the last.
-            while items[-1][0] is not None and len(items) < _MAX_DRAIN:
-                try:
-                    items.append(self._queue.get_nowait())
-                except queue.Empty:
-                    break
-            try:
-                for fn, args in self._coalesce(items):
-                    if fn is None:
-                        return
-                    try:
-                        _with_retries(fn, args, () if self.down else RETRY_DELAYS_S)
-                        self.down = False
-                    except Exception as e:  # keep going; resume records what was missed
-                        self._write_failed(fn, e)
-            finally:
-                for _ in items:
-                    self._queue.task_done()
+    @property
+    def down(self) -> bool:
+        """The store failed a write after all retries: each write is tried once, not 5 times."""
+        return self.writer.down
 
-    def _coalesce(self, items: list) -> list:
-        """The queued writes with each run's epoch batches merged into one call per run.
-
-        One ``log_batch`` per run instead of one per reported epoch: a round trip to a
-        tracking server costs tens of milliseconds whatever the batch holds, so a writer
-        that fell behind catches up by writing more per call.  Each run's writes keep
-        their order: any other write to a run (its completion, an error) first sends the
-        epochs queued for it before; a write that names no run sends everything before it.
-        """
-        out, pending = [], {}  # run id -> [metrics, tags by key]
-
-        def send(run_id):
-            metrics, tags = pending.pop(run_id)
-            out.append((self.client.log_batch, (run_id, metrics, [], list(tags.values()))))
-
-        for fn, args in items:
-            run_id = args[0] if args and isinstance(args[0], str) else None
-            if fn == self.client.log_batch and not args[2]:  # metrics and tags, no params
-                _, metrics, _, tags = args
-                held = pending.get(run_id)
-                if held is not None and (
-                    len(held[0]) + len(metrics) > _MLFLOW_MAX_METRICS or len(held[1]) + len(tags) > _MLFLOW_MAX_TAGS
-                ):
-                    send(run_id)
-                held = pending.setdefault(run_id, [[], {}])
-                held[0].extend(metrics)
-                held[1].update({t.key: t for t in tags})  # the latest value of a tag wins
-                continue
-            for queued in [run_id] if run_id is not None else list(pending):
-                if queued in pending:
-                    send(queued)
-            out.append((fn, args))
-        for run_id in list(pending):
-            send(run_id)
-        return out
+    @down.setter
+    def down(self, value: bool) -> None:
+        self.writer.down = value
 
     def _write_failed(self, what, e: Exception) -> None:
         if self.disk is not None and self.disk.report(e):  # the sweep stops, and says so once
@@ -194,10 +138,7 @@ class MlflowSweepLogger(Callback):
 
     def flush(self) -> None:
         """Wait until every queued write is in the store."""
-        if self._writer is not None:
-            self._queue.put((None, ()))
-            self._writer.join()
-            self._writer = None
+        self.writer.flush()
 
     def on_experiment_end(self, trials, **info) -> None:
         cut = self._started - self._completed
@@ -462,22 +403,7 @@ class MlflowSweepLogger(Callback):
                 self._submit(self.client.finalize_logged_model, self.model_of[run_id], "FAILED")
 
 
-# MLflow's limits for one log_batch call (1,000 metrics, 100 tags); the most writes taken
-# off the queue per round.
-_MLFLOW_MAX_METRICS, _MLFLOW_MAX_TAGS, _MAX_DRAIN = 1000, 100, 2000
 SYSTEM_PREFIX = "sys_"  # a trainable's own CPU and memory numbers: logged as system/<rest>
-RETRY_DELAYS_S = (0.5, 1.0, 2.0, 4.0, 8.0)  # a tracking server restart of ~15 s is ridden out
-
-
-def _with_retries(fn, args, delays=RETRY_DELAYS_S) -> None:
-    for delay in delays:
-        try:
-            return fn(*args)
-        except Exception as e:
-            if is_disk_full(e):  # waiting frees no space: the driver stops the sweep instead
-                raise
-            time.sleep(delay)
-    fn(*args)
 
 
 def ray_results(trial) -> list[dict]:
