@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from tactile_tune.data.materials import synthetic_materials
+from tactile_tune.data.materials_synth import synthetic_materials
 from tactile_tune.methods.knowledge import L2_HOLDOUT, holdout_rows, search_l2
 from tactile_tune.search_spaces.nshot import DEFAULTS, PROFILES
 from tactile_tune.trainables.nshot import class_rows

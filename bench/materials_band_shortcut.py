@@ -68,7 +68,7 @@ def main() -> None:
         sys.modules[spec.name] = mod  # dataclasses look their module up there
         spec.loader.exec_module(mod)
     else:
-        from tactile_tune.data import materials as mod
+        from tactile_tune.data import materials_synth as mod
     t = time.perf_counter()
     ds = mod.generate_materials(seed=a.seed, samples_per_class=a.samples, length=a.length)
     gen_s = time.perf_counter() - t

@@ -26,9 +26,9 @@ from sklearn.preprocessing import StandardScaler
 
 def load_generator(path: str | None):
     if not path:
-        from tactile_tune.data import materials
+        from tactile_tune.data import materials_synth
 
-        return materials
+        return materials_synth
     spec = importlib.util.spec_from_file_location("materials_under_test", path)
     mod = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = mod  # dataclasses look their module up there

@@ -34,7 +34,7 @@ CACHE = ".tactile_tune"
 def _split():
     import torch
 
-    from tactile_tune.data.materials import synthetic_materials
+    from tactile_tune.data.materials_synth import synthetic_materials
     from tactile_tune.search_spaces.nshot import PROFILES
     from tactile_tune.trainables.nshot import class_rows
     from tactile_tune.trials import draw_split

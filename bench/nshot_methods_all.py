@@ -27,7 +27,7 @@ from pathlib import Path
 import torch
 from targets import check, verdict
 
-from tactile_tune.data.materials import synthetic_materials
+from tactile_tune.data.materials_synth import synthetic_materials
 from tactile_tune.methods.base import KnowledgeContext
 from tactile_tune.methods.knowledge import train_knowledge, train_siamese
 from tactile_tune.methods.registry import method_class, method_names

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from tactile_tune.data.materials import synthetic_materials
+from tactile_tune.data.materials_synth import synthetic_materials
 from tactile_tune.methods.base import KnowledgeContext
 from tactile_tune.methods.knowledge import search_l2, train_knowledge
 from tactile_tune.methods.registry import create_method

@@ -25,7 +25,7 @@ import torch
 import torch.nn.functional as F
 from targets import check, verdict
 
-from tactile_tune.data.materials import synthetic_materials
+from tactile_tune.data.materials_synth import synthetic_materials
 from tactile_tune.methods.knowledge import train_knowledge
 from tactile_tune.models.tactnet import tactnet2
 from tactile_tune.search_spaces.nshot import PROFILES, plan

@@ -8,7 +8,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from tactile_tune import trials
-from tactile_tune.data.materials import MATERIAL_NAMES, declared_samples
+from tactile_tune.data.materials import declared_samples
+from tactile_tune.data.materials_synth import MATERIAL_NAMES
 from tactile_tune.errors import InputError
 from tactile_tune.search_spaces import nshot, nshot_search
 from tactile_tune.search_spaces.base import SweepPlan, typed
@@ -39,7 +40,8 @@ def check_data(plan: SweepPlan, data: Path | None) -> None:
 
 
 def prepare(plan: SweepPlan, data: Path | None, cache_dir: Path) -> Prepared:
-    from tactile_tune.data.materials import load_materials, synthetic_materials
+    from tactile_tune.data.materials import load_materials
+    from tactile_tune.data.materials_synth import synthetic_materials
     from tactile_tune.tracking.nshot_artifacts import NShotArtifacts
     from tactile_tune.trainables.nshot import train_nshot
     from tactile_tune.trainables.nshot_search import (
@@ -86,7 +88,7 @@ def _datasets(ds, data: Path | None) -> tuple[dict, ...]:
     """The material set as MLflow datasets: a split's knowledge classes train TactNet-II
     (``train_loss``), its task classes score the methods (``acc_*``, ``sigmaR_*``).  Which
     classes are which is the run's ``task_classes`` tag: the data set is the same for all."""
-    from tactile_tune.data.materials import GENERATOR_VERSION
+    from tactile_tune.data.materials_synth import GENERATOR_VERSION
     from tactile_tune.tracking.datasets import describe
 
     if data is None:

@@ -7,8 +7,8 @@ import pickle
 import numpy as np
 import pytest
 
-from tactile_tune.data import materials
-from tactile_tune.data.materials import synthetic_materials
+from tactile_tune.data import materials_synth as materials
+from tactile_tune.data.materials_synth import synthetic_materials
 
 
 def _cache(tmp_path):

@@ -10,13 +10,8 @@ import pytest
 import scipy.io
 from scipy.signal import welch
 
-from tactile_tune.data.materials import (
-    MATERIAL_NAMES,
-    NEAR_TWINS,
-    generate_materials,
-    load_materials,
-    synthetic_materials,
-)
+from tactile_tune.data.materials import load_materials
+from tactile_tune.data.materials_synth import MATERIAL_NAMES, NEAR_TWINS, generate_materials, synthetic_materials
 from tactile_tune.errors import InputError
 from tests.data import bombs
 
@@ -282,7 +277,7 @@ def _disk_full(f):
 def test_the_material_cache_on_a_full_disk_is_one_line_and_leaves_nothing(tmp_path, monkeypatch):
     import numpy as np
 
-    from tactile_tune.data import materials
+    from tactile_tune.data import materials_synth as materials
 
     def savez_on_a_full_disk(fh, **arrays):  # the disk, not the cache code, stands in
         _disk_full(fh)
@@ -341,7 +336,7 @@ def test_no_slow_band_static_level_or_spread_parameter_is_a_label_shortcut():
     widened.  Four parameters (peak_q, harmonic_decay, v_stribeck_mm_s, slip_jitter) and the weft
     ratio are material constants, not spread: they name the class by construction, and the
     signal tests here and above are what bound how much of them a classifier can read."""
-    from tactile_tune.data import materials as m
+    from tactile_tune.data import materials_synth as m
 
     n = 12
     ds = generate_materials(seed=0, samples_per_class=n)

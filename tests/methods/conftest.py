@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from tactile_tune.data.materials import generate_materials
+from tactile_tune.data.materials_synth import generate_materials
 from tactile_tune.methods import KnowledgeContext, train_knowledge, train_siamese
 
 from .episodes import LENGTH, N_KNOWLEDGE, N_QUERY, N_SHOT, N_WAY, one_thread

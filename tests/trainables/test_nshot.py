@@ -23,7 +23,7 @@ def _train_split(monkeypatch, sets=None):
 
     import torch
 
-    from tactile_tune.data.materials import generate_materials
+    from tactile_tune.data.materials_synth import generate_materials
     from tactile_tune.search_spaces.nshot import plan
     from tactile_tune.trainables import nshot as tr
 

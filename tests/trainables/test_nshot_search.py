@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from tactile_tune.data.materials import generate_materials
+from tactile_tune.data.materials_synth import generate_materials
 from tactile_tune.search_spaces.nshot_search import search_plan
 from tactile_tune.trainables.nshot_search import inner_knowledge, score_knobs
 from tactile_tune.trials import draw_split, inner_split
