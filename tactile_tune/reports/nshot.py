@@ -22,11 +22,13 @@ from tactile_tune.reports.document import Report, Section, Table, banner  # noqa
 from tactile_tune.reports.record import SweepRecord  # noqa: E402
 from tactile_tune.reports.stats import (  # noqa: E402
     Test,
+    bootstrap,
     compare_paired,
     fmt_cell,
     fmt_pct,
     holm_adjusted,
     is_resolved,
+    percentile_interval,
     repeats_for_power,
     summarize,
     verdict,
@@ -320,18 +322,15 @@ def efficiency_factor(
     n_splits = ol.shape[0]
     if n_splits < MIN_BOOTSTRAP_SPLITS:
         return Factor(value, bound, math.nan, math.nan, ci_cap, 0, 0, n_splits)
-    rng = np.random.default_rng(seed)
-    vals, undefined = [], 0
-    for idx in rng.integers(0, n_splits, size=(resamples, n_splits)):
-        got = fn(dict(zip(ns, ol[idx].mean(0))), dict(zip(ns, nk[idx].mean(0))))
-        if got is None:
-            undefined += 1
-        else:
-            vals.append(math.inf if got[1] == ">" else got[0])
+    draws = bootstrap(
+        lambda idx: fn(dict(zip(ns, ol[idx].mean(0))), dict(zip(ns, nk[idx].mean(0)))), n_splits, resamples, seed
+    )
+    vals = [math.inf if got[1] == ">" else got[0] for got in draws if got is not None]
+    undefined = len(draws) - len(vals)
     if not vals:
         return Factor(value, bound, math.nan, math.nan, ci_cap, resamples, undefined, n_splits)
-    lo, hi = np.quantile(np.asarray(vals), [0.025, 0.975], method="inverted_cdf")
-    return Factor(value, bound, float(lo), float(hi), ci_cap, resamples, undefined, n_splits)
+    lo, hi = percentile_interval(vals)
+    return Factor(value, bound, lo, hi, ci_cap, resamples, undefined, n_splits)
 
 
 def build(rec: SweepRecord, out: Path) -> tuple[Report, list[tuple]]:

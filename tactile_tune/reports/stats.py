@@ -1,5 +1,6 @@
 """Mean, std and a 95% confidence interval over repeats, splits or runs; the tests of a difference,
-Holm's correction within a family, and the repeats a given power needs."""
+Holm's correction within a family, the repeats a given power needs, and the bootstrap over class
+splits that the nshot efficiency factors' intervals are drawn from."""
 
 from __future__ import annotations
 
@@ -259,3 +260,18 @@ def repeats_for_power(
         if power(n, effect, sd, paired, level) >= target:
             return n
     return MAX_REPEATS + 1
+
+
+def bootstrap(statistic, n: int, resamples: int, seed: int) -> list:
+    """``statistic(idx)`` for each of ``resamples`` draws of ``n`` indices with replacement,
+    from a generator seeded with ``seed``: the same draws, so the same interval, every time.
+    The units resampled are whatever ``idx`` indexes (nshot: the class splits)."""
+    rng = np.random.default_rng(seed)
+    return [statistic(idx) for idx in rng.integers(0, n, size=(resamples, n))]
+
+
+def percentile_interval(values, level: float = 0.95) -> tuple[float, float]:
+    """The bootstrap's percentile interval: the (1 - level) / 2 and (1 + level) / 2 quantiles of
+    ``values`` (inverted CDF: values that occur; ``inf`` stays ``inf``)."""
+    lo, hi = np.quantile(np.asarray(values, dtype=float), [(1 - level) / 2, (1 + level) / 2], method="inverted_cdf")
+    return float(lo), float(hi)

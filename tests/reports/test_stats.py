@@ -131,3 +131,16 @@ def test_the_verdict_of_a_row():
     assert verdict(0.01, -2.0, directed=False) == "differs"
     assert verdict(0.2, +2.0, directed=True) == "not resolved"
     assert verdict(float("nan"), +2.0, directed=True) == "not resolved"
+
+
+def test_the_bootstrap_draws_units_with_replacement_from_its_seed():
+    from tactile_tune.reports.stats import bootstrap, percentile_interval
+
+    x = np.array([1.0, 2.0, 3.0, 10.0])
+    means = bootstrap(lambda idx: x[idx].mean(), len(x), 500, seed=7)
+    assert means == bootstrap(lambda idx: x[idx].mean(), len(x), 500, seed=7)  # the same draws
+    assert means != bootstrap(lambda idx: x[idx].mean(), len(x), 500, seed=8)
+    assert len(means) == 500 and min(means) >= 1.0 and max(means) <= 10.0
+    lo, hi = percentile_interval(means)
+    assert lo < x.mean() < hi and lo in means and hi in means  # quantiles that occur
+    assert percentile_interval([1.0, 2.0, math.inf] * 100) == (1.0, math.inf)
