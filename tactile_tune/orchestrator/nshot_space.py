@@ -12,7 +12,7 @@ from tactile_tune.data.materials import declared_samples
 from tactile_tune.data.materials_synth import MATERIAL_NAMES
 from tactile_tune.errors import InputError
 from tactile_tune.search_spaces import nshot, nshot_search
-from tactile_tune.search_spaces.base import SweepPlan, typed
+from tactile_tune.search_spaces.base import SweepPlan, parse_setting
 from tactile_tune.search_spaces.registry import Prepared, Space
 
 if TYPE_CHECKING:
@@ -166,11 +166,9 @@ def _space_file(spec: dict, path: Path, threads: int, sets: dict[str, str]) -> S
 def check_settings(given: dict[str, str]) -> None:
     """A recorded trial's settings, checked as ``--set`` checks them: types, ranges, precision."""
     for key, raw in given.items():
-        kind, lo, hi, lo_open = nshot.SETTABLE[key]
         if key == "l2" and raw == "None":  # searched on the knowledge set (l2_grid), not fixed
             continue
-        if kind is not str:
-            typed(key, raw, kind, lo, hi, lo_open)
+        parse_setting(key, raw, nshot.SETTABLE[key])
     if given.get("precision", "fp32") not in nshot.NSHOT_PRECISIONS:
         raise InputError(f"unknown precision {given['precision']!r}; known: {', '.join(nshot.NSHOT_PRECISIONS)}")
 

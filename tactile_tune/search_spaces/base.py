@@ -105,6 +105,25 @@ def check_profile(profile, profiles: Mapping, where: str | None = None) -> None:
         raise InputError(f"unknown profile {named}; known: {', '.join(profiles)}")
 
 
+def parse_settings(sets: dict[str, str], settable: Mapping[str, tuple], space: str = "") -> dict:
+    """``--set`` values, each converted and range-checked by its ``settable`` entry (type, low,
+    high, low is open); a ``str`` key is a name, kept as given (its space checks the names).
+    A key that is not settable is refused, naming the known ones (and ``space``, if given)."""
+    out = {}
+    for key, raw in sets.items():
+        if key not in settable:
+            where = f" for {space}" if space else ""
+            raise InputError(f"unknown --set key {key!r}{where}; known: {', '.join(settable)}")
+        out[key] = parse_setting(key, raw, settable[key])
+    return out
+
+
+def parse_setting(key: str, raw: str, rule: tuple):
+    """One ``--set`` value by its rule (type, low, high, low is open): a name is kept as given."""
+    kind, lo, hi, lo_open = rule
+    return raw if kind is str else typed(key, raw, kind, lo, hi, lo_open)
+
+
 def typed(key: str, raw: str, kind: type, lo: float | None = None, hi: float | None = None, lo_open: bool = False):
     """Convert one ``--set`` value and check its range, naming the key on failure."""
     try:

@@ -16,7 +16,7 @@ from tactile_tune.errors import InputError
 from tactile_tune.models.batchnorm import BATCHNORMS
 from tactile_tune.models.registry import model_cost, model_names
 from tactile_tune.models.resnet import FUSIONS
-from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, check_profile, fmt, shown, typed
+from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, check_profile, fmt, parse_settings, shown, typed
 from tactile_tune.search_spaces.glove_profiles import PROFILES, GloveProfile
 from tactile_tune.trials import BEST_SEED_BASE, TrialConfig
 
@@ -144,12 +144,7 @@ def study_names() -> list[str]:
 
 
 def parse_overrides(sets: dict[str, str]) -> dict:
-    out = {}
-    for key, raw in sets.items():
-        if key not in SETTABLE:
-            raise InputError(f"unknown --set key {key!r}; known: {', '.join(SETTABLE)}")
-        kind, lo, hi, lo_open = SETTABLE[key]
-        out[key] = typed(key, raw, kind, lo, hi, lo_open) if kind is not str else raw
+    out = parse_settings(sets, SETTABLE)
     if "arch" in out and out["arch"] not in model_names("glove"):
         raise InputError(f"unknown model {out['arch']!r}; known: {', '.join(model_names('glove'))}")
     for key, known in (

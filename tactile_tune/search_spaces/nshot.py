@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from tactile_tune.data.materials import MIN_KNOWLEDGE_CLASSES
 from tactile_tune.errors import InputError
 from tactile_tune.methods.registry import parse_methods
-from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, check_profile, typed
+from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, check_profile, parse_settings, typed
 from tactile_tune.trials import TASK_CLASSES
 
 # Fig. 5: OL-mean's accuracy at these multiples of the computed strength s.
@@ -206,12 +206,7 @@ def plan(
     names = parse_methods(",".join(prof.methods) if methods is None or methods.strip().lower() == "all" else methods)
     n_values = parse_shots(shots, prof.shots)
     check_counts(splits, runs)
-    over = {}
-    for key, raw in (sets or {}).items():
-        if key not in SETTABLE:
-            raise InputError(f"unknown --set key {key!r} for nshot; known: {', '.join(SETTABLE)}")
-        kind, lo, hi, lo_open = SETTABLE[key]
-        over[key] = typed(key, raw, kind, lo, hi, lo_open) if kind is not str else raw
+    over = parse_settings(sets or {}, SETTABLE, "nshot")
     if over.get("precision", "fp32") not in NSHOT_PRECISIONS:
         raise InputError(
             f"unknown precision {over['precision']!r} for nshot; known: "

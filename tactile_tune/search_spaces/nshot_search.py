@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 from tactile_tune.errors import InputError
 from tactile_tune.methods.registry import method_class, method_names
-from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, check_profile, typed
+from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, check_profile, parse_setting, typed
 from tactile_tune.search_spaces.nshot import DEFAULTS, PROFILES, SETTABLE, NShotProfile, check_counts, parse_shots
 from tactile_tune.search_spaces.search import Dist, Search
 from tactile_tune.trials import INNER_METRIC, INNER_SPLIT, INNER_VAL_CLASSES, TASK_CLASSES, TrialConfig, short_value
@@ -155,8 +155,7 @@ def _parse_sets(sets: dict[str, str], method: str, knobs: list[str]) -> tuple[di
             k = KNOBS[key]
             fixed[key] = typed(key, raw, k.kind, k.low, k.high, k.low_open)
         elif key in FIXABLE:
-            kind, lo, hi, lo_open = SETTABLE[key]
-            over[key] = typed(key, raw, kind, lo, hi, lo_open)
+            over[key] = parse_setting(key, raw, SETTABLE[key])
         else:
             raise InputError(
                 f"unknown --set key {key!r} for nshot --search optuna; known: method, "
