@@ -84,7 +84,7 @@ def entry() -> None:
     if isinstance(code, str):  # sys.exit("message"), as Python itself prints it
         print(code, file=sys.stderr)
         code = 1
-    atexit._run_exitfuncs()
+    atexit._run_exitfuncs()  # CPython's, private: no public call runs them (tests/test_library_contracts.py)
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(code or 0)

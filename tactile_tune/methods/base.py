@@ -157,7 +157,8 @@ def tensor_digest(x: Tensor) -> str:
     """A content hash of a tensor (shape, dtype and values), for memo keys.
 
     Hashed once per tensor object: the digest is remembered while the tensor lives
-    and its version counter (bumped by every in-place change) is unchanged.
+    and its version counter (bumped by every in-place change) is unchanged.  ``_version``
+    is torch's own autograd counter, not public API: tests/test_library_contracts.py checks it.
     """
     hit = _DIGESTS.get(id(x))
     if hit is not None and hit[0]() is x and hit[1] == x._version:

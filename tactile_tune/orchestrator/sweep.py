@@ -467,6 +467,7 @@ def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id
             param_space=param_space,
         )
         # Rebind the callbacks: the pickled ones would write with the old session's settings.
+        # Private: Tuner.restore takes no RunConfig (tests/test_library_contracts.py checks it).
         tuner._local_tuner.get_run_config().callbacks = callbacks
     else:
         state_folder.mark(storage, owner)  # what proves the folder ours to a later --overwrite

@@ -76,7 +76,8 @@ def register_best(client: MlflowClient, space: str, exp_id: str, parent_id: str,
             version = found[0].version
         else:
             # MLflow's registry resolves a ``models:/`` source through the global tracking
-            # URI, not this client's (its own TODO, model_registry/sqlalchemy_store.py).
+            # URI, not this client's (its own TODO, model_registry/sqlalchemy_store.py); the
+            # helper is private, checked by tests/test_library_contracts.py.
             with _use_tracking_uri(client.tracking_uri):
                 version = _create_version(client, name, model_id, run, metric, sweep)
         if _beats_alias(client, name, metric, run.data.metrics[metric], version):
