@@ -152,6 +152,11 @@ def instrumented(base):
     return Probed
 
 
+def _one_unit(config: dict) -> float:
+    """Every idle trial costs the same: the ETA's cost model."""
+    return 1.0
+
+
 def timed(with_retries):
     """The writer thread's write call (``writer.with_retries``), timed."""
 
@@ -400,7 +405,8 @@ def sweep(args, uri: str, work: Path, server_sid: int) -> dict:
         tracemalloc.start(8)
         before = tracemalloc.take_snapshot()
     with open(work / "progress.log", "w") as out, contextlib.redirect_stdout(out):
-        logger = sw._fit(plan, prepared, opts, name, str(work / "ray_results"), uri, exp_id, parent_id, resume=False)
+        job = sw.FitJob(plan, prepared, opts, name, str(work / "ray_results"), uri, exp_id, parent_id, False, _one_unit)
+        logger = sw._fit(job)
     heap = heap_growth(before, tracemalloc.take_snapshot()) if args.tracemalloc else None
     wall, ru1 = time.time() - wall0, resource.getrusage(resource.RUSAGE_SELF)
     srv1, rss1 = session_cpu_s(server_sid), rss()

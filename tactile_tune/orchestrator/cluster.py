@@ -109,7 +109,7 @@ class FitReport:
     write_errors: list[str]
 
 
-def fit_on_head(fit, plan, prepared, *args, **kwargs) -> FitReport:
+def fit_on_head(fit, job) -> FitReport:
     """Through a ``ray://`` client: run ``fit`` (``sweep._fit``) as one task on the head node.
 
     A Ray Client process is not a Ray node, and Ray documents that Tune does not
@@ -122,15 +122,15 @@ def fit_on_head(fit, plan, prepared, *args, **kwargs) -> FitReport:
     import ray
     from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
-    portable = getattr(prepared.artifact_hook, "portable", None)
+    portable = getattr(job.prepared.artifact_hook, "portable", None)
     if portable is not None:  # the hook's cached files are on this machine, not the head
-        prepared = dataclasses.replace(prepared, artifact_hook=portable())
+        job = dataclasses.replace(job, prepared=dataclasses.replace(job.prepared, artifact_hook=portable()))
     env = {k: v for k, v in os.environ.items() if k.startswith("MLFLOW_")}
     task = ray.remote(num_cpus=0, max_retries=0)(_fit_and_report).options(
         scheduling_strategy=NodeAffinitySchedulingStrategy(head_node_id(alive_nodes()), soft=False),
         runtime_env={"env_vars": env},
     )
-    ref = task.remote(fit, plan, prepared, *args, **kwargs)
+    ref = task.remote(fit, job)
     try:
         return ray.get(ref)
     except KeyboardInterrupt:
@@ -142,10 +142,10 @@ def fit_on_head(fit, plan, prepared, *args, **kwargs) -> FitReport:
         raise
 
 
-def _fit_and_report(fit, plan, prepared, opts, name, storage, uri, *args, **kwargs) -> FitReport:
-    """The head-node side of ``fit_on_head``."""
+def _fit_and_report(fit, job) -> FitReport:
+    """The head-node side of ``fit_on_head``: ``fit(job)`` (``sweep._fit`` of a ``sweep.FitJob``)."""
     import mlflow
 
-    mlflow.set_tracking_uri(uri)  # model logging goes through the fluent API
-    logger = fit(plan, prepared, opts, name, storage, uri, *args, **kwargs)
+    mlflow.set_tracking_uri(job.uri)  # model logging goes through the fluent API
+    logger = fit(job)
     return FitReport(dict(logger.failed), list(logger.write_errors))

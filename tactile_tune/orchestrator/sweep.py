@@ -60,6 +60,41 @@ class RunOptions:
     started: float = field(default_factory=time.monotonic)
 
 
+@dataclass(frozen=True)
+class SweepContext:
+    """What every phase of one sweep works on, once its places are checked and its record is open."""
+
+    space: Space
+    plan: SweepPlan
+    prepared: Prepared
+    opts: RunOptions
+    name: str
+    storage: str  # Ray Tune's storage path or URI
+    uri: str  # the MLflow store's
+    client: Any  # its MlflowClient
+    exp_id: str
+    parent_id: str
+    via_client: bool  # a ray:// address: each Tune run goes to the head (cluster.fit_on_head)
+
+
+@dataclass(frozen=True)
+class FitJob:
+    """One Ray Tune run of a sweep (its trials, or a search's confirmation): all ``_fit`` needs,
+    picklable, since through a Ray Client it runs on the head node (``cluster.fit_on_head``)."""
+
+    plan: SweepPlan
+    prepared: Prepared
+    opts: RunOptions
+    name: str  # the Tune experiment's folder under storage: the sweep's, or <sweep>-best
+    storage: str
+    uri: str
+    exp_id: str
+    parent_id: str
+    resume: bool  # Ray Tune's state of this run exists: restore it
+    cost: Callable[[dict], float]  # the space's Space.cost: a module function travels by name
+    owner: state_folder.Owner | None = None
+
+
 @dataclass
 class Outcome:
     name: str
@@ -111,9 +146,8 @@ def _run_sweep(space: Space, plan: SweepPlan, opts: RunOptions) -> Outcome:
         connect(address)
         try:
             parent_id = _start_parent(client, exp_id, parent, plan, prepared, name)
-            return _phases(
-                space, plan, prepared, opts, name, storage, uri, client, exp_id, parent_id, via_client, tune_resume
-            )
+            ctx = SweepContext(space, plan, prepared, opts, name, storage, uri, client, exp_id, parent_id, via_client)
+            return _phases(ctx, tune_resume)
         except KeyboardInterrupt:  # Ctrl-C where Ray Tune's handler is not (yet, or any more)
             # The parent run may exist without its id here (Ctrl-C as it was created): look it up.
             found = store.find_parent(client, exp_id, name)
@@ -254,45 +288,42 @@ def _create_parent(client, exp_id: str, plan: SweepPlan, prepared: Prepared, nam
     return parent
 
 
-def _phases(space, plan, prepared, opts, name, storage, uri, client, exp_id, parent_id, via_client, tune_resume: bool):
+def _phases(ctx: SweepContext, tune_resume: bool):
     """The sweep's trials (a search: then its confirmation trials), then its record and report."""
     from tactile_tune.orchestrator.cluster import fit_on_head
 
-    fit = functools.partial(fit_on_head, _fit) if via_client else _fit
+    fit = functools.partial(fit_on_head, _fit) if ctx.via_client else _fit
+    plan, name = ctx.plan, ctx.name
     # What the state folders' markers say: whose they are (see state_folder).
-    owner = state_folder.Owner(name, name, plan.space, parent_id, store.redact(uri))
-    # The space's cost model goes alone, not the Space: a module function travels by name to a head.
-    cost = space.cost
-    loggers = [
-        fit(plan, prepared, opts, name, storage, uri, exp_id, parent_id, resume=tune_resume, owner=owner, cost=cost)
-    ]
+    owner = state_folder.Owner(name, name, plan.space, ctx.parent_id, store.redact(ctx.uri))
+    job = FitJob(
+        plan, ctx.prepared, ctx.opts, name, ctx.storage, ctx.uri, ctx.exp_id, ctx.parent_id, tune_resume, ctx.space.cost
+    )
+    loggers = [fit(dataclasses.replace(job, owner=owner))]
     if plan.search is not None and not getattr(loggers[0], "interrupted", False):
-        confirm = _confirmation(space, plan, client, exp_id, parent_id)
+        confirm = _confirmation(ctx.space, plan, ctx.client, ctx.exp_id, ctx.parent_id)
         if confirm is not None:
-            if opts.progress != "quiet":
+            if ctx.opts.progress != "quiet":
                 print(
                     f"search done; the best configuration now runs as {confirm.total} confirmation trial(s)", flush=True
                 )
+            best = f"{name}-best"
             loggers.append(
                 fit(
-                    confirm,
-                    prepared,
-                    opts,
-                    f"{name}-best",
-                    storage,
-                    uri,
-                    exp_id,
-                    parent_id,
-                    resume=storage_uri.exists(storage, f"{name}-best", "tuner.pkl"),
-                    owner=dataclasses.replace(owner, folder=f"{name}-best", phase="best"),
-                    cost=cost,
+                    dataclasses.replace(
+                        job,
+                        plan=confirm,
+                        name=best,
+                        resume=storage_uri.exists(ctx.storage, best, "tuner.pkl"),
+                        owner=dataclasses.replace(owner, folder=best, phase="best"),
+                    )
                 )
             )
     try:
-        return _finish(plan, prepared, name, client, exp_id, parent_id, loggers, uri, opts.publish, opts.register)
+        return _finish(ctx, loggers)
     except Exception as e:  # the store went away during the sweep
         raise SweepFailure(
-            f"the tracking store {store.redact(uri)} failed: {str(e).splitlines()[0][:200]}; "
+            f"the tracking store {store.redact(ctx.uri)} failed: {str(e).splitlines()[0][:200]}; "
             f"the results are kept in Ray Tune's state"
         ) from None
 
@@ -350,18 +381,10 @@ def _confirmation(space: Space, plan: SweepPlan, client, exp_id, parent_id) -> S
     )
 
 
-def _finish(
-    plan,
-    prepared,
-    name,
-    client,
-    exp_id,
-    parent_id,
-    loggers,
-    uri,
-    publish: Callable[[str, Any, str], list[tuple]] | None,
-    register: bool = False,
-) -> Outcome:
+def _finish(ctx: SweepContext, loggers) -> Outcome:
+    """The record closed (children a stop left running, the parent's coverage and state), the
+    best models registered, the report published; what the command prints."""
+    plan, prepared, client, exp_id, parent_id = ctx.plan, ctx.prepared, ctx.client, ctx.exp_id, ctx.parent_id
     runs = store.children(client, exp_id, parent_id)
     for run in runs:
         # Ray Tune has returned, so no trial runs any more: a child still marked running was
@@ -383,24 +406,25 @@ def _finish(
         coverage = f"{finished} of {plan.total} trials"
     client.set_tag(parent_id, f"{TAG}coverage", coverage)
     client.set_tag(parent_id, f"{TAG}state", "interrupted" if interrupted else "finished")
-    if register and not interrupted:  # an interrupted sweep registers nothing; its resume does, once
+    if ctx.opts.register and not interrupted:  # an interrupted sweep registers nothing; its resume does, once
         from tactile_tune.tracking.registry import register_best
 
         try:
             register_best(client, plan.space, exp_id, parent_id, prepared.metric)
         except Exception as e:  # the results are recorded; the registry is a convenience on top
             errors.append(f"register_best: {str(e).splitlines()[0][:300] if str(e) else type(e).__name__}")
-    summary = publish(uri, client, parent_id) if publish is not None else []
+    publish = ctx.opts.publish
+    summary = publish(ctx.uri, client, parent_id) if publish is not None else []
     client.set_terminated(parent_id, store.KILLED if interrupted else store.FINISHED)
     return Outcome(
-        name,
+        ctx.name,
         plan.total,
         finished,
         failed,
         interrupted,
         summary,
         prepared.summary_columns,
-        uri,
+        ctx.uri,
         errors,
         plan.space,
         prepared.summary_caption,
@@ -408,12 +432,15 @@ def _finish(
     )
 
 
-def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id, resume: bool, cost, owner=None):
+def _fit(job: FitJob):
+    """One Ray Tune run of the sweep, recorded by the MLflow callback; returns the callback."""
     from ray import tune
 
     from tactile_tune.orchestrator.progress import ProgressLine
     from tactile_tune.tracking.mlflow_callback import MlflowSweepLogger
 
+    plan, prepared, opts, name, storage = job.plan, job.prepared, job.opts, job.name, job.storage
+    uri, exp_id, parent_id, resume, cost = job.uri, job.exp_id, job.parent_id, job.resume, job.cost
     logger = MlflowSweepLogger(
         uri,
         exp_id,
@@ -470,7 +497,7 @@ def _fit(plan, prepared, opts: RunOptions, name, storage, uri, exp_id, parent_id
         # Private: Tuner.restore takes no RunConfig (tests/test_library_contracts.py checks it).
         tuner._local_tuner.get_run_config().callbacks = callbacks
     else:
-        state_folder.mark(storage, owner)  # what proves the folder ours to a later --overwrite
+        state_folder.mark(storage, job.owner)  # what proves the folder ours to a later --overwrite
         tuner = tune.Tuner(
             trainable,
             param_space=param_space,

@@ -20,7 +20,7 @@ def test_finish_marks_a_child_left_running_by_a_stop_killed(tmp_path):
 
     from mlflow.tracking import MlflowClient
 
-    from tactile_tune.orchestrator.sweep import _finish
+    from tactile_tune.orchestrator.sweep import RunOptions, SweepContext, _finish
 
     client = MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}")
     exp_id = client.create_experiment("x", artifact_location=str(tmp_path / "art"))
@@ -34,7 +34,20 @@ def test_finish_marks_a_child_left_running_by_a_stop_killed(tmp_path):
     plan = SimpleNamespace(trials=keys, search=None, race=None, total=2, space="glove_grid")
     prepared = SimpleNamespace(summary_columns=(), summary_caption="", metric="m")
     logger = SimpleNamespace(failed={}, write_errors=[], interrupted=True)
-    out = _finish(plan, prepared, "x", client, exp_id, parent, [logger], "sqlite://", None)
+    ctx = SweepContext(
+        None,
+        plan,
+        prepared,
+        RunOptions(publish=None, register=False),
+        "x",
+        "",
+        "sqlite://",
+        client,
+        exp_id,
+        parent,
+        False,
+    )
+    out = _finish(ctx, [logger])
     assert out.interrupted and out.finished == 1
     assert client.get_run(kids["k/0"]).info.status == "FINISHED"
     assert client.get_run(kids["k/1"]).info.status == "KILLED"
@@ -49,7 +62,7 @@ def test_a_registry_failure_is_a_write_error_not_a_lost_sweep(tmp_path, monkeypa
     from mlflow.tracking import MlflowClient
 
     import tactile_tune.tracking.registry as registry
-    from tactile_tune.orchestrator.sweep import _finish
+    from tactile_tune.orchestrator.sweep import RunOptions, SweepContext, _finish
 
     def broken(*args):
         raise RuntimeError("registry down")
@@ -65,6 +78,9 @@ def test_a_registry_failure_is_a_write_error_not_a_lost_sweep(tmp_path, monkeypa
     logger = SimpleNamespace(failed={}, write_errors=[], interrupted=False)
     published = []
     publish = lambda *a: published.append(a) or []  # noqa: E731
-    out = _finish(plan, prepared, "x", client, exp_id, parent, [logger], "u", publish, True)
+    ctx = SweepContext(
+        None, plan, prepared, RunOptions(publish=publish, register=True), "x", "", "u", client, exp_id, parent, False
+    )
+    out = _finish(ctx, [logger])
     assert out.write_errors == ["register_best: registry down"] and not out.interrupted
     assert published and client.get_run(parent).info.status == "FINISHED"
