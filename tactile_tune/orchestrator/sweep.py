@@ -439,7 +439,7 @@ def _fit(job: FitJob):
     from tactile_tune.orchestrator.progress import ProgressLine
     from tactile_tune.tracking.mlflow_callback import MlflowSweepLogger
 
-    plan, prepared, opts, name, storage = job.plan, job.prepared, job.opts, job.name, job.storage
+    plan, prepared, opts, name = job.plan, job.prepared, job.opts, job.name
     uri, exp_id, parent_id, resume, cost = job.uri, job.exp_id, job.parent_id, job.resume, job.cost
     logger = MlflowSweepLogger(
         uri,
@@ -484,38 +484,7 @@ def _fit(job: FitJob):
     # Tuner.restore reads the stopped sweep back and when fit ends after a Ctrl-C: forty lines
     # of noise under the resume command. The MLflow record says what ran.
     logging.getLogger("ray.tune.analysis.experiment_analysis").setLevel(logging.ERROR)
-    if resume:
-        state_folder.check_trusted(storage, name)  # again, as late as can be: restore runs its pickles
-        tuner = tune.Tuner.restore(
-            storage_uri.join(storage, name),
-            trainable,
-            resume_unfinished=True,
-            resume_errored=opts.retry_errored,
-            param_space=param_space,
-        )
-        # Rebind the callbacks: the pickled ones would write with the old session's settings.
-        # Private: Tuner.restore takes no RunConfig (tests/test_library_contracts.py checks it).
-        tuner._local_tuner.get_run_config().callbacks = callbacks
-    else:
-        state_folder.mark(storage, job.owner)  # what proves the folder ours to a later --overwrite
-        tuner = tune.Tuner(
-            trainable,
-            param_space=param_space,
-            tune_config=tune.TuneConfig(
-                reuse_actors=True,
-                trial_dirname_creator=_trial_dirname,
-                trial_name_creator=_trial_dirname,
-                **search_kwargs,
-            ),
-            run_config=tune.RunConfig(
-                name=name,
-                storage_path=storage,
-                callbacks=callbacks,
-                verbose=0,
-                checkpoint_config=tune.CheckpointConfig(num_to_keep=1),
-                failure_config=tune.FailureConfig(max_failures=opts.max_failures),
-            ),
-        )
+    tuner = _tuner(job, resume, trainable, param_space, search_kwargs, callbacks)
     with sigint_watch(watch), disk_full.watch() as disk:
         logger.disk = disk
         try:
@@ -547,6 +516,46 @@ def _fit(job: FitJob):
     if repaired:
         print(f"recorded {len(repaired)} trial(s) Ray Tune had finished but MLflow had missed")
     return logger
+
+
+def _tuner(job: FitJob, resume: bool, trainable, param_space: dict, search_kwargs: dict, callbacks: list):
+    """The run's Tuner: new, with the folder marked ours, or (``resume``) Ray Tune's stored one
+    restored, with this session's callbacks bound in place of the pickled ones."""
+    from ray import tune
+
+    if resume:
+        state_folder.check_trusted(job.storage, job.name)  # again, as late as can be: restore runs its pickles
+        tuner = tune.Tuner.restore(
+            storage_uri.join(job.storage, job.name),
+            trainable,
+            resume_unfinished=True,
+            resume_errored=job.opts.retry_errored,
+            param_space=param_space,
+        )
+        # Rebind the callbacks: the pickled ones would write with the old session's settings.
+        # Private: Tuner.restore takes no RunConfig (tests/test_library_contracts.py checks it).
+        tuner._local_tuner.get_run_config().callbacks = callbacks
+    else:
+        state_folder.mark(job.storage, job.owner)  # what proves the folder ours to a later --overwrite
+        tuner = tune.Tuner(
+            trainable,
+            param_space=param_space,
+            tune_config=tune.TuneConfig(
+                reuse_actors=True,
+                trial_dirname_creator=_trial_dirname,
+                trial_name_creator=_trial_dirname,
+                **search_kwargs,
+            ),
+            run_config=tune.RunConfig(
+                name=job.name,
+                storage_path=job.storage,
+                callbacks=callbacks,
+                verbose=0,
+                checkpoint_config=tune.CheckpointConfig(num_to_keep=1),
+                failure_config=tune.FailureConfig(max_failures=job.opts.max_failures),
+            ),
+        )
+    return tuner
 
 
 def _racing(plan: SweepPlan, prepared: Prepared, opts: RunOptions, client, exp_id: str, parent_id: str, cost):
