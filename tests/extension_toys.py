@@ -2,9 +2,10 @@
 ``tests/e2e/test_extension.py`` (``docs/design.md``, "Adding a space, a network, a method").
 
 Nothing registers on import.  The test registers into scratch copies of the registries
-(:func:`register`); a Ray worker, which imports this module when it unpickles one of the
-trainables below, registers into its own at the start of each trial.  A network or method
-added to the package itself needs neither: the registries import the package's modules.
+(:func:`register`); the trainables below reach a Ray worker pickled by value (a worker need
+not be able to import ``tests``), and register the toys into the worker's registries at the
+start of each trial.  A network or method added to the package itself needs neither: the
+registries import the package's modules.
 """
 
 from __future__ import annotations
@@ -113,10 +114,15 @@ SPACE = Space(
 
 
 def register() -> None:
-    """The network and the method, into whichever registries are current (the same objects
-    again are no second registration)."""
-    register_model("glove", cost=0.5)(tiny_cnn)
-    register_method(NearestMean)
+    """The network and the method, into whichever registries are current, once: a copy
+    unpickled again in the same worker is not registered a second time."""
+    from tactile_tune.methods.registry import method_names
+    from tactile_tune.models.registry import model_names
+
+    if "tiny_cnn" not in model_names("glove"):
+        register_model("glove", cost=0.5)(tiny_cnn)
+    if NearestMean.name not in method_names():
+        register_method(NearestMean)
 
 
 # -- the package's trainables, in a worker that has registered the network and the method ---

@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
+import ray.cloudpickle
 from click.testing import CliRunner
 from mlflow.tracking import MlflowClient
 
@@ -30,9 +31,13 @@ def scratch(monkeypatch, tmp_path, ray_address, data_cache):
         for name in names:
             monkeypatch.setattr(module, name, dict(getattr(module, name)))
     toys.register()
+    # The workers get the toys' trainables by value: on CI's session Ray a worker could not
+    # import ``tests`` (cloudpickle's documented switch, as Ray vendors it).
+    ray.cloudpickle.register_pickle_by_value(toys)
     monkeypatch.chdir(tmp_path)
     (tmp_path / ".tactile_tune").symlink_to(data_cache, target_is_directory=True)
-    return tmp_path
+    yield tmp_path
+    ray.cloudpickle.unregister_pickle_by_value(toys)
 
 
 def _run(*args) -> str:
