@@ -251,3 +251,24 @@ def test_an_eof_inside_a_command_is_not_passed_off_as_an_abort(monkeypatch):
     monkeypatch.setattr(sweep, "run_sweep", stop)
     result = CliRunner().invoke(main, GOOD)
     assert isinstance(result.exception, EOFError) and "aborted" not in result.output
+
+
+def test_list_imports_neither_torch_nor_ray_nor_mlflow():
+    # `tactile-tune list` reads the registries' declarations, so it answers without the heavy
+    # imports (torch alone takes over a second); what it lists is still every registered name.
+    code = (
+        "import sys\n"
+        "from click.testing import CliRunner\n"
+        "from tactile_tune.cli import main\n"
+        "r = CliRunner().invoke(main, ['list'])\n"
+        "print(r.exit_code, sorted(m for m in ('torch', 'ray', 'mlflow') if m in sys.modules))\n"
+        "print(r.output)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    head, listing = out.split("\n", 1)
+    assert head == "0 []"
+    from tactile_tune.methods.registry import method_names
+    from tactile_tune.models.registry import model_names
+
+    for name in [*all_spaces(), *model_names(), *method_names()]:
+        assert name in listing

@@ -14,7 +14,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import scipy.io
 
 # The real data sets are 0.5 GB (the material set in float64) and about 1.1 GB (STAG's
 # 135k frames of 32x32 in float64); a declared total over this is refused unread.
@@ -81,6 +80,8 @@ def _npy_field(fh) -> Field:
 
 def mat_fields(path: Path) -> dict[str, Field]:
     """Every variable a ``.mat`` declares, from ``scipy.io.whosmat`` (headers only, nothing loaded)."""
+    import scipy.io  # here, not at the top: a plan reads the loaders' names without it
+
     out = {}
     for name, shape, cls in scipy.io.whosmat(path):
         shape = tuple(int(d) for d in shape)

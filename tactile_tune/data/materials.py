@@ -22,7 +22,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import scipy.io
 
 from tactile_tune.data import declared
 from tactile_tune.errors import InputError
@@ -144,6 +143,8 @@ def _read_mat(path: Path, load: bool = True) -> dict:
         _check_declared({k: f for k, f in fields.items() if k in FIELDS}, list(fields), path.name)
         if not load:
             return fields
+        import scipy.io  # here, not at the top: a plan reads this module's names without it
+
         mat = scipy.io.loadmat(path, squeeze_me=False, variable_names=FIELDS)
     except NotImplementedError:
         raise InputError(f"materials file {path.name}: MATLAB v7.3 (HDF5) is not supported; save with -v7") from None

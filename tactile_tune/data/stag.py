@@ -19,7 +19,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import scipy.io
 
 from tactile_tune.data import declared
 from tactile_tune.errors import InputError
@@ -97,6 +96,8 @@ def load_stag(path: str | Path, source: str | None = None, normalization: str = 
     try:
         _check_declared(declared.mat_fields(path), path)
         # Only the fields used: the real file holds more (batchId, ts, ...), left unread.
+        import scipy.io  # here, not at the top: a plan reads this module's names without it
+
         mat = scipy.io.loadmat(path, struct_as_record=False, squeeze_me=True, variable_names=_FIELDS)
     except InputError:
         raise

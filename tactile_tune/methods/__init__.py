@@ -1,38 +1,40 @@
-"""The n-shot transfer methods of Bäuml & Tulbure (seed 001), behind one interface.
+"""The n-shot transfer methods of Bäuml and Tulbure's material paper, behind one interface.
 
-Public names are re-exported here; see :mod:`tactile_tune.methods.base` for
-the interface and :mod:`tactile_tune.methods.registry` for lookup by name.
+Public names are re-exported here, each imported from its module when first asked for, so the
+registry's names (``tactile-tune list``) cost no torch import; see :mod:`tactile_tune.methods.base`
+for the interface and :mod:`tactile_tune.methods.registry` for lookup by name.
 """
 
-from tactile_tune.methods.base import FewShotMethod, KnowledgeContext
-from tactile_tune.methods.concept_learning import concept_penalty, ol_prior
-from tactile_tune.methods.knowledge import contrastive_loss, train_knowledge, train_siamese
-from tactile_tune.methods.nearest_neighbour import NearestNeighbour, Siamese
-from tactile_tune.methods.output_layer import OutputLayer, OutputLayerFCL, OutputLayerMean, OutputLayerOpt
-from tactile_tune.methods.prototypes import ProtoNet, SimpleShot
-from tactile_tune.methods.registry import create_method, method_class, method_names, parse_methods, register_method
-from tactile_tune.methods.scratch import NoKnowledge
+import importlib
 
-__all__ = [
-    "FewShotMethod",
-    "KnowledgeContext",
-    "NearestNeighbour",
-    "NoKnowledge",
-    "OutputLayer",
-    "OutputLayerFCL",
-    "OutputLayerMean",
-    "OutputLayerOpt",
-    "ProtoNet",
-    "Siamese",
-    "SimpleShot",
-    "concept_penalty",
-    "contrastive_loss",
-    "create_method",
-    "method_class",
-    "method_names",
-    "ol_prior",
-    "parse_methods",
-    "register_method",
-    "train_knowledge",
-    "train_siamese",
-]
+_WHERE = {
+    "FewShotMethod": "base",
+    "KnowledgeContext": "base",
+    "concept_penalty": "concept_learning",
+    "ol_prior": "concept_learning",
+    "contrastive_loss": "knowledge",
+    "train_knowledge": "knowledge",
+    "train_siamese": "knowledge",
+    "NearestNeighbour": "nearest_neighbour",
+    "Siamese": "nearest_neighbour",
+    "OutputLayer": "output_layer",
+    "OutputLayerFCL": "output_layer",
+    "OutputLayerMean": "output_layer",
+    "OutputLayerOpt": "output_layer",
+    "ProtoNet": "prototypes",
+    "SimpleShot": "prototypes",
+    "create_method": "registry",
+    "method_class": "registry",
+    "method_names": "registry",
+    "parse_methods": "registry",
+    "register_method": "registry",
+    "NoKnowledge": "scratch",
+}
+
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str):  # PEP 562: a module attribute looked up on first use
+    if name not in _WHERE:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(importlib.import_module(f"{__name__}.{_WHERE[name]}"), name)

@@ -2,21 +2,47 @@
 
 Registering a class is what gets it listed by :func:`method_names`, built by
 :func:`create_method`, and run through the contract tests in
-``tests/methods/test_contract.py``.
+``tests/methods/test_contract.py``. The built-in methods are also declared in :data:`BUILTIN`,
+so their names and knobs are known without importing torch (``tactile-tune list``, the plans);
+a method's module is imported when its class is asked for.
 """
 
 from __future__ import annotations
 
-from typing import Any, TypeVar
+import importlib
+from typing import TYPE_CHECKING, Any, NamedTuple, TypeVar
 
 from tactile_tune.errors import InputError
-from tactile_tune.methods.base import FewShotMethod, KnowledgeContext
+
+if TYPE_CHECKING:  # torch is imported by the methods' modules, not by their names
+    from tactile_tune.methods.base import FewShotMethod, KnowledgeContext
+
+
+class Declared(NamedTuple):
+    """A built-in method as its class declares it (``hparam_names``, ``unsearched``)."""
+
+    module: str  # the module whose @register_method registers it
+    hparams: tuple[str, ...] = ()
+    unsearched: tuple[str, ...] = ()
+
+
+# Table I's order, then the easyfsl baselines; later registrations follow.
+# tests/methods/test_registry.py checks it against the classes the modules register.
+BUILTIN: dict[str, Declared] = {
+    "NK": Declared("tactile_tune.methods.scratch", ("lr", "epochs", "search_episodes", "batch_size")),
+    "NN": Declared("tactile_tune.methods.nearest_neighbour"),
+    "Siamese": Declared("tactile_tune.methods.nearest_neighbour"),
+    "OL-FCL": Declared("tactile_tune.methods.output_layer", ("steps", "lr"), ("steps",)),
+    "OL": Declared("tactile_tune.methods.output_layer", ("steps",)),
+    "OL-opt": Declared("tactile_tune.methods.output_layer", ("steps", "s")),
+    "OL-mean": Declared("tactile_tune.methods.output_layer", ("steps", "s")),
+    "ProtoNet": Declared("tactile_tune.methods.prototypes"),
+    "SimpleShot": Declared("tactile_tune.methods.prototypes"),
+}
 
 _METHODS: dict[str, type[FewShotMethod]] = {}
-# Table I's order, then the easyfsl baselines; later registrations follow.
-_ORDER = ("NK", "NN", "Siamese", "OL-FCL", "OL", "OL-opt", "OL-mean", "ProtoNet", "SimpleShot")
 
-M = TypeVar("M", bound=type[FewShotMethod])
+M = TypeVar("M", bound="type[FewShotMethod]")
 
 
 def register_method(cls: M) -> M:
@@ -30,17 +56,30 @@ def register_method(cls: M) -> M:
 
 
 def method_names() -> list[str]:
-    """All registered method names, in Table I's order (then the baselines)."""
-    _load_builtin()
-    known = [n for n in _ORDER if n in _METHODS]
-    return known + sorted(n for n in _METHODS if n not in _ORDER)
+    """All method names, in Table I's order (then the baselines, then those registered since)."""
+    return list(BUILTIN) + sorted(n for n in _METHODS if n not in BUILTIN)
 
 
 def method_class(name: str) -> type[FewShotMethod]:
-    _load_builtin()
+    if name in BUILTIN and name not in _METHODS:
+        importlib.import_module(BUILTIN[name].module)  # its @register_method runs
     if name not in _METHODS:
         raise InputError(f"unknown method {name!r}; known: {', '.join(method_names())}")
     return _METHODS[name]
+
+
+def load_builtin() -> None:
+    """Import every built-in method's module (a test's scratch registry starts from them)."""
+    for name in BUILTIN:
+        method_class(name)
+
+
+def method_hparams(name: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """``(hparam_names, unsearched)`` of the method, a built-in's without importing it."""
+    if name in BUILTIN:
+        return BUILTIN[name].hparams, BUILTIN[name].unsearched
+    cls = method_class(name)
+    return tuple(cls.hparam_names), tuple(getattr(cls, "unsearched", ()))
 
 
 def create_method(name: str, knowledge: KnowledgeContext, **hparams: Any) -> FewShotMethod:
@@ -70,8 +109,3 @@ def parse_methods(spec: str) -> list[str]:
     if not out:
         raise InputError(f"no methods given in {spec!r}; known: {', '.join(names)} (or 'all')")
     return out
-
-
-def _load_builtin() -> None:
-    # Importing the modules runs their @register_method decorators.
-    from tactile_tune.methods import nearest_neighbour, output_layer, prototypes, scratch  # noqa: F401

@@ -43,9 +43,6 @@ def recalibrate_batchnorm(
         m.momentum = mom
 
 
-BATCHNORMS = ("autocast", "fp32")  # where a glove trial's BatchNorm computes under autocast
-
-
 class FP32BatchNorm2d(nn.BatchNorm2d):
     """BatchNorm2d that normalises in fp32 under autocast: its input is cast up, its output stays
     fp32 (the next convolution casts it back down).  The same parameters and state dict."""

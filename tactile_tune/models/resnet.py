@@ -25,9 +25,7 @@ from __future__ import annotations
 import torch
 import torch.nn as nn
 
-from tactile_tune.models.registry import register_model
-
-FUSIONS = ("conv", "mean")  # how N > 1 frames' maps become one: STAG's 1x1 conv head, or their mean
+from tactile_tune.models.registry import FUSIONS, register_model
 
 
 def conv3x3(cin: int, cout: int, stride: int = 1) -> nn.Conv2d:

@@ -13,9 +13,7 @@ from dataclasses import dataclass
 
 from tactile_tune.data.stag import NORMALIZATIONS, SPLITS
 from tactile_tune.errors import InputError
-from tactile_tune.models.batchnorm import BATCHNORMS
-from tactile_tune.models.registry import model_cost, model_names
-from tactile_tune.models.resnet import FUSIONS
+from tactile_tune.models.registry import BATCHNORMS, FUSIONS, model_cost, model_names
 from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, check_profile, fmt, parse_settings, shown, typed
 from tactile_tune.search_spaces.glove_profiles import PROFILES, GloveProfile
 from tactile_tune.trials import BEST_SEED_BASE, TrialConfig

@@ -21,7 +21,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from tactile_tune.errors import InputError
-from tactile_tune.methods.registry import method_class, method_names
+from tactile_tune.methods.registry import method_hparams, method_names
 from tactile_tune.search_spaces.base import SweepPlan, TrialSpec, check_profile, parse_setting, typed
 from tactile_tune.search_spaces.nshot import DEFAULTS, PROFILES, SETTABLE, NShotProfile, check_counts, parse_shots
 from tactile_tune.search_spaces.search import Dist, Search
@@ -61,8 +61,8 @@ FIXABLE = ("knowledge_epochs", "knowledge_lr", "l2", "finetune_steps", "nk_epoch
 def knobs_of(method: str) -> list[str]:
     """The method's searchable knobs, in its ``hparam_names`` order (NK's search_episodes has none;
     what a method lists as ``unsearched``, e.g. OL-FCL's step cap, is left out)."""
-    cls = method_class(method)
-    return [k for k in cls.hparam_names if k in KNOBS and k not in getattr(cls, "unsearched", ())]
+    hparams, unsearched = method_hparams(method)
+    return [k for k in hparams if k in KNOBS and k not in unsearched]
 
 
 def searchable_methods() -> list[str]:

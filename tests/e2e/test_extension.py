@@ -22,7 +22,7 @@ from tests import extension_toys as toys
 def scratch(monkeypatch, tmp_path, ray_address, data_cache):
     """Scratch registries holding the built-ins, the toy network and the toy method; the
     test's store in ``tmp_path``.  What it registers ends with the test."""
-    models.model_names(), methods.method_names(), spaces.all_spaces()  # the built-ins, loaded
+    models.load_builtin(), methods.load_builtin(), spaces.all_spaces()  # the built-ins, loaded
     for module, names in (
         (models, ("_MODELS", "_FAMILIES", "_COSTS")),
         (methods, ("_METHODS",)),

@@ -3,7 +3,7 @@ from __future__ import annotations
 import pytest
 
 from tactile_tune.errors import InputError
-from tactile_tune.methods import create_method, method_class, method_names, parse_methods, register_method
+from tactile_tune.methods import create_method, method_class, method_names, parse_methods, register_method, registry
 from tactile_tune.methods.base import FewShotMethod
 
 PAPER_ORDER = ["NK", "NN", "Siamese", "OL-FCL", "OL", "OL-opt", "OL-mean", "ProtoNet", "SimpleShot"]
@@ -51,3 +51,17 @@ def test_a_second_class_under_a_taken_name_is_refused():
         register_method(OtherNN)
     assert method_class("NN") is original  # the first registration stands
     assert method_names().count("NN") == 1
+
+
+def test_the_declared_methods_are_what_their_modules_register():
+    # BUILTIN names the methods and their knobs without importing torch; each class its module
+    # registers must declare the same hparams and unsearched knobs, and no built-in is undeclared.
+    registry.load_builtin()
+    modules = {d.module for d in registry.BUILTIN.values()}
+    registered = {n: c for n, c in registry._METHODS.items() if c.__module__ in modules}
+    assert set(registered) == set(registry.BUILTIN)
+    for name, declared in registry.BUILTIN.items():
+        cls = registered[name]
+        assert cls.__module__ == declared.module
+        assert tuple(cls.hparam_names) == declared.hparams
+        assert tuple(getattr(cls, "unsearched", ())) == declared.unsearched

@@ -50,7 +50,7 @@ def test_unknown_name_is_one_line_naming_the_known():
 
 
 def test_a_second_builder_under_a_taken_name_is_refused():
-    model_names()  # the built-in builders are registered
+    registry.load_builtin()  # the built-in builders are registered
     original = registry._MODELS["resnet18"]
 
     def resnet18() -> nn.Module:  # the same name as the baseline's builder
@@ -76,8 +76,19 @@ def test_a_glove_network_states_its_cost_and_the_grid_weighs_trials_by_it():
 
 
 def test_registering_the_same_builder_again_is_harmless():
-    model_names()
+    registry.load_builtin()
     builder = registry._MODELS["tactnet2"]
     before = model_names("nshot")
     assert register_model("nshot")(builder) is builder
     assert model_names("nshot") == before and before.count("tactnet2") == 1
+
+
+def test_the_declared_networks_are_what_their_modules_register():
+    # BUILTIN names the networks without importing torch; importing its modules must register
+    # exactly those, each in its declared family and from its declared module.
+    registry.load_builtin()
+    builtin_modules = {module for _, module in registry.BUILTIN.values()}
+    registered = {n: fn for n, fn in registry._MODELS.items() if fn.__module__ in builtin_modules}
+    assert set(registered) == set(registry.BUILTIN)
+    for name, (family, module) in registry.BUILTIN.items():
+        assert registry._FAMILIES[name] == family and registered[name].__module__ == module

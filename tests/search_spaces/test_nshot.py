@@ -154,6 +154,7 @@ def test_registering_a_method_leaves_every_plan_as_it_was(monkeypatch):
         }
 
     before = digests()
+    registry.load_builtin()
     monkeypatch.setattr(registry, "_METHODS", dict(registry._METHODS))  # a scratch registry
 
     @registry.register_method
