@@ -11,16 +11,13 @@ from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from tactile_tune.reports import paper  # noqa: E402
-from tactile_tune.reports.document import Report, Section, Table, banner  # noqa: E402
-from tactile_tune.reports.record import SweepRecord  # noqa: E402
-from tactile_tune.reports.stats import (  # noqa: E402
+from tactile_tune.reports import nshot_figures as figures
+from tactile_tune.reports import paper
+from tactile_tune.reports.document import Report, Section, Table, banner
+from tactile_tune.reports.record import SweepRecord
+from tactile_tune.reports.stats import (
     Test,
     bootstrap,
     compare_paired,
@@ -33,7 +30,7 @@ from tactile_tune.reports.stats import (  # noqa: E402
     summarize,
     verdict,
 )
-from tactile_tune.tracking.store import TAG  # noqa: E402
+from tactile_tune.tracking.store import TAG
 
 
 def protocol_runs(rec: SweepRecord, study: str = "transfer") -> list:
@@ -380,7 +377,12 @@ def ci_cell(ci95: float) -> str:
 def _figures(rec: SweepRecord, splits: dict, ref: str, n: int, hard: int, easy: int, images: Path) -> list[Section]:
     """Fig. 5 (where the runs scanned the strength or searched it) and Fig. 6."""
     strength = _strength(rec, splits, images / "regularisation_strength.png")
-    _plot_tsne(rec, splits, {"hardest": hard, "easiest": easy}, images / "tsne.png")
+    panels = []
+    for label, i in (("hardest", hard), ("easiest", easy)):
+        run = next(r for r in rec.finished if r.info.run_id == splits[i][0])
+        with np.load(rec.artifact(run, "task_features.npz"), allow_pickle=False) as z:
+            panels.append((f"{label} split ({i})", z["features"], z["labels"], z["classes"]))
+    figures.plot_tsne(panels, images / "tsne.png")
     tsne = Section(
         "t-SNE of the task features (paper Fig. 6)",
         [
@@ -557,39 +559,13 @@ def _efficiency(splits: dict, own: bool, path: Path) -> Section:
         else:
             got = f.text()
         text.append(f"{what}: {got}; the paper: about {theirs}x.")
-    _plot_curve(splits, ns, path)
+    cell = {(r["method"], r["shots"]): r for r in table_one(splits)}
+    figures.plot_curve(cell, EFFICIENCY_METHODS, ns, path)
     return Section(title, text, images=[(path.name, "OL-mean and NK accuracy against shots n, mean and 95% CI")])
 
 
 def _grid(ns: list[int]) -> str:
     return f"{ns[0]}..{ns[-1]} ({len(ns)} values)" if len(ns) > 5 else "{" + ",".join(map(str, ns)) + "}"
-
-
-def _plot_curve(splits: dict, ns: list[int], path: Path) -> None:
-    cell = {(r["method"], r["shots"]): r for r in table_one(splits)}
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for m in EFFICIENCY_METHODS:
-        ax.errorbar(
-            ns,
-            [100 * cell[(m, n)]["mean"] for n in ns],
-            yerr=[0 if math.isnan(cell[(m, n)]["ci95"]) else 100 * cell[(m, n)]["ci95"] for n in ns],
-            marker="o",
-            ms=3,
-            capsize=3,
-            label=m,
-        )
-    ax.axhline(90, color="grey", ls=":", lw=1, label="90%")
-    if ns[-1] / ns[0] > 20:
-        ax.set_xscale("log")
-    ax.set_ylim(0, 100)
-    ax.set_xlabel("shots n per class")
-    ax.set_ylabel("6-way accuracy (%)")
-    ax.set_title("OL-mean and NK against n (paper section IV-D), 95% CI")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
 
 
 def strength_points(splits: dict) -> tuple[dict[float, float], tuple[float, float] | None]:
@@ -638,7 +614,7 @@ def _strength(rec: SweepRecord, splits: dict, path: Path) -> Section | None:
             )
     if not curve:
         return Section("Regularisation strength (paper Fig. 5)", text)
-    _plot_strength(curve, default, path)
+    figures.plot_strength(curve, default, path)
     return Section(
         "Regularisation strength (paper Fig. 5)",
         text,
@@ -664,43 +640,3 @@ def l2_pick_resolved(metrics: dict[str, float]) -> bool | None:
 def _spread(xs: list[float]) -> str:
     lo, hi = min(xs), max(xs)
     return f"{lo:.3g}" if lo == hi else f"{float(np.median(xs)):.3g} (median; {lo:.3g} to {hi:.3g})"
-
-
-def _plot_strength(curve: dict[float, float], default: tuple[float, float] | None, path: Path) -> None:
-    fs = list(curve)
-    fig, ax = plt.subplots(figsize=(6, 4))
-    ax.semilogx(fs, [100 * curve[f] for f in fs], marker="o", color="C0", label="OL-mean")
-    ax.axvline(1.0, color="red", ls="--", lw=1)
-    if 1.0 in curve:
-        ax.plot([1.0], [100 * curve[1.0]], "x", color="red", ms=12, mew=3, label="computed s = 1/(2 sigma^2)")
-    if default is not None:
-        ax.plot([default[0]], [100 * default[1]], "x", color="green", ms=12, mew=3, label="default (knowledge search)")
-    ax.set_xlabel("L2 strength / computed s")
-    ax.set_ylabel("OL-mean accuracy (%)")
-    ax.set_title("OL-mean against the regularisation strength (paper Fig. 5)")
-    ax.legend()
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-
-
-def _plot_tsne(rec: SweepRecord, splits, which: dict[str, int], path: Path) -> None:
-    from sklearn.manifold import TSNE
-
-    fig, axes = plt.subplots(1, len(which), figsize=(10, 4.5))
-    for ax, (label, i) in zip(np.atleast_1d(axes), which.items()):
-        run = next(r for r in rec.finished if r.info.run_id == splits[i][0])
-        with np.load(rec.artifact(run, "task_features.npz"), allow_pickle=False) as z:
-            feats, labels, classes = z["features"], z["labels"], z["classes"]
-        emb = TSNE(
-            n_components=2, perplexity=min(30.0, (len(feats) - 1) / 3), init="pca", random_state=0
-        ).fit_transform(feats)
-        for c in np.unique(labels):
-            ax.scatter(*emb[labels == c].T, s=8, label=str(classes[c]))
-        ax.set_title(f"{label} split ({i})")
-        ax.legend(fontsize=6, markerscale=2)
-    fig.suptitle("t-SNE of task-class features u (paper Fig. 6)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
