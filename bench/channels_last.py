@@ -23,7 +23,7 @@ import torch
 from tactile_tune.checkpoints import build_model
 from tactile_tune.data.glove_synth import synthetic_dataset
 from tactile_tune.glove_bundle import prepare_bundle
-from tactile_tune.trainables.glove import _evaluate, _train_epoch, precise_bn
+from tactile_tune.trainables.glove import evaluate, precise_bn, train_epoch
 
 
 def train(bundle, x, cfg: dict, channels_last: bool) -> tuple[float, float]:
@@ -37,10 +37,10 @@ def train(bundle, x, cfg: dict, channels_last: bool) -> tuple[float, float]:
     spent = 0.0
     for epoch in range(cfg["epochs"]):
         t = time.perf_counter()
-        _train_epoch(model, opt, scaler, bundle, x, cfg, epoch, torch.device("cpu"), "fp32")
+        train_epoch(model, opt, scaler, bundle, x, cfg, epoch, torch.device("cpu"), "fp32")
         spent += time.perf_counter() - t
         precise_bn(model, bundle, x, cfg, epoch, "cpu")
-    return spent / cfg["epochs"], _evaluate(model, bundle, x, cfg, "cpu", keep_confusion=False)["test_top1"]
+    return spent / cfg["epochs"], evaluate(model, bundle, x, cfg, "cpu", keep_confusion=False)["test_top1"]
 
 
 def main() -> None:

@@ -2,7 +2,7 @@
 
 A sweep's driver runs Ray Tune's loop and is the only MLflow writer
 (``MlflowSweepLogger``, a callback with a writer thread), so on a cluster it is
-the part that can fall behind.  This runs the project's own ``_fit`` (the same
+the part that can fall behind.  This runs the project's own ``fit_job`` (the same
 Tuner: a grid of keyed trials, ``with_parameters``, ``reuse_actors``, the same
 callbacks) on a ``ray.cluster_utils.Cluster`` of virtual nodes on 127.0.0.1,
 against a real ``mlflow server`` (sqlite backend, on 127.0.0.1), over N trials
@@ -392,7 +392,7 @@ def sweep(args, uri: str, work: Path, server_sid: int) -> dict:
     hook = log_checkpoint_and_model if args.log_model else log_checkpoint
     prepared = Prepared(trainable=idle_trial, params={}, data_tag="none", artifact_hook=hook, metric="val_top1")
     opts = sw.RunOptions(name=name, max_concurrent=args.concurrent, cache_dir=work / "cache")
-    callback.MlflowSweepLogger = instrumented(callback.MlflowSweepLogger)  # _fit imports it at call time
+    callback.MlflowSweepLogger = instrumented(callback.MlflowSweepLogger)  # fit_job imports it at call time
     writer.with_retries = timed(writer.with_retries)  # the writer thread looks it up at each write
 
     sampler = Sampler()
@@ -406,7 +406,7 @@ def sweep(args, uri: str, work: Path, server_sid: int) -> dict:
         before = tracemalloc.take_snapshot()
     with open(work / "progress.log", "w") as out, contextlib.redirect_stdout(out):
         job = sw.FitJob(plan, prepared, opts, name, str(work / "ray_results"), uri, exp_id, parent_id, False, _one_unit)
-        logger = sw._fit(job)
+        logger = sw.fit_job(job)
     heap = heap_growth(before, tracemalloc.take_snapshot()) if args.tracemalloc else None
     wall, ru1 = time.time() - wall0, resource.getrusage(resource.RUSAGE_SELF)
     srv1, rss1 = session_cpu_s(server_sid), rss()

@@ -69,7 +69,7 @@ def side(study: str, marks: Path, repeats: int | None) -> None:
     ray_session.connect = connect_then_mark
     wrap(store, "experiment_id", "mlflow store")
     wrap(sweep, "_finish", "finish")
-    wrap(sweep, "_fit", "tune loop")
+    wrap(sweep, "fit_job", "tune loop")
     wrap(reports, "publish", "report")
     sys.argv = [
         "tactile-tune",

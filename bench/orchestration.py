@@ -80,7 +80,7 @@ def plain(study: str, profile: str, work: Path) -> None:
     import torch
 
     from tactile_tune.checkpoints import build_model
-    from tactile_tune.trainables.glove import _evaluate, _train_epoch, lr_factor, precise_bn
+    from tactile_tune.trainables.glove import evaluate, lr_factor, precise_bn, train_epoch
 
     torch.set_num_threads(os.cpu_count() or 1)
     plan, bundle = _plan_and_bundle(study, profile, work / ".tactile_tune")
@@ -100,12 +100,12 @@ def plain(study: str, profile: str, work: Path) -> None:
         opt = torch.optim.Adam(model.parameters(), lr=cfg["lr"], fused=True)
         sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda e, p=cfg["lr_period"]: lr_factor(e, p))
         for epoch in range(cfg["epochs"]):
-            _train_epoch(model, opt, scaler, bundle, x, cfg, epoch, cpu, precision)
+            train_epoch(model, opt, scaler, bundle, x, cfg, epoch, cpu, precision)
             sched.step()
             full = epoch + 1 == cfg["epochs"] or epoch + 1 in cfg.get("read_at", ())
             with autocast(cpu, precision):
                 precise_bn(model, bundle, x, cfg, epoch, cpu)
-                _evaluate(
+                evaluate(
                     model,
                     bundle,
                     x,

@@ -31,10 +31,10 @@ from tactile_tune.runtime import autocast, resolve_precision
 from tactile_tune.trainables.glove import (
     CHANNELS_LAST_ON_CPU,
     GLOVE_BF16_PATHS,
-    _evaluate,
-    _train_epoch,
+    evaluate,
     lr_factor,
     precise_bn,
+    train_epoch,
 )
 
 CPU = torch.device("cpu")
@@ -72,14 +72,14 @@ def main() -> None:
         opt = torch.optim.Adam(model.parameters(), lr=cfg["lr"], fused=True)
         sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda ep: lr_factor(ep, 1000))
         for e in range(a.epochs):
-            _train_epoch(model, opt, scaler, bundle, x, cfg, e, CPU, precision)
+            train_epoch(model, opt, scaler, bundle, x, cfg, e, CPU, precision)
             sched.step()
             for way in ("running", "precise"):
                 scored = copy.deepcopy(model)
                 with autocast(CPU, precision):  # as the trial: precise BN and scoring in its precision
                     if way == "precise":
                         precise_bn(scored, bundle, x, cfg, e, CPU)
-                    m = _evaluate(scored, bundle, x, cfg, CPU, False, parts=("test",), cluster=False)
+                    m = evaluate(scored, bundle, x, cfg, CPU, False, parts=("test",), cluster=False)
                 top1[(e + 1, way)].append(m["test_top1"])
         print(f"seed {seed}: " + ", ".join(f"{k}: {100 * v[-1]:.1f}" for k, v in top1.items()), flush=True)
     print(f"ResNet10-v1, N = {a.n_frames}, {precision}, {a.seeds} seeds, test top-1 %")

@@ -33,7 +33,7 @@ from tactile_tune.frames import random_selection
 from tactile_tune.glove_bundle import prepare_bundle
 from tactile_tune.models.registry import create_model
 from tactile_tune.runtime import autocast
-from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU, _train_epoch, precise_bn
+from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU, precise_bn, train_epoch
 
 CPU = torch.device("cpu")
 CASES = [("resnet10_v1", 1), ("resnet10_v1", 3), ("resnet10_v1", 7), ("resnet18", 1), ("resnet50", 1)]
@@ -97,7 +97,7 @@ def faithfulness(epochs: int, cache: Path) -> dict:
     scaler = torch.amp.GradScaler("cuda", enabled=False)
     with torch.enable_grad():
         for e in range(epochs):
-            _train_epoch(model, opt, scaler, bundle, x, cfg, e, CPU, "bf16")
+            train_epoch(model, opt, scaler, bundle, x, cfg, e, CPU, "bf16")
     precise_bn(model, bundle, x, cfg, epochs, CPU)
     model.eval()
     idx = random_selection(bundle.pools["test"], 1, np.random.default_rng(0))

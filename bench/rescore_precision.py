@@ -44,7 +44,7 @@ from tactile_tune.frames import FramePools
 from tactile_tune.glove_bundle import GloveBundle, prepare_bundle
 from tactile_tune.runtime import autocast, native_bf16
 from tactile_tune.search_spaces.glove_profiles import PROFILES
-from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU, _evaluate, precise_bn
+from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU, evaluate, precise_bn
 
 CPU = torch.device("cpu")
 TAG = "tactile_tune."
@@ -84,7 +84,7 @@ def _weights(client: MlflowClient, run) -> dict:
 
 def _score(model, bundle, x, cfg, precision: str, cluster: bool) -> dict:
     with autocast(CPU, precision):
-        m = _evaluate(model, bundle, x, cfg, CPU, keep_confusion=False, parts=("test",), cluster=cluster)
+        m = evaluate(model, bundle, x, cfg, CPU, keep_confusion=False, parts=("test",), cluster=cluster)
     return {k: 100.0 * v for k, v in m.items() if k in ("test_top1", "test_cluster_top1")}
 
 

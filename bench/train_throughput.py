@@ -2,7 +2,7 @@
 
 Both sides train the same model (ResNet10-v1 by default), batch size and
 thread count, in the same process, alternating rounds so that machine noise
-hits both alike.  The trainable side is the real ``_train_epoch`` (frame
+hits both alike.  The trainable side is the real ``train_epoch`` (frame
 selection, indexing, noise augmentation, loss bookkeeping); the bare side is
 ``for xb, yb in batches: loss = ce(model(xb), yb); backward; step`` over
 pre-built tensors.  Both run in the same precision (``--precision fp32|bf16``:
@@ -28,7 +28,7 @@ from tactile_tune.checkpoints import build_model
 from tactile_tune.data.glove_synth import synthetic_dataset
 from tactile_tune.glove_bundle import prepare_bundle
 from tactile_tune.runtime import autocast
-from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU, _train_epoch
+from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU, train_epoch
 
 
 def main() -> None:
@@ -62,7 +62,7 @@ def main() -> None:
     cpu = torch.device("cpu")
 
     def trainable_round(model, opt, epoch):
-        _train_epoch(model, opt, scaler, bundle, x, cfg, epoch, cpu, a.precision)
+        train_epoch(model, opt, scaler, bundle, x, cfg, epoch, cpu, a.precision)
 
     def bare_round(model, opt, epoch):
         model.train()

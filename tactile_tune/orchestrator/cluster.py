@@ -110,7 +110,7 @@ class FitReport:
 
 
 def fit_on_head(fit, job) -> FitReport:
-    """Through a ``ray://`` client: run ``fit`` (``sweep._fit``) as one task on the head node.
+    """Through a ``ray://`` client: run ``fit`` (``sweep.fit_job``) as one task on the head node.
 
     A Ray Client process is not a Ray node, and Ray documents that Tune does not
     work as expected from one.  So the Tune driver, with its callbacks (the MLflow
@@ -143,7 +143,7 @@ def fit_on_head(fit, job) -> FitReport:
 
 
 def _fit_and_report(fit, job) -> FitReport:
-    """The head-node side of ``fit_on_head``: ``fit(job)`` (``sweep._fit`` of a ``sweep.FitJob``)."""
+    """The head-node side of ``fit_on_head``: ``fit(job)`` (``sweep.fit_job`` of a ``sweep.FitJob``)."""
     import mlflow
 
     mlflow.set_tracking_uri(job.uri)  # model logging goes through the fluent API

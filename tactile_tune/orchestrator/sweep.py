@@ -79,7 +79,7 @@ class SweepContext:
 
 @dataclass(frozen=True)
 class FitJob:
-    """One Ray Tune run of a sweep (its trials, or a search's confirmation): all ``_fit`` needs,
+    """One Ray Tune run of a sweep (its trials, or a search's confirmation): all ``fit_job`` needs,
     picklable, since through a Ray Client it runs on the head node (``cluster.fit_on_head``)."""
 
     plan: SweepPlan
@@ -141,7 +141,7 @@ def _run_sweep(space: Space, plan: SweepPlan, opts: RunOptions) -> Outcome:
         client, exp_id, parent = _open_record(plan, opts, uri, storage, name, state_exists)
         # A sweep stopped before Ray Tune first saved its state (Ctrl-C as its trials were
         # about to start) resumes as a new Tune experiment under its run: trials MLflow
-        # holds as finished are skipped in any case (see _fit).
+        # holds as finished are skipped in any case (see fit_job).
         tune_resume = opts.resume and state_exists
         connect(address)
         try:
@@ -292,7 +292,7 @@ def _phases(ctx: SweepContext, tune_resume: bool):
     """The sweep's trials (a search: then its confirmation trials), then its record and report."""
     from tactile_tune.orchestrator.cluster import fit_on_head
 
-    fit = functools.partial(fit_on_head, _fit) if ctx.via_client else _fit
+    fit = functools.partial(fit_on_head, fit_job) if ctx.via_client else fit_job
     plan, name = ctx.plan, ctx.name
     # What the state folders' markers say: whose they are (see state_folder).
     owner = state_folder.Owner(name, name, plan.space, ctx.parent_id, store.redact(ctx.uri))
@@ -432,7 +432,7 @@ def _finish(ctx: SweepContext, loggers) -> Outcome:
     )
 
 
-def _fit(job: FitJob):
+def fit_job(job: FitJob):
     """One Ray Tune run of the sweep, recorded by the MLflow callback; returns the callback."""
     from ray import tune
 

@@ -103,7 +103,7 @@ class MlflowSweepLogger(Callback):
     def __getstate__(self):
         # Ray Tune pickles its callbacks into the experiment state (tuner.pkl): keep only the
         # settings, and no credentials. That copy never writes: a resume binds a new logger
-        # with the store as its own command gives it (sweep.py, _fit).
+        # with the store as its own command gives it (sweep.py, fit_job).
         state = {k: getattr(self, k) for k in ("exp_id", "parent_id", "run_tags", "hook")}
         return {**state, "uri": without_credentials(self.uri)}
 

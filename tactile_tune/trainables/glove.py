@@ -77,7 +77,7 @@ def train_glove(config: dict, bundle: GloveBundle, done: frozenset = frozenset()
         if cfg.get("fail_at_epoch") == epoch + 1:
             raise RuntimeError(f"fault injected at epoch {epoch + 1} (--set fail_at_epoch)")
         lr = opt.param_groups[0]["lr"]  # this epoch's rate, base_lr * lr_factor(epoch)
-        loss = _train_epoch(model, opt, scaler, bundle, x, cfg, epoch, device, precision)
+        loss = train_epoch(model, opt, scaler, bundle, x, cfg, epoch, device, precision)
         sched.step()
         metrics = {"epoch": epoch + 1, "train_loss": loss, "lr": lr}
         if epoch == start:  # where this attempt runs: tags of the child run
@@ -94,7 +94,7 @@ def train_glove(config: dict, bundle: GloveBundle, done: frozenset = frozenset()
         full = last or epoch + 1 in cfg.get("read_at", ())
         with autocast(device, precision):
             precise_bn(model, bundle, x, cfg, epoch, device)
-            evals = _evaluate(
+            evals = evaluate(
                 model, bundle, x, cfg, device, keep_confusion=last, parts=EVAL_PARTS if full else ("val",), cluster=full
             )
         metrics.update({k: v for k, v in evals.items() if not k.startswith("_")})
@@ -148,9 +148,10 @@ def _restore(model, opt, sched, scaler, device) -> int:
     return int(state["epoch"])
 
 
-def _train_epoch(
+def train_epoch(
     model, opt, scaler, bundle: GloveBundle, x: torch.Tensor, cfg: dict, epoch: int, device, precision: str
 ) -> float:
+    """One epoch of a trial's training, its mean loss back (public: the benchmarks time this loop)."""
     model.train()
     rng = np.random.default_rng([cfg["seed"], epoch])
     torch.manual_seed(cfg["seed"] * 100_003 + epoch)  # dropout and noise, per epoch
@@ -203,7 +204,7 @@ def predict(model, x: torch.Tensor, idx: np.ndarray, device, batch: int = 256) -
     return torch.cat(out)
 
 
-def _evaluate(
+def evaluate(
     model, bundle: GloveBundle, x, cfg: dict, device, keep_confusion: bool, parts=EVAL_PARTS, cluster: bool = True
 ) -> dict:
     """Top-1 and top-3 of every anchor of ``parts``, with random and (``cluster``) K-means frames."""
@@ -256,7 +257,7 @@ def epoch_seconds(bundle: GloveBundle, config: dict) -> float:
         # for its kernels' first calls once, in the unit its cost model gives its start; timed,
         # they made the rate read about twice what the trials then took (docs/benchmarks.md).
         warm = {**cfg, "samples_per_epoch": 2 * cfg["batch_size"]}
-        _train_epoch(model, opt, scaler, bundle, x, warm, 0, device, precision)
+        train_epoch(model, opt, scaler, bundle, x, warm, 0, device, precision)
         with autocast(device, precision):
             pools = bundle.pools["val"]
             predict(model, x, random_selection(pools, cfg["n_frames"], np.random.default_rng(0))[:256], device)
@@ -268,12 +269,12 @@ def epoch_seconds(bundle: GloveBundle, config: dict) -> float:
         times = []
         for _ in range(CHUNKS):
             t0 = time.perf_counter()
-            _train_epoch(model, opt, scaler, bundle, x, part, 0, device, precision)
+            train_epoch(model, opt, scaler, bundle, x, part, 0, device, precision)
             times.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
         with autocast(device, precision):
             precise_bn(model, bundle, x, cfg, 0, device)
-            _evaluate(model, bundle, x, cfg, device, keep_confusion=False, parts=("val",), cluster=False)
+            evaluate(model, bundle, x, cfg, device, keep_confusion=False, parts=("val",), cluster=False)
         return CHUNKS * min(times) + time.perf_counter() - t0
     finally:
         torch.set_num_threads(threads)

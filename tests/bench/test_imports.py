@@ -3,6 +3,7 @@ the benchmark that uses it here, not the next time someone runs it."""
 
 from __future__ import annotations
 
+import ast
 import importlib.util
 from pathlib import Path
 
@@ -23,3 +24,23 @@ def test_a_bench_script_imports(script, monkeypatch):
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)  # the module's top level only: each runs under __main__
     assert module.__doc__, f"{script.name} says what it measures in its docstring"
+
+
+@pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.name)
+def test_a_bench_script_uses_the_package_by_its_public_names(script):
+    # A private name (``_fit``, ``_train_epoch``) may change without notice; a benchmark that
+    # times the package's own parts asks for them by the names the package keeps.
+    tree = ast.parse(script.read_text())
+    modules = set()  # local names bound to tactile_tune modules
+    private = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("tactile_tune"):
+            private += [a.name for a in node.names if a.name.startswith("_")]
+            modules |= {a.asname or a.name for a in node.names}
+        elif isinstance(node, ast.Import):
+            modules |= {a.asname or a.name for a in node.names if a.name.startswith("tactile_tune")}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in modules:
+            if node.attr.startswith("_") and not node.attr.startswith("__"):
+                private.append(f"{node.value.id}.{node.attr}")
+    assert not private, f"{script.name} uses private names of the package: {private}"

@@ -12,7 +12,7 @@ import torch
 from torch import nn
 
 from tactile_tune.checkpoints import CONFUSION_FILE, PER_CLASS_FILE, load_glove_state
-from tactile_tune.trainables.glove import _evaluate, lr_factor, precise_bn, train_glove, trial_precision
+from tactile_tune.trainables.glove import evaluate, lr_factor, precise_bn, train_glove, trial_precision
 
 
 class Oracle(nn.Module):
@@ -42,7 +42,7 @@ CFG = {"seed": 0, "n_frames": 2, "batch_size": 8}
 
 def test_a_network_that_is_always_right_scores_one_and_fills_the_confusion_diagonal(tiny_bundle):
     b = tiny_bundle()
-    m = _evaluate(Oracle(b.n_classes), b, torch.from_numpy(b.x), CFG, "cpu", keep_confusion=True)
+    m = evaluate(Oracle(b.n_classes), b, torch.from_numpy(b.x), CFG, "cpu", keep_confusion=True)
     for part in ("val", "test"):
         for metric in ("top1", "top3", "cluster_top1", "cluster_top3"):
             assert m[f"{part}_{metric}"] == 1.0
@@ -51,7 +51,7 @@ def test_a_network_that_is_always_right_scores_one_and_fills_the_confusion_diago
 
 def test_a_constant_network_scores_its_share_of_the_classes(tiny_bundle):
     b = tiny_bundle()
-    m = _evaluate(Constant(b.n_classes), b, torch.from_numpy(b.x), CFG, "cpu", keep_confusion=True)
+    m = evaluate(Constant(b.n_classes), b, torch.from_numpy(b.x), CFG, "cpu", keep_confusion=True)
     assert b.n_classes == 4  # so that top-3 is not everything
     assert m["val_top1"] == pytest.approx(1 / 4) and m["test_top3"] == pytest.approx(3 / 4)
     assert m["_confusion"][:, 0].tolist() == [_per_class(b)] * 4  # everything predicted as class 0
@@ -59,7 +59,7 @@ def test_a_constant_network_scores_its_share_of_the_classes(tiny_bundle):
 
 def test_only_the_asked_parts_are_scored_and_one_frame_copies_the_random_metrics(tiny_bundle):
     b = tiny_bundle(1)
-    m = _evaluate(
+    m = evaluate(
         Constant(b.n_classes),
         b,
         torch.from_numpy(b.x),
