@@ -10,7 +10,7 @@ is not left with a handful of steps.  The search is over the learning rate
 converged), scored by the mean accuracy over ``knowledge.nk_search_episodes``
 n-shot episodes drawn from the knowledge classes only (never the task data), and
 memoised per (n_way, n) in ``knowledge.cache``.  The step floors themselves were
-chosen on knowledge episodes too (``bench/nk_budget.py``).
+chosen on knowledge episodes too (``studies/nk_budget.py``).
 """
 
 from __future__ import annotations

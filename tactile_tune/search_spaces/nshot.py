@@ -45,7 +45,7 @@ class NShotProfile:
     l2_grid: tuple[float, ...] = (1e-5, 1e-4, 1e-3, 1e-2)
     l2_epochs: int = 2
     # NK's optimiser-step floor at every n (methods/scratch.py, steps_for): budgets in epochs gave
-    # n = 1 a step or two per epoch.  Measured on the knowledge classes (bench/nk_budget.py,
+    # n = 1 a step or two per epoch.  Measured on the knowledge classes (studies/nk_budget.py,
     # docs/benchmarks.md): the paper's 800 gains nothing resolved from twice the steps; quick's 160
     # is about 4 points short at n = 5 of 1280 steps, kept as a cost choice (docs/protocol_nshot.md).
     nk_steps: int = 160

@@ -42,7 +42,7 @@ from tactile_tune.trials import complete_spec
 
 AUGMENT_STD = 0.015  # the reference code's N(0, 0.015) training noise
 PRECISE_BN_SAMPLES = 256
-# Measured per network and precision (bench/channels_last.py, docs/benchmarks.md): on a CPU,
+# Measured per network and precision (studies/channels_last.py, docs/benchmarks.md): on a CPU,
 # channels_last pays for ResNet10-v1 in fp32 and in bf16, where oneDNN's bf16 kernels want it.
 CHANNELS_LAST_ON_CPU = {"fp32": frozenset({"resnet10_v1"}), "bf16": frozenset({"resnet10_v1"})}
 

@@ -88,7 +88,7 @@ def test_plans_are_the_ones_recorded_sweeps_were_built_from():
 
     # Re-pinned on 2026-12-17: the transfer trials gained l2_grid, l2_epochs and nk_steps (OL's
     # default L2 searched on the knowledge set, NK's step floor), and `all` adds the efficiency study;
-    # again the same day for quick's NK floor, 40 -> 160 steps (bench/nk_budget.py), and for quick's
+    # again the same day for quick's NK floor, 40 -> 160 steps (studies/nk_budget.py), and for quick's
     # 6 efficiency splits (the bootstrap interval needs 5). Smoke's is unchanged.  Re-pinned on
     # 2026-12-25, smoke's too: every trial gained nk_search_episodes (NK's learning rate scored
     # over 5 knowledge episodes in quick and paper, 2 in smoke, where it was one).

@@ -1,12 +1,20 @@
 """Does validation predict test?  The val-test gap of each way to hold out validation.
 
+Question: does a choice made on validation read off test the same way whichever way validation is
+held out?
+
+Answer (2026-12-24, 2-core AMD EPYC, avx512_bf16, no AMX): with the tail of each training
+recording as validation, val - test is +27.2, +19.8 and +26.2 points on seeds 0, 1, 2; with a
+held-out recording +5.0, -4.6 and 0.0, but test top-1 falls about 8 points.  The default split
+stays the tail, ``by_recording`` (docs/protocol_glove.md, docs/data_glove.md).
+
 A logistic regression (C = 0.05, the active cells flattened) is trained on the balanced TRAIN
 frames of a glove file and scored on its balanced VAL and TEST frames, under ``by_recording``
 (validation: the tail of each training recording) and ``holdout_recording`` (validation: one
 whole training recording per object).  The gap between val and test is how far a choice made
 on validation reads off test; test accuracy is what holding a recording out costs training.
 
-    python bench/val_split.py [--data path/to/file.mat] [--seeds 0,1,2]
+    python studies/val_split.py [--data path/to/file.mat] [--seeds 0,1,2]
 
 Without ``--data`` it reads (or generates) the quick synthetic file of each seed in the CLI's
 cache, ``.tactile_tune/data`` of the folder it runs in (``--cache`` for another).

@@ -1,5 +1,13 @@
 """What the 2026-12-17 protocol changes cost on one split of the quick profile, and what NK gains.
 
+Question: what do the searched L2 and NK's new search cost on a quick split, and what does NK gain?
+
+Answer (2026-12-17, one thread, a heavily loaded machine, so ratios only): the L2 search costs
+0.79x the knowledge training.  NK's new search reaches 40.7% at n = 1 (old 35.9%) for about 2x
+the seconds and 74.8% at n = 5 (old 62.6%), but at n = 10 stays at 65.0%, 21 points under the
+4x-steps reference's 85.8%; so the step floors were measured next and raised to 160 (quick) and
+800 (paper) (docs/benchmarks.md).
+
 Two parts, one process, one thread, measured in the same run so the ratios hold on a busy machine:
 
 * OL's default L2 searched on the knowledge set (``methods.knowledge.search_l2`` over the
@@ -10,7 +18,7 @@ Two parts, one process, one thread, measured in the same run so the ratios hold 
   from-scratch reference (the new search's lr, 4x its steps), each scored on the split's
   task classes over the same R draws the trainable uses.  Seconds include the search.
 
-    python bench/nshot_protocol_costs.py [--shots 1,5,10] [--runs 2] [--split 0]
+    python studies/nshot_protocol_costs.py [--shots 1,5,10] [--runs 2] [--split 0]
 """
 
 from __future__ import annotations

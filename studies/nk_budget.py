@@ -1,6 +1,14 @@
 """Is NK's step budget enough?  NK's accuracy at 1x, 2x, 4x and 8x a profile's budget, per n,
 on the knowledge classes only.
 
+Question: is NK's step floor (``nk_steps``) long enough, judged on knowledge classes only?
+
+Answer (2026-12-25, 2-core AMD EPYC, avx512_bf16, no AMX, fp32): not quick's 160 at n = 5, where
+1280 steps gain +4.3 [+0.7, +7.9] and +4.2 [+0.8, +7.6] points on splits 0 and 1; n = 1 gains
+nothing.  The paper's 800 holds on split 0 (1600 steps: +0.0, +1.3, +0.6 at n = 1, 5, 10, none
+resolved).  Kept: quick 160 as a cost choice, its NK a lower bound at n = 5, and paper 800
+(``nk_steps``, search_spaces/nshot.py; table in docs/benchmarks.md).
+
 NK's floors (``nk_steps``) must be chosen without the classes the protocol tests on, as its
 learning rate is.  For one split of the synthetic set, NK's learning-rate search
 (``methods.scratch``: ``nk_search_episodes`` knowledge episodes at the profile's budget) picks
@@ -11,7 +19,7 @@ the mean accuracy over the episodes with its Student t 95% half-width; each othe
 its mean and its gain over the first, paired by episode (same support set, same seed), with
 the gain's Student t 95% interval.  No task-class sample is read.
 
-    python bench/nk_budget.py [--profile quick] [--shots 1,5,10] [--episodes 5] [--split 0]
+    python studies/nk_budget.py [--profile quick] [--shots 1,5,10] [--episodes 5] [--split 0]
                               [--mult 1,2,4,8] [--nk-steps S] [--nk-epochs E]
 
 ``--nk-steps`` / ``--nk-epochs`` replace the profile's values, to measure a candidate budget.

@@ -1,6 +1,14 @@
 """What does precise BN change?  Test top-1 scored with the running BatchNorm statistics training
 left, against the same weights after precise BN (the trainable's way), paired by seed.
 
+Question: how far does the paper's way of scoring, with the running BatchNorm averages, fall
+below the trainable's precise BN on the same weights?
+
+Answer (2026-12-25, 2-core AMD EPYC, avx512_bf16, no AMX, bf16; ResNet10-v1, N = 1, 5 seeds):
+precise BN scores higher at every epoch measured, +18.2 and +21.5 points after 1 and 2 epochs and
++7.8 to +11.0 from 5 to 8, all resolved; after one epoch the running averages score 3.7%, chance.
+The trainable keeps precise BN, a deviation from the paper (table in docs/protocol_glove.md).
+
 Neither the glove paper nor STAG's code re-estimates BatchNorm statistics before evaluating: they
 score with the running averages.  The trainable does (``trainables/glove.py``, ``precise_bn``;
 ``models/batchnorm.py`` says why).  For each seed, ResNet10-v1 is trained as a trial trains it
@@ -11,7 +19,7 @@ frames), on a copy of the weights, so both ways see the same network.  Printed p
 each way's mean test top-1, and precise BN minus running, the mean and its Student t 95%
 interval in points.
 
-    python bench/precise_bn.py [--n-frames 1] [--epochs 3] [--seeds 5] [--cache .tactile_tune]
+    python studies/precise_bn.py [--n-frames 1] [--epochs 3] [--seeds 5] [--cache .tactile_tune]
 """
 
 from __future__ import annotations

@@ -1,5 +1,13 @@
 """Rescore saved glove models in the other precision: does bf16 cost accuracy in scoring or in training?
 
+Question: is what bf16 changes in a glove trial's accuracy made in its evaluation (precise BN and
+scoring in bf16) or in its trained weights?
+
+Answer (2026-12-24, 2-core AMD EPYC, avx512_bf16, no AMX; the 22 N = 3 bf16 trials of a seed-0
+quick record): in the weights.  Rescored in fp32, test top-1 moves +0.01 [-0.05, +0.07] points;
+with precise BN in fp32 +0.01 [-0.09, +0.11]; with both -0.00 [-0.12, +0.11]; the rebuilt networks
+give back each recorded test top-1.  Scoring stays in the training precision (docs/benchmarks.md).
+
 A glove trial re-estimates its BatchNorm statistics (precise BN) and scores its test set in its
 training precision (``trainables/glove.py``): under bf16 autocast for a bf16 trial.  This
 script takes the finished trials of a sweep with N > 1 (``--min-frames``), rebuilds each
@@ -21,7 +29,7 @@ difference gets a Student t 95% interval (``scipy.stats.t``).  No training.
 On a CPU without native bf16 the bf16 passes are emulated and slow (docs/benchmarks.md):
 ``--per-class K`` scores K test anchors a class (random frames only) instead of all of them.
 
-    python bench/rescore_precision.py --store /tmp/seedruns/s0 [--sweep NAME] [--per-class 10]
+    python studies/rescore_precision.py --store /tmp/seedruns/s0 [--sweep NAME] [--per-class 10]
 """
 
 from __future__ import annotations

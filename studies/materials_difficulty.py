@@ -1,13 +1,20 @@
 """How hard the synthetic material set is for plain classifiers (the difficulty table of
 docs/data_materials.md).
 
+Question: how well do plain classifiers do on the synthetic material set, v1 and v2?
+
+Answer (2026-12-17, seed 0, 200 6-way episodes over all 36 classes): Euclidean 1-NN on v2 reaches
+27.8% (1-shot) and 38.2% (5-shot) on the raw signal, and 60.2% and 77.2% on the log PSD (v1: 74.9%
+and 90.5%); logistic regression on the log PSD reaches 76.1% on v2 against 92.8% on v1.  The
+classes can be learned, but one shot leaves them confusable (table in docs/data_materials.md).
+
 Plain 1-NN (Euclidean) on N-way n-shot episodes drawn from all 36 classes: every other sample
 of an episode's classes is a query.  Two feature sets: the raw signal (every 4th value, all 16
 taxels) and the log Welch PSD (nperseg 128, mean over the taxels).  Then, for scale, a
 logistic regression on the standardised log PSD, trained on 80 samples per class and tested on
 the other 20, over all 36 classes.  Prints the generation time too.
 
-    python bench/materials_difficulty.py [--episodes 200] [--way 6] [--shots 1,5] [--seed 0]
+    python studies/materials_difficulty.py [--episodes 200] [--way 6] [--shots 1,5] [--seed 0]
         [--generator path/to/materials.py]   # e.g. the v1 generator from `git show`
 """
 

@@ -1,12 +1,19 @@
 """What STAG's K-means step costs: n_init 50 against 4, on a profile's val and test partitions.
 
+Question: how much more do STAG's 50 K-means initialisations cost than the 4 used before?
+
+Answer (2026-12-15, one BLAS thread, median of 2): fitting the quick set's 81 val and test
+recordings for N = 2 and 3 takes 2.46 s with n_init 50 against 0.45 s with n_init 4 (5.4x).  The
+fits are cached per data set, split and N, so a sweep pays this once; the cluster selection keeps
+STAG's 50 (``KMEANS_INITS``, frames.py; docs/benchmarks.md).
+
 Fits the cluster selection (PCA(8) per recording, one global min-max scale,
 KMeans(k = N)) for every N of the profile, once with the STAG code's 50
 initialisations and once with 4 (this project's setting before 2026-12-15), in
 one process, alternating, and prints the seconds of each and their ratio.  The
 fits are per recording and cached, so a sweep pays this once per data set.
 
-    python bench/kmeans_cost.py [--profile quick] [--rounds 2]
+    python studies/kmeans_cost.py [--profile quick] [--rounds 2]
 """
 
 from __future__ import annotations

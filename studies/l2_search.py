@@ -1,12 +1,20 @@
 """Does a profile's knowledge-set L2 search resolve its strengths?
 
+Question: at the paper profile's budget, does the knowledge-set L2 search pick a value that beats
+the others beyond the noise of their held-out accuracies?
+
+Answer (2026-12-17, bf16, one thread, a 2-core machine with avx512_bf16): no.  Over the five
+values the held-out accuracy spans 75.0-75.8% on split 0 and 74.0-75.2% on split 1 (600 samples,
+about ±3.5 points each); both splits pick 1e-3, by under a point.  The search stays OL's default
+L2, but its pick is no better than any value of the grid (table in docs/benchmarks.md).
+
 OL's default L2 is searched per split on the knowledge classes (``methods.knowledge.search_l2``:
 each value of the profile's ``l2_grid`` trained for ``l2_epochs`` on the knowledge samples less
 a held-out fifth of each class, scored there).  This runs that search as the trainable does and
 prints each value's held-out accuracy with its 95% binomial half-width, and whether the chosen
 value beats every other one beyond the two half-widths added.
 
-    python bench/l2_search.py [--profile paper] [--split 0] [--precision fp32]
+    python studies/l2_search.py [--profile paper] [--split 0] [--precision fp32]
 """
 
 from __future__ import annotations

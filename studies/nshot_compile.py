@@ -1,5 +1,12 @@
 """torch.compile in the nshot trainings' own loops: what it costs and what it saves.
 
+Question: does compiling TactNet-II's ``forward`` and ``embed`` pay in the nshot trainings' loops?
+
+Answer (2026-12-15, one thread, quick split 0): not on a fresh machine.  The quick knowledge
+training takes 34.2 s eager, 59.1 s compiled with an empty Inductor cache (0.58x) and 27.3 s with
+the cache that run left (1.25x); one paper Siamese epoch 56.2, 76.4 (0.73x) and 49.0 s (1.15x).
+The library stays eager, with no compile switch (docs/benchmarks.md).
+
 ``bench/step_flops.py`` found TactNet-II's bare training step 1.31x faster
 compiled, at one fixed batch shape.  This runs the real ``train_knowledge``
 and ``train_siamese`` loops with the net's ``forward`` and ``embed`` compiled
@@ -14,7 +21,7 @@ quick profile's synthetic material set:
    (27,000 pairs): a long training, where a one-off compile should pay if
    anything does.
 
-    python bench/nshot_compile.py [--siamese-pairs 27000]
+    python studies/nshot_compile.py [--siamese-pairs 27000]
 """
 
 from __future__ import annotations

@@ -1,5 +1,15 @@
 """How much does one setting move a glove sweep's results?  Paired by seed, per group.
 
+Question: does training in bf16 (or with the mean fusion head) move a glove sweep's results,
+paired by seed, by more than the paired interval holds?
+
+Answer (2026-12-25, 2-core AMD EPYC, avx512_bf16, no AMX): bf16 - fp32 test top-1 over 3 epochs
+and 5 seeds is +0.06, -0.40 and -0.02 points at N = 1, 3 and 7, none resolved; at N = 3 over 8
+epochs, batch 64, -1.58 [-3.50, +0.34], not resolved after Holm's correction.  So ``auto`` stays
+bf16 on this CPU up to 8 epochs (``GLOVE_BF16_MAX_EPOCHS``, trainables/glove.py).  The mean head
+against conv at N = 7 resolved nothing; the default stays conv (docs/benchmarks.md,
+docs/protocol_glove.md).
+
 A space file whose grid crosses the setting with what it is grouped by, e.g. for the training
 precision at 1, 3 and 7 frames::
 
@@ -7,7 +17,7 @@ precision at 1, 3 and 7 frames::
 
 run with ``tactile-tune run FILE``; then, in the folder with its ``mlflow.db``::
 
-    python bench/paired_shift.py --axis precision --a fp32 --b bf16 --by n_frames [--sweep NAME]
+    python studies/paired_shift.py --axis precision --a fp32 --b bf16 --by n_frames [--sweep NAME]
 
 For each value of ``--by``: test top-1 and cluster top-1 of ``b`` minus ``a``, paired by the
 trial's seed (the same seed gives both the same initial weights and sample order), as the

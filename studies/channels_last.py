@@ -1,4 +1,13 @@
-"""channels_last for the glove trainable: speed, and results within seed noise.
+"""channels_last for the glove trainable: its speed, and whether it moves results.
+
+Question: does training ResNet10-v1 in channels_last make a glove trial faster, and does it move
+its results more than a change of seed does?
+
+Answer (2026-12-15, quick data, 3 epochs x 3 seeds, alternating): it trains 1.20x faster (1.91 ->
+1.59 s an epoch); test top-1 per seed went from 0.191 / 0.210 / 0.148 to 0.173 / 0.167 / 0.173,
+the largest change 0.043 against a seed-to-seed sd of 0.032: no shift resolved at 3 seeds.  Kept:
+ResNet10-v1 trains in channels_last on a CPU (``CHANNELS_LAST_ON_CPU``, trainables/glove.py;
+docs/benchmarks.md).
 
 Trains the same configurations (quick data, ResNet10-v1 by default) with the
 trainable's own epoch, precise-BN and evaluation code, in the default memory
@@ -8,7 +17,7 @@ format and in ``channels_last``, for several seeds, alternating the two.  Prints
 * the test top-1 of each (format, seed), and the largest change that the
   format makes against the spread between seeds.
 
-    python bench/channels_last.py [--arch resnet10_v1] [--frames 1] [--epochs 3] [--seeds 3]
+    python studies/channels_last.py [--arch resnet10_v1] [--frames 1] [--epochs 3] [--seeds 3]
 """
 
 from __future__ import annotations

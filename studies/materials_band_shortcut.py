@@ -1,12 +1,20 @@
 """Is one narrow frequency band of the synthetic material set a label shortcut?
 
+Question: does one narrow band of the synthetic material set's spectrum name the class by itself?
+
+Answer (2026-12-17, seed 0, 36 classes x 20 samples): on generator v1 it did: the 80-250 Hz band
+alone gave 72.5% leave-one-out 1-NN accuracy against 79.6% for the whole spectrum, the line of
+v1's per-material finger resonance.  So generator v2 gives all materials one resonance; there the
+band falls to 28.7% and the full spectrum to 53.2%, the best octave band being 40-80 Hz at 38.3%
+(docs/data_materials.md).
+
 Leave-one-out 1-NN accuracy over all 36 classes on the z-scored log Welch PSD
 (mean over the 16 taxels), once on the full spectrum and once on each band
 alone: octave bands, 1/3-octave bands and the 80-250 Hz band where v1 put its
 per-material "finger resonance".  A band that comes close to the full
 spectrum is a shortcut: one spectral line names the class.
 
-    python bench/materials_band_shortcut.py [--samples 20] [--length 1000] [--seed 0]
+    python studies/materials_band_shortcut.py [--samples 20] [--length 1000] [--seed 0]
         [--generator path/to/materials.py]   # e.g. the v1 generator from `git show`
 """
 
