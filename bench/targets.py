@@ -1,31 +1,40 @@
-"""Issue 7's performance targets, checked where they are measured: in the benchmark scripts.
+"""The performance targets, checked where they are measured: in the benchmark scripts.
 
 A script calls :func:`check` for each target it measures, then :func:`verdict`.
 A missed target prints ``NOT met`` and the script exits with status 1, so a
 benchmark run says plainly whether its targets hold.  No unit test times
 anything: a test on a shared 2-core machine would fail by chance.
+
+With ``BENCH_TARGETS_JSON`` set to a path, :func:`verdict` also writes the checks there as
+JSON (``bench/run.py`` sets it for each script it runs, and keeps the results as data).
 """
 
 from __future__ import annotations
 
+import json
 import operator
+import os
 import sys
 
 _OPS = {"<=": operator.le, ">=": operator.ge, "<": operator.lt}
-_missed: list[str] = []
+_checks: list[dict] = []
 
 
 def check(what: str, value: float, op: str, limit: float) -> bool:
-    """Print ``target WHAT OP LIMIT: VALUE met|NOT met`` and remember a miss."""
-    ok = _OPS[op](value, limit)
+    """Print ``target WHAT OP LIMIT: VALUE met|NOT met`` and remember the check."""
+    ok = bool(_OPS[op](value, limit))
     print(f"target {what} {op} {limit:g}: {value:.3f} {'met' if ok else 'NOT met'}")
-    if not ok:
-        _missed.append(what)
+    _checks.append({"target": what, "op": op, "limit": float(limit), "value": float(value), "met": ok})
     return ok
 
 
 def verdict() -> None:
-    """Exit with status 1 when any checked target was missed."""
-    if _missed:
-        print(f"{len(_missed)} target(s) not met: {', '.join(_missed)}")
+    """Write the checks where ``BENCH_TARGETS_JSON`` says; exit with status 1 when one was missed."""
+    path = os.environ.get("BENCH_TARGETS_JSON")
+    if path:
+        with open(path, "w") as f:
+            json.dump(_checks, f, indent=1)
+    missed = [c["target"] for c in _checks if not c["met"]]
+    if missed:
+        print(f"{len(missed)} target(s) not met: {', '.join(missed)}")
         sys.exit(1)
