@@ -237,7 +237,11 @@ class MlflowSweepLogger(Callback):
 
     def _create_model(self, run_id: str, spec: dict) -> None:
         """The run's logged model, PENDING until the hook logs the trained network into it."""
-        name = getattr(self.hook, "model_name", lambda s: s["key"])(spec)
+        from tactile_tune.tracking.model_logging import model_name
+
+        # A hook names its models; without a name of its own, the trial's key, in the characters
+        # MLflow allows in a model name (a key holds '/', '=' and '.').
+        name = getattr(self.hook, "model_name", lambda s: model_name(s["key"]))(spec)
         tags = {
             f"{TAG}{k}": str(v)
             for k, v in (("study", spec.get("study")), ("repeat", spec.get("repeat")), ("trial_key", spec["key"]))

@@ -319,6 +319,26 @@ def test_metrics_link_to_the_logged_model_and_their_dataset(tmp_path):
     assert again.model_of[run.info.run_id] == model_id
 
 
+def test_a_hook_without_model_names_gets_the_key_in_the_characters_mlflow_allows(tmp_path):
+    # A trial key holds '/', '=' and '.', which MLflow refuses in a model name: the hook of a space
+    # that names no models had every model creation fail, one write error per trial.
+    def hook(client, run_id, cfg, ckpt_dir, model_id):
+        client.finalize_logged_model(model_id, "READY")
+
+    uri = f"sqlite:///{tmp_path / 'm.db'}"
+    client = MlflowClient(uri)
+    exp = experiment_id(client, "scratch")
+    parent = client.create_run(exp, run_name="sweep").info.run_id
+    log = MlflowSweepLogger(uri, exp, parent, {}, hook)
+    log.setup()
+    trial = _trial("a", "scale/i=0/lr=0.5", tmp_path)
+    log.on_trial_start(0, [], trial)
+    log.flush()
+    assert log.write_errors == []
+    model_id = client.get_run(log.by_key["scale/i=0/lr=0.5"]).data.tags["tactile_tune.model_id"]
+    assert client.get_logged_model(model_id).name == "scale-i-0-lr-0-5"
+
+
 def test_the_runs_a_stop_cut_short_are_closed_by_the_writer_that_opened_them(tmp_path):
     """Ctrl-C or SIGTERM during the trials: Ray Tune ends the experiment with trials mid-way and
     calls none of their ends. The writer closes each run it opened (KILLED), after its queued
