@@ -88,20 +88,19 @@ def idle_trial(config: dict, done: frozenset = frozenset()) -> None:
             tune.report(result, checkpoint=tune.Checkpoint.from_directory(d))
 
 
-def log_checkpoint(client, run_id: str, spec: dict, ckpt_dir: Path) -> None:
+def log_checkpoint(client, run_id: str, spec: dict, ckpt_dir: Path, model_id: str | None = None) -> None:
     """The artifact hook: the checkpoint's file, as the run's artifact."""
     client.log_artifact(run_id, str(ckpt_dir / "state.json"))
 
 
-def log_checkpoint_and_model(client, run_id: str, spec: dict, ckpt_dir: Path) -> None:
+def log_checkpoint_and_model(client, run_id: str, spec: dict, ckpt_dir: Path, model_id: str | None = None) -> None:
     """The artifact hook with ``--log-model``: the file and a tiny torch model."""
-    import numpy as np
     import torch
 
     from tactile_tune.tracking.model_logging import log_torch_model
 
     log_checkpoint(client, run_id, spec, ckpt_dir)
-    log_torch_model(run_id, torch.nn.Linear(4, 2), "model", np.zeros((1, 4), np.float32))
+    log_torch_model(run_id, torch.nn.Linear(4, 2), "model", (1, 4), model_id)
 
 
 # -- probes ---------------------------------------------------------------------
@@ -355,6 +354,7 @@ def sweep(args, uri: str, work: Path, server_sid: int) -> dict:
     from mlflow.tracking import MlflowClient
 
     import tactile_tune.tracking.mlflow_callback as callback
+    from tactile_tune.orchestrator import state_folder
     from tactile_tune.orchestrator import sweep as sw
     from tactile_tune.search_spaces.base import SweepPlan, TrialSpec
     from tactile_tune.search_spaces.registry import Prepared
@@ -405,7 +405,9 @@ def sweep(args, uri: str, work: Path, server_sid: int) -> dict:
         tracemalloc.start(8)
         before = tracemalloc.take_snapshot()
     with open(work / "progress.log", "w") as out, contextlib.redirect_stdout(out):
-        job = sw.FitJob(plan, prepared, opts, name, str(work / "ray_results"), uri, exp_id, parent_id, False, _one_unit)
+        owner = state_folder.Owner(name, name, plan.space, parent_id, store.redact(uri))
+        storage = str(work / "ray_results")
+        job = sw.FitJob(plan, prepared, opts, name, storage, uri, exp_id, parent_id, False, _one_unit, owner)
         logger = sw.fit_job(job)
     heap = heap_growth(before, tracemalloc.take_snapshot()) if args.tracemalloc else None
     wall, ru1 = time.time() - wall0, resource.getrusage(resource.RUSAGE_SELF)

@@ -1,6 +1,7 @@
 """What ``--methods all`` costs on one split, against the knowledge training alone.
 
-One split of the quick profile, in one process, timed in parts:
+One split of the quick profile, in one process, timed in parts, as the trial
+runs them (in the precision it resolves to): the knowledge-set L2 search,
 knowledge training, Siamese training, and the evaluation of every method x
 shot x run on the shared knowledge.  Reports
 
@@ -31,8 +32,9 @@ from tactile_tune.data.materials_synth import synthetic_materials
 from tactile_tune.methods.base import KnowledgeContext
 from tactile_tune.methods.knowledge import train_knowledge, train_siamese
 from tactile_tune.methods.registry import method_class, method_names
+from tactile_tune.runtime import resolve_precision
 from tactile_tune.search_spaces.nshot import PROFILES, plan
-from tactile_tune.trainables.nshot import class_rows, evaluate
+from tactile_tune.trainables.nshot import class_rows, evaluate, knowledge_l2
 from tactile_tune.trials import draw_split
 
 
@@ -53,6 +55,11 @@ def main() -> None:
     ky = torch.from_numpy(ky)
     tx, ty = class_rows(X, ds.y, task)
 
+    cpu = torch.device("cpu")
+    precision = resolve_precision(cfg.get("precision", "fp32"), cpu)
+    t = time.perf_counter()
+    l2, _ = knowledge_l2(cfg, kx, ky, len(know), cpu, precision)  # the trial's search, unless --set l2
+    t_l2 = time.perf_counter() - t
     t = time.perf_counter()
     model = train_knowledge(
         kx,
@@ -60,14 +67,22 @@ def main() -> None:
         len(know),
         cfg["knowledge_epochs"],
         cfg["knowledge_lr"],
-        cfg["l2"],
+        l2,
         cfg["seed"],
         feature_dim=cfg["feature_dim"],
+        precision=precision,
     )
     t_know = time.perf_counter() - t
     t = time.perf_counter()
     siamese = train_siamese(
-        kx, ky, cfg["siamese_epochs"], cfg["siamese_pairs"], cfg["margin"], cfg["seed"], feature_dim=cfg["feature_dim"]
+        kx,
+        ky,
+        cfg["siamese_epochs"],
+        cfg["siamese_pairs"],
+        cfg["margin"],
+        cfg["seed"],
+        feature_dim=cfg["feature_dim"],
+        precision=precision,
     )
     t_siam = time.perf_counter() - t
 
@@ -78,7 +93,7 @@ def main() -> None:
             knowledge_y=ky,
             siamese=siamese,
             seed=cfg["seed"],
-            l2_default=cfg["l2"],
+            l2_default=l2,
             epochs_finetune=cfg["finetune_steps"],
             nk_epochs=cfg["nk_epochs"],
         )
@@ -106,18 +121,19 @@ def main() -> None:
     t = time.perf_counter()  # all together on one shared context, as the trainable does
     evaluate(context(), tx, ty, {**cfg, "methods": method_names()})
     t_eval = time.perf_counter() - t
-    shared = t_know + t_siam + t_eval
+    shared = t_l2 + t_know + t_siam + t_eval  # the trial's work on one split
     # The transfer methods alone: everything but the two baselines that train nets of their own.
     transfer = [m for m in method_names() if m != "NK" and not method_class(m).needs_siamese]
     t = time.perf_counter()
     evaluate(context(siamese=None), tx, ty, {**cfg, "methods": transfer})
     t_transfer = time.perf_counter() - t
     naive = sum(
-        per_method[m] + (t_siam if method_class(m).needs_siamese else (0.0 if m == "NK" else t_know))
+        per_method[m] + (t_siam if method_class(m).needs_siamese else (0.0 if m == "NK" else t_l2 + t_know))
         for m in per_method
     )
     print(
-        f"profile {a.profile}, split {a.split}, {a.threads} thread(s): knowledge {t_know:.1f}s, "
+        f"profile {a.profile}, split {a.split}, {a.threads} thread(s), {precision}: L2 search {t_l2:.1f}s "
+        f"(l2 = {l2:g}), knowledge {t_know:.1f}s, "
         f"siamese {t_siam:.1f}s, evaluation of all {len(per_method)} methods together "
         f"(with the Fig. 5 strength sweep) {t_eval:.1f}s"
     )
@@ -130,7 +146,8 @@ def main() -> None:
     print(f"methods all / knowledge alone: {shared / t_know:.2f}x")
     print(f"methods all / all knowledge-set training (knowledge net + Siamese twin): {shared / (t_know + t_siam):.2f}x")
     print(
-        f"--methods {','.join(transfer)} (no NK, no Siamese) / knowledge alone: {(t_know + t_transfer) / t_know:.2f}x"
+        f"--methods {','.join(transfer)} (no NK, no Siamese) / knowledge alone: "
+        f"{(t_l2 + t_know + t_transfer) / t_know:.2f}x"
     )
     print(
         f"protocol floor / knowledge alone: {(t_know + t_siam + t_nk_fits) / t_know:.2f}x "

@@ -28,7 +28,7 @@ from targets import check, verdict
 from tactile_tune.data.materials_synth import synthetic_materials
 from tactile_tune.methods.knowledge import train_knowledge
 from tactile_tune.models.tactnet import tactnet2
-from tactile_tune.search_spaces.nshot import PROFILES, plan
+from tactile_tune.search_spaces.nshot import DEFAULTS, PROFILES, plan
 from tactile_tune.trainables.nshot import class_rows
 from tactile_tune.trials import draw_split
 
@@ -38,7 +38,8 @@ def quick_knowledge(cache: str):
     ds = synthetic_materials(Path(cache) / "data", samples_per_class=PROFILES["quick"].samples_per_class)
     _, know = draw_split(0, len(ds.classes))
     kx, ky = class_rows(torch.from_numpy(ds.X), ds.y, know)
-    return plan("quick").trials[0].config, know, kx, torch.from_numpy(ky)
+    # L2 fixed at the profile's default (--set l2): the loops' speed does not depend on its value.
+    return plan("quick", sets={"l2": DEFAULTS["l2"]}).trials[0].config, know, kx, torch.from_numpy(ky)
 
 
 def main() -> None:

@@ -92,7 +92,7 @@ class FitJob:
     parent_id: str
     resume: bool  # Ray Tune's state of this run exists: restore it
     cost: Callable[[dict], float]  # the space's Space.cost: a module function travels by name
-    owner: state_folder.Owner | None = None
+    owner: state_folder.Owner  # what its state folder's marker says: whose the folder is
 
 
 @dataclass
@@ -297,9 +297,19 @@ def _phases(ctx: SweepContext, tune_resume: bool):
     # What the state folders' markers say: whose they are (see state_folder).
     owner = state_folder.Owner(name, name, plan.space, ctx.parent_id, store.redact(ctx.uri))
     job = FitJob(
-        plan, ctx.prepared, ctx.opts, name, ctx.storage, ctx.uri, ctx.exp_id, ctx.parent_id, tune_resume, ctx.space.cost
+        plan,
+        ctx.prepared,
+        ctx.opts,
+        name,
+        ctx.storage,
+        ctx.uri,
+        ctx.exp_id,
+        ctx.parent_id,
+        tune_resume,
+        ctx.space.cost,
+        owner,
     )
-    loggers = [fit(dataclasses.replace(job, owner=owner))]
+    loggers = [fit(job)]
     if plan.search is not None and not getattr(loggers[0], "interrupted", False):
         confirm = _confirmation(ctx.space, plan, ctx.client, ctx.exp_id, ctx.parent_id)
         if confirm is not None:
