@@ -43,16 +43,9 @@ FLAGS = ("avx2", "avx512f", "avx512_bf16", "amx_tile", "amx_bf16")
 
 def machine() -> dict:
     """The CPU as /proc/cpuinfo names it, the flags that decide torch's kernels, the cores."""
-    model, flags = platform.processor() or "unknown", set()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            key, _, value = line.partition(":")
-            if key.strip() == "model name":
-                model = value.strip()
-            elif key.strip() == "flags":
-                flags = set(value.split())
-    except OSError:
-        pass
+    from tactile_tune.runtime import cpu_info
+
+    model, flags = cpu_info()
     return {"cpu": model, "flags": [f for f in FLAGS if f in flags], "cores": os.cpu_count()}
 
 

@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import contextlib
 import os
+import platform
 import resource
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -167,3 +169,17 @@ def _rss_bytes() -> int:
     except (OSError, ValueError, IndexError):
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
         return peak if os.uname().sysname == "Darwin" else peak * 1024
+
+
+def cpu_info() -> tuple[str, frozenset[str]]:
+    """The first CPU's model name and flags, as /proc/cpuinfo gives them (where it does not:
+    ``platform.processor()`` or "CPU", and no flags)."""
+    found: dict[str, str] = {}
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, value = line.partition(":")
+            found.setdefault(key.strip(), value.strip())
+    except OSError:
+        pass
+    model = found.get("model name") or platform.processor() or "CPU"
+    return model, frozenset(found.get("flags", "").split())

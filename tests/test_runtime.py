@@ -102,3 +102,18 @@ def test_glove_auto_trains_longer_trials_than_measured_in_fp32(monkeypatch):
     assert glove_precision({"precision": "auto", "epochs": cap + 1}, CPU) == "fp32"
     assert glove_precision({"precision": "bf16", "epochs": 200}, CPU) == "bf16"
     assert glove_precision({"epochs": 3}, CPU) == "fp32"  # a record from before the option
+
+
+def test_cpu_info_reads_the_first_cpus_model_and_flags(monkeypatch, tmp_path):
+    from tactile_tune import runtime
+
+    fake = tmp_path / "cpuinfo"
+    fake.write_text(
+        "processor\t: 0\nmodel name\t: Some CPU 9000\nflags\t\t: fpu avx2 amx_tile\n\n"
+        "processor\t: 1\nmodel name\t: Other\nflags\t\t: fpu\n"
+    )
+    monkeypatch.setattr(runtime, "Path", lambda _: fake)
+    assert runtime.cpu_info() == ("Some CPU 9000", frozenset({"fpu", "avx2", "amx_tile"}))
+    monkeypatch.setattr(runtime, "Path", lambda _: tmp_path / "missing")
+    model, flags = runtime.cpu_info()
+    assert model and flags == frozenset()

@@ -5,7 +5,6 @@ a report rebuilt later, or on another machine, shows the same numbers."""
 from __future__ import annotations
 
 import json
-import platform
 import statistics
 import time
 from pathlib import Path
@@ -13,6 +12,7 @@ from pathlib import Path
 import torch
 
 from tactile_tune.models.registry import create_model
+from tactile_tune.runtime import cpu_info
 
 N_CLASSES = 27  # the STAG classes; the output layer barely matters for the time
 INFERENCE_FILE = "inference.json"  # on the sweep's parent run: {"rows": [...]}
@@ -22,15 +22,7 @@ def device_name(device: str | None = None) -> str:
     device = device or ("cuda" if torch.cuda.is_available() else "cpu")
     if device.startswith("cuda"):
         return f"GPU {torch.cuda.get_device_name()}"
-    model = platform.processor() or "CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"CPU {model}, {torch.get_num_threads()} torch threads"
+    return f"CPU {cpu_info()[0]}, {torch.get_num_threads()} torch threads"
 
 
 @torch.inference_mode()
