@@ -28,6 +28,7 @@ from pathlib import Path
 import torch
 from targets import check, verdict
 
+from tactile_tune.configs import NShotTrial
 from tactile_tune.data.materials_synth import synthetic_materials
 from tactile_tune.methods.base import KnowledgeContext
 from tactile_tune.methods.knowledge import train_knowledge, train_siamese
@@ -48,7 +49,7 @@ def main() -> None:
     torch.set_num_threads(a.threads)
     prof = PROFILES[a.profile]
     ds = synthetic_materials(Path(a.cache) / "data", samples_per_class=prof.samples_per_class)
-    cfg = plan(a.profile).trials[a.split].config
+    cfg = NShotTrial.from_wire(plan(a.profile).trials[a.split].wire())
     task, know = draw_split(a.split, len(ds.classes))
     X = torch.from_numpy(ds.X)
     kx, ky = class_rows(X, ds.y, know)
@@ -56,7 +57,7 @@ def main() -> None:
     tx, ty = class_rows(X, ds.y, task)
 
     cpu = torch.device("cpu")
-    precision = resolve_precision(cfg.get("precision", "fp32"), cpu)
+    precision = resolve_precision(cfg.precision, cpu)
     t = time.perf_counter()
     l2, _ = knowledge_l2(cfg, kx, ky, len(know), cpu, precision)  # the trial's search, unless --set l2
     t_l2 = time.perf_counter() - t
@@ -65,11 +66,11 @@ def main() -> None:
         kx,
         ky,
         len(know),
-        cfg["knowledge_epochs"],
-        cfg["knowledge_lr"],
+        cfg.knowledge_epochs,
+        cfg.knowledge_lr,
         l2,
-        cfg["seed"],
-        feature_dim=cfg["feature_dim"],
+        cfg.seed,
+        feature_dim=cfg.feature_dim,
         precision=precision,
     )
     t_know = time.perf_counter() - t
@@ -77,11 +78,11 @@ def main() -> None:
     siamese = train_siamese(
         kx,
         ky,
-        cfg["siamese_epochs"],
-        cfg["siamese_pairs"],
-        cfg["margin"],
-        cfg["seed"],
-        feature_dim=cfg["feature_dim"],
+        cfg.siamese_epochs,
+        cfg.siamese_pairs,
+        cfg.margin,
+        cfg.seed,
+        feature_dim=cfg.feature_dim,
         precision=precision,
     )
     t_siam = time.perf_counter() - t
@@ -92,10 +93,10 @@ def main() -> None:
             knowledge_x=kx,
             knowledge_y=ky,
             siamese=siamese,
-            seed=cfg["seed"],
+            seed=cfg.seed,
             l2_default=l2,
-            epochs_finetune=cfg["finetune_steps"],
-            nk_epochs=cfg["nk_epochs"],
+            epochs_finetune=cfg.finetune_steps,
+            nk_epochs=cfg.nk_epochs,
         )
 
     per_method, nk_hparams = {}, {}
@@ -106,7 +107,7 @@ def main() -> None:
             else context(siamese=siamese if method_class(name).needs_siamese else None)
         )
         t = time.perf_counter()
-        evaluate(ctx, tx, ty, {**cfg, "methods": [name], "s_factors": []})
+        evaluate(ctx, tx, ty, cfg.but(methods=[name], s_factors=[]))
         per_method[name] = time.perf_counter() - t
         if name == "NK":
             nk_hparams = {k: v for k, v in ctx.cache.items() if k[0] == "NK-hparams"}
@@ -116,16 +117,16 @@ def main() -> None:
     ctx = context(model=None, siamese=None)
     ctx.cache.update(nk_hparams)
     t = time.perf_counter()
-    evaluate(ctx, tx, ty, {**cfg, "methods": ["NK"], "s_factors": []})
+    evaluate(ctx, tx, ty, cfg.but(methods=["NK"], s_factors=[]))
     t_nk_fits = time.perf_counter() - t
     t = time.perf_counter()  # all together on one shared context, as the trainable does
-    evaluate(context(), tx, ty, {**cfg, "methods": method_names()})
+    evaluate(context(), tx, ty, cfg.but(methods=method_names()))
     t_eval = time.perf_counter() - t
     shared = t_l2 + t_know + t_siam + t_eval  # the trial's work on one split
     # The transfer methods alone: everything but the two baselines that train nets of their own.
     transfer = [m for m in method_names() if m != "NK" and not method_class(m).needs_siamese]
     t = time.perf_counter()
-    evaluate(context(siamese=None), tx, ty, {**cfg, "methods": transfer})
+    evaluate(context(siamese=None), tx, ty, cfg.but(methods=transfer))
     t_transfer = time.perf_counter() - t
     naive = sum(
         per_method[m] + (t_siam if method_class(m).needs_siamese else (0.0 if m == "NK" else t_l2 + t_know))

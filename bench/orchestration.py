@@ -85,24 +85,25 @@ def plain(study: str, profile: str, work: Path) -> None:
     torch.set_num_threads(os.cpu_count() or 1)
     plan, bundle = _plan_and_bundle(study, profile, work / ".tactile_tune")
     x = torch.from_numpy(bundle.x)
-    from tactile_tune.runtime import autocast, resolve_precision
-    from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU, EVAL_PARTS
+    from tactile_tune.configs import GloveTrial
+    from tactile_tune.runtime import autocast
+    from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU, EVAL_PARTS, glove_precision
 
     scaler = torch.amp.GradScaler("cuda", enabled=False)
     cpu = torch.device("cpu")
     for t in plan.trials:
-        cfg = {**t.config, "key": t.key}
-        precision = resolve_precision(cfg.get("precision", "fp32"), cpu)  # as the trainable resolves it
-        torch.manual_seed(cfg["seed"])
+        cfg = GloveTrial.from_wire(t.wire())
+        precision = glove_precision(cfg, cpu)  # as the trainable resolves it
+        torch.manual_seed(cfg.seed)
         model = build_model(cfg, bundle.n_classes)
-        if cfg["arch"] in CHANNELS_LAST_ON_CPU.get(precision, ()):
+        if cfg.arch in CHANNELS_LAST_ON_CPU.get(precision, ()):
             model = model.to(memory_format=torch.channels_last)
-        opt = torch.optim.Adam(model.parameters(), lr=cfg["lr"], fused=True)
-        sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda e, p=cfg["lr_period"]: lr_factor(e, p))
-        for epoch in range(cfg["epochs"]):
+        opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, fused=True)
+        sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda e, p=cfg.lr_period: lr_factor(e, p))
+        for epoch in range(cfg.epochs):
             train_epoch(model, opt, scaler, bundle, x, cfg, epoch, cpu, precision)
             sched.step()
-            full = epoch + 1 == cfg["epochs"] or epoch + 1 in cfg.get("read_at", ())
+            full = epoch + 1 == cfg.epochs or epoch + 1 in cfg.read_at
             with autocast(cpu, precision):
                 precise_bn(model, bundle, x, cfg, epoch, cpu)
                 evaluate(
@@ -111,7 +112,7 @@ def plain(study: str, profile: str, work: Path) -> None:
                     x,
                     cfg,
                     cpu,
-                    keep_confusion=epoch + 1 == cfg["epochs"],
+                    keep_confusion=epoch + 1 == cfg.epochs,
                     parts=EVAL_PARTS if full else ("val",),
                     cluster=full,
                 )

@@ -28,6 +28,7 @@ from step_flops import matmul_rate
 from torch.utils.flop_counter import FlopCounterMode
 
 from tactile_tune.checkpoints import build_model
+from tactile_tune.configs import GloveTrial
 from tactile_tune.data.glove_synth import synthetic_dataset
 from tactile_tune.frames import random_selection
 from tactile_tune.glove_bundle import prepare_bundle
@@ -89,7 +90,9 @@ def faithfulness(epochs: int, cache: Path) -> dict:
     """Train ResNet10-v1 (N = 1, bf16) on the quick set; score its test set both ways."""
     ds = synthetic_dataset(cache / "data", profile="quick")
     bundle = prepare_bundle(ds, "by_recording", {1}, 0, {"val": None, "test": None}, cache)
-    cfg = {"arch": "resnet10_v1", "n_frames": 1, "dropout": 0.4, "batch_size": 64, "seed": 0, "samples_per_epoch": None}
+    cfg = GloveTrial.of(
+        arch="resnet10_v1", lr=1e-3, epochs=epochs, batch_size=64, dropout=0.4, n_frames=1, lr_period=1000.0, seed=0
+    )
     torch.manual_seed(0)
     model = build_model(cfg, 27).to(memory_format=torch.channels_last)
     opt = torch.optim.Adam(model.parameters(), lr=1e-3, fused=True)

@@ -25,6 +25,7 @@ import torch.nn.functional as F
 from targets import check, verdict
 
 from tactile_tune.checkpoints import build_model
+from tactile_tune.configs import GloveTrial
 from tactile_tune.data.glove_synth import synthetic_dataset
 from tactile_tune.glove_bundle import prepare_bundle
 from tactile_tune.runtime import autocast
@@ -46,14 +47,17 @@ def main() -> None:
     ds = synthetic_dataset(Path(a.cache) / "data", profile="quick")
     bundle = prepare_bundle(ds, "by_recording", {a.frames}, 0, {"val": None, "test": None}, Path(a.cache))
     x = torch.from_numpy(bundle.x)
-    cfg = {
-        "arch": a.arch,
-        "n_frames": a.frames,
-        "dropout": 0.4,
-        "batch_size": a.batch,
-        "seed": 0,
-        "samples_per_epoch": a.samples,
-    }
+    cfg = GloveTrial.of(
+        arch=a.arch,
+        lr=1e-3,
+        epochs=1,
+        batch_size=a.batch,
+        dropout=0.4,
+        n_frames=a.frames,
+        lr_period=1000.0,
+        seed=0,
+        samples_per_epoch=a.samples,
+    )
     n = min(a.samples, len(bundle.pools["train"].anchors))
     bare_x = torch.rand(n, a.frames, 32, 32)
     bare_y = torch.randint(0, 27, (n,))

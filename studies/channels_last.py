@@ -30,26 +30,27 @@ from pathlib import Path
 import torch
 
 from tactile_tune.checkpoints import build_model
+from tactile_tune.configs import GloveTrial
 from tactile_tune.data.glove_synth import synthetic_dataset
 from tactile_tune.glove_bundle import prepare_bundle
 from tactile_tune.trainables.glove import evaluate, precise_bn, train_epoch
 
 
-def train(bundle, x, cfg: dict, channels_last: bool) -> tuple[float, float]:
+def train(bundle, x, cfg: GloveTrial, channels_last: bool) -> tuple[float, float]:
     """(training seconds per epoch, final test top-1) of one configuration."""
-    torch.manual_seed(cfg["seed"])
+    torch.manual_seed(cfg.seed)
     model = build_model(cfg, bundle.n_classes)
     if channels_last:
         model = model.to(memory_format=torch.channels_last)
-    opt = torch.optim.Adam(model.parameters(), lr=cfg["lr"])
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     scaler = torch.amp.GradScaler("cuda", enabled=False)
     spent = 0.0
-    for epoch in range(cfg["epochs"]):
+    for epoch in range(cfg.epochs):
         t = time.perf_counter()
         train_epoch(model, opt, scaler, bundle, x, cfg, epoch, torch.device("cpu"), "fp32")
         spent += time.perf_counter() - t
         precise_bn(model, bundle, x, cfg, epoch, "cpu")
-    return spent / cfg["epochs"], evaluate(model, bundle, x, cfg, "cpu", keep_confusion=False)["test_top1"]
+    return spent / cfg.epochs, evaluate(model, bundle, x, cfg, "cpu", keep_confusion=False)["test_top1"]
 
 
 def main() -> None:
@@ -67,16 +68,17 @@ def main() -> None:
     times = {False: [], True: []}
     top1 = {False: [], True: []}
     for seed in range(a.seeds):
-        cfg = {
-            "arch": a.arch,
-            "n_frames": a.frames,
-            "dropout": 0.4,
-            "batch_size": 32,
-            "lr": 1e-3,
-            "seed": seed,
-            "epochs": a.epochs,
-            "samples_per_epoch": 384,
-        }
+        cfg = GloveTrial.of(
+            arch=a.arch,
+            lr=1e-3,
+            epochs=a.epochs,
+            batch_size=32,
+            dropout=0.4,
+            n_frames=a.frames,
+            lr_period=1000.0,
+            seed=seed,
+            samples_per_epoch=384,
+        )
         for fmt in (False, True):
             s, acc = train(bundle, x, cfg, fmt)
             times[fmt].append(s)

@@ -32,6 +32,7 @@ import numpy as np
 import torch
 
 from tactile_tune.checkpoints import build_model
+from tactile_tune.configs import GloveTrial
 from tactile_tune.data.glove_synth import synthetic_dataset
 from tactile_tune.glove_bundle import prepare_bundle
 from tactile_tune.reports.stats import summarize
@@ -64,20 +65,21 @@ def main() -> None:
     scaler = torch.amp.GradScaler("cuda", enabled=False)
     top1 = {(e, way): [] for e in range(1, a.epochs + 1) for way in ("running", "precise")}
     for seed in range(a.seeds):
-        cfg = {
-            "arch": "resnet10_v1",
-            "n_frames": a.n_frames,
-            "dropout": 0.4,
-            "batch_size": 64,
-            "lr": 1e-3,
-            "seed": seed,
-            "samples_per_epoch": None,
-        }
+        cfg = GloveTrial.of(
+            arch="resnet10_v1",
+            lr=1e-3,
+            epochs=a.epochs,
+            batch_size=64,
+            dropout=0.4,
+            n_frames=a.n_frames,
+            lr_period=1000.0,
+            seed=seed,
+        )
         torch.manual_seed(seed)
         model = build_model(cfg, bundle.n_classes)
         if "resnet10_v1" in CHANNELS_LAST_ON_CPU.get(precision, ()):
             model = model.to(memory_format=torch.channels_last)
-        opt = torch.optim.Adam(model.parameters(), lr=cfg["lr"], fused=True)
+        opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, fused=True)
         sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda ep: lr_factor(ep, 1000))
         for e in range(a.epochs):
             train_epoch(model, opt, scaler, bundle, x, cfg, e, CPU, precision)

@@ -46,6 +46,7 @@ import torch
 from mlflow.tracking import MlflowClient
 
 from tactile_tune.checkpoints import build_model
+from tactile_tune.configs import GloveTrial
 from tactile_tune.data.glove_synth import synthetic_dataset
 from tactile_tune.data.stag import TEST, TRAIN, VAL, partition
 from tactile_tune.frames import FramePools
@@ -98,18 +99,18 @@ def _score(model, bundle, x, cfg, precision: str, cluster: bool) -> dict:
 
 def rescore(run, state: dict, bundle, x, cluster: bool) -> dict:
     """The four scorings of one trial, in % (see the module docstring)."""
-    cfg = json.loads(run.data.tags[f"{TAG}config"])
+    cfg = GloveTrial.from_wire(json.loads(run.data.tags[f"{TAG}config"]))
     trained = run.data.tags.get(f"{TAG}precision", "fp32")
     other = "fp32" if trained == "bf16" else "bf16"
     out = {"trained": trained}
     for redo in (False, True):
         model = build_model(cfg, bundle.n_classes)
-        if cfg["arch"] in CHANNELS_LAST_ON_CPU.get(trained, ()):
+        if cfg.arch in CHANNELS_LAST_ON_CPU.get(trained, ()):
             model = model.to(memory_format=torch.channels_last)  # as the trial ran
         model.load_state_dict(state)
         if redo:  # the trial's own draw of 256 training samples, at its last epoch, in Q
             with autocast(CPU, other):
-                precise_bn(model, bundle, x, cfg, cfg["epochs"] - 1, CPU)
+                precise_bn(model, bundle, x, cfg, cfg.epochs - 1, CPU)
         for precision in (trained, other):
             way = {(False, trained): "as trained", (False, other): "score in Q"}.get((redo, precision))
             way = way or ("BN in Q" if precision == trained else "BN and score in Q")

@@ -9,11 +9,13 @@ Both sides go through this module, so they cannot drift apart.  Every file is re
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from tactile_tune.configs import GloveTrial
 from tactile_tune.models.batchnorm import batchnorm_in_fp32
 from tactile_tune.models.registry import create_model
 from tactile_tune.models.tactnet import TactNet2, tactnet2
@@ -30,11 +32,13 @@ SPLIT_FILE = "split.json"
 
 
 # -- glove -------------------------------------------------------------------------------------
-def build_model(cfg: dict, n_classes: int) -> torch.nn.Module:
-    """The network of a glove trial's config, the one its checkpointed weights fit."""
-    extra = {"fusion": cfg["fusion"]} if "fusion" in cfg else {}  # only where a sweep set one
-    model = create_model(cfg["arch"], n_classes=n_classes, n_frames=cfg["n_frames"], dropout=cfg["dropout"], **extra)
-    return batchnorm_in_fp32(model) if cfg.get("batchnorm") == "fp32" else model
+def build_model(config: Mapping | GloveTrial, n_classes: int) -> torch.nn.Module:
+    """The network of a glove trial's config (or its recorded wire dict), the one its
+    checkpointed weights fit."""
+    cfg = GloveTrial.read(config)
+    extra = {"fusion": cfg.fusion} if "fusion" in cfg.given else {}  # only where a sweep set one
+    model = create_model(cfg.arch, n_classes=n_classes, n_frames=cfg.n_frames, dropout=cfg.dropout, **extra)
+    return batchnorm_in_fp32(model) if cfg.batchnorm == "fp32" else model
 
 
 def save_glove_state(d: Path, model, opt, sched, epoch: int, scaler=None) -> None:

@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 
-def trial_device(cfg: dict) -> torch.device:
+def trial_device(threads: int = 1) -> torch.device:
     """Set torch's threads to the trial's CPUs and pick its device.
 
     CUDA exactly when Ray gave the trial a GPU (a fraction included:
@@ -25,10 +25,10 @@ def trial_device(cfg: dict) -> torch.device:
     ray-project/ray#54868), and would use one Ray never reserved for it.
     Outside Ray (benchmarks, tests) CUDA is used when present.
 
-    One thread per CPU Ray gave the trial: more threads than cores collapse
-    OpenMP's hand-offs on a shared machine.
+    One thread per CPU Ray gave the trial (outside Ray, ``threads``): more threads than
+    cores collapse OpenMP's hand-offs on a shared machine.
     """
-    torch.set_num_threads(_cpus(cfg))
+    torch.set_num_threads(_cpus(threads))
     gpus = _ray_gpus()
     cuda = torch.cuda.is_available() and (gpus is None or len(gpus) > 0)
     return torch.device("cuda" if cuda else "cpu")
@@ -59,14 +59,14 @@ def _ray_gpus() -> list | None:
     return ray.get_gpu_ids() if ray.is_initialized() else None
 
 
-def _cpus(cfg: dict) -> int:
+def _cpus(threads: int) -> int:
     import ray
 
     if ray.is_initialized():
         cpus = ray.get_runtime_context().get_assigned_resources().get("CPU")
         if cpus:
             return max(1, int(cpus))
-    return max(1, int(cfg.get("threads", 1)))
+    return max(1, int(threads))
 
 
 PRECISIONS = ("auto", "fp32", "bf16", "fp16")

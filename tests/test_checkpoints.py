@@ -11,7 +11,16 @@ import torch
 from tactile_tune import checkpoints as ck
 from tactile_tune.models.tactnet import tactnet2
 
-CFG = {"arch": "resnet10_v1", "n_frames": 2, "dropout": 0.2}
+CFG = {
+    "arch": "resnet10_v1",
+    "lr": 1e-3,
+    "epochs": 1,
+    "batch_size": 8,
+    "dropout": 0.2,
+    "n_frames": 2,
+    "lr_period": 1000.0,
+    "seed": 0,
+}
 
 
 @pytest.fixture(scope="module")

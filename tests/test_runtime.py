@@ -92,16 +92,22 @@ def test_glove_auto_trains_in_bf16_only_on_the_path_where_it_was_measured_faithf
 def test_glove_auto_trains_longer_trials_than_measured_in_fp32(monkeypatch):
     """On the measured path, ``auto`` is bf16 up to the longest length measured there, fp32
     beyond it; a precision asked for by name is kept at any length."""
+    from tactile_tune.configs import GloveTrial
     from tactile_tune.trainables.glove import GLOVE_BF16_MAX_EPOCHS, glove_precision
+
+    base = {"arch": "resnet10_v1", "lr": 1e-3, "batch_size": 8, "dropout": 0.1, "n_frames": 1, "lr_period": 1e3}
+
+    def trial(**values):
+        return GloveTrial.of(**base, seed=0, **values)
 
     monkeypatch.delenv(runtime.NO_BF16_ENV, raising=False)
     monkeypatch.setattr(runtime.torch.cpu, "_is_avx512_bf16_supported", lambda: True)
     monkeypatch.setattr(runtime.torch.cpu, "_is_amx_tile_supported", lambda: False)
     cap = GLOVE_BF16_MAX_EPOCHS
-    assert glove_precision({"precision": "auto", "epochs": cap}, CPU) == "bf16"
-    assert glove_precision({"precision": "auto", "epochs": cap + 1}, CPU) == "fp32"
-    assert glove_precision({"precision": "bf16", "epochs": 200}, CPU) == "bf16"
-    assert glove_precision({"epochs": 3}, CPU) == "fp32"  # a record from before the option
+    assert glove_precision(trial(precision="auto", epochs=cap), CPU) == "bf16"
+    assert glove_precision(trial(precision="auto", epochs=cap + 1), CPU) == "fp32"
+    assert glove_precision(trial(precision="bf16", epochs=200), CPU) == "bf16"
+    assert glove_precision(trial(epochs=3), CPU) == "fp32"  # a record from before the option
 
 
 def test_cpu_info_reads_the_first_cpus_model_and_flags(monkeypatch, tmp_path):

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from tactile_tune.configs import GloveTrial
 from tactile_tune.errors import InputError
 from tactile_tune.search_spaces import glove_grid, user
 from tactile_tune.search_spaces.base import SweepPlan
@@ -114,7 +115,7 @@ def check_record(run_id: str, spec: dict) -> None:
     """A trial recorded under another glove protocol would train a different network or score
     other frames: refuse, naming the change, rather than compare the two.  A protocol that is not
     an integer is left to the config's checks, which name it."""
-    recorded = spec.get("protocol", 1)
+    recorded = spec.get("protocol", GloveTrial.default("protocol"))
     if isinstance(recorded, bool) or not isinstance(recorded, int):
         return
     if recorded != glove_grid.PROTOCOL:
@@ -142,7 +143,7 @@ SPACE = Space(
     trainable="glove",
     space_file=user.glove_plan,
     precisions=glove_grid.PRECISIONS,
-    required=("arch", "lr", "epochs", "batch_size", "dropout", "n_frames", "lr_period"),
+    required=GloveTrial.required(),
     settable=glove_grid.SETTABLE,
     check_settings=glove_grid.parse_overrides,
     search_plan=_search_plan,

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from tactile_tune import trials
+from tactile_tune.configs import NShotTrial
 from tactile_tune.data.materials import declared_samples
 from tactile_tune.data.materials_synth import MATERIAL_NAMES
 from tactile_tune.errors import InputError
@@ -188,7 +189,7 @@ SPACE = Space(
     trainable="nshot",
     space_file=_space_file,
     precisions=nshot.NSHOT_PRECISIONS,
-    required=("knowledge_lr", "feature_dim", "finetune_steps", "nk_epochs", "split", "shots", "runs"),
+    required=NShotTrial.required(),
     settable=nshot.SETTABLE,
     check_settings=check_settings,
     search_plan=_search_plan,

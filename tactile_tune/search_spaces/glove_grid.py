@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from tactile_tune.configs import GloveTrial
 from tactile_tune.data.stag import NORMALIZATIONS, SPLITS
 from tactile_tune.errors import InputError
 from tactile_tune.models.registry import BATCHNORMS, FUSIONS, model_cost, model_names
@@ -107,30 +108,12 @@ OPTIMIZED = {
     "before": {"lr": 1e-3, "batch_size": 32, "epochs": 30, "dropout": 0.2, "n_frames": 5, "lr_period": 100.0},
     "after": {"lr": 1e-3, "batch_size": 64, "epochs": 200, "dropout": 0.4, "n_frames": 7},
 }
-SETTABLE = {  # key -> (type, low, high, low is open)
-    "arch": (str, None, None, False),
-    "lr": (float, 0.0, 1.0, True),
-    "epochs": (int, 1, 100_000, False),
-    "batch_size": (int, 1, 65_536, False),
-    "dropout": (float, 0.0, 0.99, False),
-    "n_frames": (int, 1, 8, False),
-    "lr_period": (float, 0.0, None, True),
+# The trial's own settings are GloveTrial's (tactile_tune/configs.py, with what each means);
+# the plan adds its repeats and the data's split.  key -> (type, low, high, low is open)
+SETTABLE = {
+    **GloveTrial.settable(),
     "repeats": (int, 1, 1000, False),
-    # The first repeat's seed; repeat r trains with seed + r.  A second run with another base is
-    # an independent replication of the same grid (the verdicts' check of themselves).
-    "seed": (int, 0, 100_000, False),
-    "samples_per_epoch": (int, 1, None, False),
     "split": (str, None, None, False),
-    "precision": (str, None, None, False),
-    "normalization": (str, None, None, False),
-    # How N > 1 frames are fused (models/resnet.py): "conv", STAG's 1x1 head (the default, and
-    # what a trial without the key trains), or "mean", the parameter-free mean of the frames' maps.
-    "fusion": (str, None, None, False),
-    # Where BatchNorm computes under bf16 or fp16 autocast (models/batchnorm.py): "autocast", in
-    # whatever dtype arrives (the default, and what a trial without the key trains), or "fp32".
-    "batchnorm": (str, None, None, False),
-    # Fault injection, for testing a sweep's resilience: every trial raises at this epoch.
-    "fail_at_epoch": (int, 1, None, False),
 }
 # Settings a trial's config carries only where a sweep sets them, so that plans without them
 # (and their digests, and the records built from them) stay as they were.
@@ -177,7 +160,10 @@ def check_dist(key: str, dist) -> None:
 
 def data_options(over: dict) -> dict:
     """The sweep-wide data settings: they shape the bundle every trial shares."""
-    return {"split": over.get("split", "by_recording"), "normalization": over.get("normalization", "stag")}
+    return {
+        "split": over.get("split", "by_recording"),
+        "normalization": over.get("normalization", GloveTrial.default("normalization")),
+    }
 
 
 def plan(study: str, profile: str, sets: dict[str, str], threads: int = 1) -> SweepPlan:
@@ -269,18 +255,18 @@ def _study_trials(study: Study, prof: GloveProfile, over: dict, threads: int) ->
                     study=study.name,
                     repeat=r,
                     run_name=f"{cfg['arch']} {label} rep={r}" if study.vary != "arch" else f"{value} rep={r}",
-                    config={
+                    config=GloveTrial.of(
                         **cfg,
                         **data,
-                        "study": study.name,
-                        "value": fmt(value),
-                        "repeat": r,
-                        "seed": over.get("seed", 0) + r,
-                        "samples_per_epoch": over.get("samples_per_epoch", prof.samples_per_epoch),
+                        study=study.name,
+                        value=fmt(value),
+                        repeat=r,
+                        seed=over.get("seed", 0) + r,
+                        samples_per_epoch=over.get("samples_per_epoch", prof.samples_per_epoch),
                         **({"fail_at_epoch": over["fail_at_epoch"]} if "fail_at_epoch" in over else {}),
-                        "threads": threads,
-                        "read_at": list(read_at),
-                    },
+                        threads=threads,
+                        read_at=list(read_at),
+                    ).to_wire(),
                     read_at=read_at,
                 )
             )

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from tactile_tune.configs import NShotTrial
 from tactile_tune.data.materials import MIN_KNOWLEDGE_CLASSES
 from tactile_tune.errors import InputError
 from tactile_tune.methods.registry import parse_methods
@@ -124,20 +125,8 @@ PROFILES = {
         ),
     ]
 }
-SETTABLE = {  # key -> (type, low, high, low is open)
-    "knowledge_epochs": (int, 1, 10_000, False),
-    "knowledge_lr": (float, 0.0, 1.0, True),
-    "l2": (float, 0.0, 1.0, False),
-    "finetune_steps": (int, 1, 100_000, False),
-    "nk_epochs": (int, 1, 10_000, False),
-    "nk_steps": (int, 1, 1_000_000, False),
-    "nk_search_episodes": (int, 1, 1000, False),
-    "siamese_epochs": (int, 1, 10_000, False),
-    "siamese_pairs": (int, 2, 10_000_000, False),
-    "margin": (float, 0.0, None, True),
-    "feature_dim": (int, 2, 4096, False),
-    "precision": (str, None, None, False),
-}
+# The --set keys and their rules are NShotTrial's (tactile_tune/configs.py, with what each means).
+SETTABLE = NShotTrial.settable()  # key -> (type, low, high, low is open)
 # TactNet-II's training loops (knowledge, Siamese, NK) in fp32 or under bf16 autocast;
 # auto is bf16 where the device has it natively (docs/benchmarks.md, "nshot in bf16").
 NSHOT_PRECISIONS = ("auto", "fp32", "bf16")
@@ -278,18 +267,18 @@ def _study_trials(study, key, cfg, names, n_values, n_splits, n_runs, threads, f
             study=study,
             repeat=i,
             run_name=f"split {i}" if study == "transfer" else f"{study} split {i}",
-            config={
+            config=NShotTrial.of(
                 **cfg,
-                "study": study,
-                "split": i,
-                "repeat": i,
-                "seed": i,
-                "methods": list(names),
-                "shots": list(n_values),
-                "runs": n_runs,
-                "threads": threads,
-                "s_factors": list(S_FACTORS) if fig5 and "OL-mean" in names else [],
-            },
+                study=study,
+                split=i,
+                repeat=i,
+                seed=i,
+                methods=list(names),
+                shots=list(n_values),
+                runs=n_runs,
+                threads=threads,
+                s_factors=list(S_FACTORS) if fig5 and "OL-mean" in names else [],
+            ).to_wire(),
         )
         for i in range(n_splits)
     ]

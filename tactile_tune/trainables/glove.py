@@ -34,6 +34,7 @@ import torch.nn.functional as F
 from ray import tune
 
 from tactile_tune.checkpoints import build_model, load_glove_state, save_glove_state, write_glove_final
+from tactile_tune.configs import GloveTrial
 from tactile_tune.frames import random_selection
 from tactile_tune.glove_bundle import EVAL_PARTS, GloveBundle
 from tactile_tune.models.batchnorm import recalibrate_batchnorm
@@ -53,19 +54,19 @@ def lr_factor(epoch: int, period: float) -> float:
 
 
 def train_glove(config: dict, bundle: GloveBundle, done: frozenset = frozenset()) -> None:
-    cfg = complete_spec(config["trial"], tune.get_context().get_trial_id())
-    if cfg["key"] in done:  # recorded as finished already: nothing to compute
+    cfg = GloveTrial.from_wire(complete_spec(config["trial"], tune.get_context().get_trial_id()))
+    if cfg.key in done:  # recorded as finished already: nothing to compute
         return
-    device = trial_device(cfg)
+    device = trial_device(cfg.threads)
     precision = glove_precision(cfg, device)
-    torch.manual_seed(cfg["seed"])
+    torch.manual_seed(cfg.seed)
     model = build_model(cfg, bundle.n_classes).to(device)
-    if device.type == "cpu" and cfg["arch"] in CHANNELS_LAST_ON_CPU.get(precision, ()):
+    if device.type == "cpu" and cfg.arch in CHANNELS_LAST_ON_CPU.get(precision, ()):
         model = model.to(memory_format=torch.channels_last)
     # The fused kernel: the same update, one pass over the weights (ResNet18/50 at batch 32
     # spend a quarter to a third of a CPU step in the unfused one; docs/benchmarks.md).
-    opt = torch.optim.Adam(model.parameters(), lr=cfg["lr"], fused=True)
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda e: lr_factor(e, cfg["lr_period"]))
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, fused=True)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda e: lr_factor(e, cfg.lr_period))
     amp = precision == "fp16"
     scaler = torch.amp.GradScaler("cuda", enabled=amp)  # a pass-through when disabled
     start = _restore(model, opt, sched, scaler, device)
@@ -73,8 +74,8 @@ def train_glove(config: dict, bundle: GloveBundle, done: frozenset = frozenset()
     # On a GPU the whole set lives there (150 MB at the paper's size): no copy per batch.
     x = shared_tensor(bundle.x).to(device)
     usage = ProcessUsage(device)
-    for epoch in range(start, cfg["epochs"]):
-        if cfg.get("fail_at_epoch") == epoch + 1:
+    for epoch in range(start, cfg.epochs):
+        if cfg.fail_at_epoch == epoch + 1:
             raise RuntimeError(f"fault injected at epoch {epoch + 1} (--set fail_at_epoch)")
         lr = opt.param_groups[0]["lr"]  # this epoch's rate, base_lr * lr_factor(epoch)
         loss = train_epoch(model, opt, scaler, bundle, x, cfg, epoch, device, precision)
@@ -88,10 +89,10 @@ def train_glove(config: dict, bundle: GloveBundle, done: frozenset = frozenset()
             # A diverged run is a legitimate (bad) result, not a crash: report it and stop.
             tune.report({**metrics, "diverged": 1.0, "train_loss": float("nan")})
             return
-        last = epoch + 1 == cfg["epochs"]
+        last = epoch + 1 == cfg.epochs
         # Every epoch scores val (random selection), the learning curve a scheduler reads; the
         # epochs a study reads (and the last) score all eight metrics on val and test.
-        full = last or epoch + 1 in cfg.get("read_at", ())
+        full = last or epoch + 1 in cfg.read_at
         with autocast(device, precision):
             precise_bn(model, bundle, x, cfg, epoch, device)
             evals = evaluate(
@@ -119,17 +120,11 @@ GLOVE_BF16_PATHS = ("avx512_bf16",)
 GLOVE_BF16_MAX_EPOCHS = 8
 
 
-def trial_precision(cfg: dict) -> str:
-    """The precision a trial asked for; a record from before ``precision`` existed ran fp32,
-    or fp16 when it had the old ``amp`` flag."""
-    return cfg.get("precision") or ("fp16" if cfg.get("amp") else "fp32")
-
-
-def glove_precision(cfg: dict, device: torch.device) -> str:
+def glove_precision(cfg: GloveTrial, device: torch.device) -> str:
     """What a glove trial trains in: its precision, ``auto`` resolved on this device's bf16 path
     and for the trial's length (``GLOVE_BF16_PATHS``, ``GLOVE_BF16_MAX_EPOCHS``)."""
-    requested = trial_precision(cfg)
-    if requested == "auto" and cfg["epochs"] > GLOVE_BF16_MAX_EPOCHS:
+    requested = cfg.requested_precision()
+    if requested == "auto" and cfg.epochs > GLOVE_BF16_MAX_EPOCHS:
         requested = "fp32"
     return resolve_precision(requested, device, GLOVE_BF16_PATHS)
 
@@ -149,23 +144,23 @@ def _restore(model, opt, sched, scaler, device) -> int:
 
 
 def train_epoch(
-    model, opt, scaler, bundle: GloveBundle, x: torch.Tensor, cfg: dict, epoch: int, device, precision: str
+    model, opt, scaler, bundle: GloveBundle, x: torch.Tensor, cfg: GloveTrial, epoch: int, device, precision: str
 ) -> float:
     """One epoch of a trial's training, its mean loss back (public: the benchmarks time this loop)."""
     model.train()
-    rng = np.random.default_rng([cfg["seed"], epoch])
-    torch.manual_seed(cfg["seed"] * 100_003 + epoch)  # dropout and noise, per epoch
+    rng = np.random.default_rng([cfg.seed, epoch])
+    torch.manual_seed(cfg.seed * 100_003 + epoch)  # dropout and noise, per epoch
     pools = bundle.pools["train"]
     order = rng.permutation(len(pools.anchors))
-    if cfg.get("samples_per_epoch"):
-        order = order[: cfg["samples_per_epoch"]]
-    idx = random_selection(pools, cfg["n_frames"], rng, anchors=order)  # redrawn every epoch
+    if cfg.samples_per_epoch:
+        order = order[: cfg.samples_per_epoch]
+    idx = random_selection(pools, cfg.n_frames, rng, anchors=order)  # redrawn every epoch
     labels = torch.from_numpy(bundle.y[idx[:, 0]])
     total, seen = 0.0, 0
-    for b in range(0, len(idx), cfg["batch_size"]):
-        xb = x[torch.from_numpy(idx[b : b + cfg["batch_size"]])]
+    for b in range(0, len(idx), cfg.batch_size):
+        xb = x[torch.from_numpy(idx[b : b + cfg.batch_size])]
         xb = (xb + AUGMENT_STD * torch.randn_like(xb)).to(device)
-        yb = labels[b : b + cfg["batch_size"]].to(device)
+        yb = labels[b : b + cfg.batch_size].to(device)
         with autocast(device, precision):
             loss = F.cross_entropy(model(xb).float(), yb)
         opt.zero_grad(set_to_none=True)
@@ -181,7 +176,7 @@ def train_epoch(
 
 @torch.no_grad()
 def precise_bn(
-    model, bundle: GloveBundle, x: torch.Tensor, cfg: dict, epoch: int, device, samples: int = PRECISE_BN_SAMPLES
+    model, bundle: GloveBundle, x: torch.Tensor, cfg: GloveTrial, epoch: int, device, samples: int = PRECISE_BN_SAMPLES
 ) -> None:
     """BatchNorm statistics recomputed on ``samples`` training samples before evaluating.
 
@@ -189,10 +184,10 @@ def precise_bn(
     (``models/batchnorm.py`` says why the running statistics are not enough).
     """
     pools = bundle.pools["train"]
-    rng = np.random.default_rng([cfg["seed"], epoch, 1])
+    rng = np.random.default_rng([cfg.seed, epoch, 1])
     pos = rng.permutation(len(pools.anchors))[:samples]
-    idx = random_selection(pools, cfg["n_frames"], rng, anchors=pos)
-    size = cfg["batch_size"]
+    idx = random_selection(pools, cfg.n_frames, rng, anchors=pos)
+    size = cfg.batch_size
     recalibrate_batchnorm(model, (x[torch.from_numpy(idx[b : b + size])].to(device) for b in range(0, len(idx), size)))
 
 
@@ -205,15 +200,15 @@ def predict(model, x: torch.Tensor, idx: np.ndarray, device, batch: int = 256) -
 
 
 def evaluate(
-    model, bundle: GloveBundle, x, cfg: dict, device, keep_confusion: bool, parts=EVAL_PARTS, cluster: bool = True
+    model, bundle: GloveBundle, x, cfg: GloveTrial, device, keep_confusion: bool, parts=EVAL_PARTS, cluster: bool = True
 ) -> dict:
     """Top-1 and top-3 of every anchor of ``parts``, with random and (``cluster``) K-means frames."""
-    n = cfg["n_frames"]
+    n = cfg.n_frames
     metrics: dict = {}
     for name in parts:
         pools = bundle.pools[name]
         # Fixed draws per trial, so every epoch is scored on the same samples.
-        rnd = random_selection(pools, n, np.random.default_rng([cfg["seed"], 7919]))
+        rnd = random_selection(pools, n, np.random.default_rng([cfg.seed, 7919]))
         labels = torch.from_numpy(bundle.y[pools.anchors])
         for prefix, idx in (("", rnd), ("cluster_", bundle.clusters[(n, name)]))[: 2 if cluster else 1]:
             if prefix and n == 1:  # one frame: both selections are the anchor alone
@@ -234,38 +229,38 @@ def evaluate(
 CHUNKS = 4  # parts of the epoch epoch_seconds times
 
 
-def epoch_seconds(bundle: GloveBundle, config: dict) -> float:
+def epoch_seconds(bundle: GloveBundle, config: dict | GloveTrial) -> float:
     """Wall seconds of one epoch of ``config`` in this process, as a trial runs it: training,
     precise BN and the val scoring, in the trial's precision and threads, on the CPU (no Ray,
     no checkpoint).  The budget's first measure of this machine (``orchestrator/budget.py``)."""
     import time
 
-    cfg = dict(config)
+    cfg = GloveTrial.read(config)
     threads = torch.get_num_threads()
-    torch.set_num_threads(max(1, int(cfg.get("threads", 1))))
+    torch.set_num_threads(max(1, int(cfg.threads)))
     try:
         device = torch.device("cpu")
         precision = glove_precision(cfg, device)
-        torch.manual_seed(cfg["seed"])
+        torch.manual_seed(cfg.seed)
         model = build_model(cfg, bundle.n_classes).to(device)
-        if cfg["arch"] in CHANNELS_LAST_ON_CPU.get(precision, ()):
+        if cfg.arch in CHANNELS_LAST_ON_CPU.get(precision, ()):
             model = model.to(memory_format=torch.channels_last)
-        opt = torch.optim.Adam(model.parameters(), lr=cfg["lr"], fused=True)
+        opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, fused=True)
         scaler = torch.amp.GradScaler("cuda", enabled=False)
         x = shared_tensor(bundle.x)
         # Warm up first, untimed: two training batches and one scoring batch.  A trial pays
         # for its kernels' first calls once, in the unit its cost model gives its start; timed,
         # they made the rate read about twice what the trials then took (docs/benchmarks.md).
-        warm = {**cfg, "samples_per_epoch": 2 * cfg["batch_size"]}
+        warm = cfg.but(samples_per_epoch=2 * cfg.batch_size)
         train_epoch(model, opt, scaler, bundle, x, warm, 0, device, precision)
         with autocast(device, precision):
             pools = bundle.pools["val"]
-            predict(model, x, random_selection(pools, cfg["n_frames"], np.random.default_rng(0))[:256], device)
+            predict(model, x, random_selection(pools, cfg.n_frames, np.random.default_rng(0))[:256], device)
         # The epoch's training in CHUNKS parts, each timed, the fastest counted CHUNKS times: a
         # part slowed by something else starting on the machine (Ray's own processes, as the
         # sweep begins) does not count (docs/benchmarks.md, "Budgeted runs").
-        samples = cfg.get("samples_per_epoch") or len(bundle.pools["train"].anchors)
-        part = {**cfg, "samples_per_epoch": max(1, samples // CHUNKS)}
+        samples = cfg.samples_per_epoch or len(bundle.pools["train"].anchors)
+        part = cfg.but(samples_per_epoch=max(1, samples // CHUNKS))
         times = []
         for _ in range(CHUNKS):
             t0 = time.perf_counter()

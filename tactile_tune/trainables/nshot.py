@@ -38,6 +38,7 @@ from tactile_tune.checkpoints import (
     load_knowledge,
     save_knowledge,
 )
+from tactile_tune.configs import NShotTrial
 from tactile_tune.data.materials import MaterialDataset
 from tactile_tune.methods.base import KnowledgeContext, embed_frozen, remember_features, rows_of
 from tactile_tune.methods.concept_learning import ol_prior
@@ -72,21 +73,21 @@ def support_query(perms: list[np.ndarray], n: int) -> tuple[np.ndarray, np.ndarr
 
 
 def train_nshot(config: dict, data: MaterialDataset, done: frozenset = frozenset()) -> None:
-    cfg = config["trial"]
-    if cfg["key"] in done:  # recorded as finished already: nothing to compute
+    cfg = NShotTrial.from_wire(config["trial"])
+    if cfg.key in done:  # recorded as finished already: nothing to compute
         return
-    device = trial_device(cfg)
+    device = trial_device(cfg.threads)
     usage = ProcessUsage(device)  # over the knowledge training, then over the evaluation
-    task, know = draw_split(cfg["split"], len(data.classes))
+    task, know = draw_split(cfg.split, len(data.classes))
     X = shared_tensor(data.X)
     kx, ky = class_rows(X, data.y, know)
     ky = torch.from_numpy(ky)
     tx, ty = class_rows(X, data.y, task)
-    precision = resolve_precision(cfg.get("precision", "fp32"), device)  # older records: fp32
+    precision = resolve_precision(cfg.precision, device)
     where = {"node": ray.get_runtime_context().get_node_id(), "device": device_label(device), "precision": precision}
-    E = cfg["knowledge_epochs"]
+    E = cfg.knowledge_epochs
 
-    need_siamese = any(method_class(m).needs_siamese for m in cfg["methods"])
+    need_siamese = any(method_class(m).needs_siamese for m in cfg.methods)
     model, siamese, l2 = _restore(cfg, device, need_siamese)
     if model is None:
         l2, search = knowledge_l2(cfg, kx, ky, len(know), device, precision)
@@ -97,11 +98,11 @@ def train_nshot(config: dict, data: MaterialDataset, done: frozenset = frozenset
             ky,
             len(know),
             E,
-            cfg["knowledge_lr"],
+            cfg.knowledge_lr,
             l2,
-            cfg["seed"],
+            cfg.seed,
             device,
-            feature_dim=cfg["feature_dim"],
+            feature_dim=cfg.feature_dim,
             on_epoch=lambda e, loss: losses.append(loss),
             precision=precision,
         )
@@ -109,12 +110,12 @@ def train_nshot(config: dict, data: MaterialDataset, done: frozenset = frozenset
             siamese = train_siamese(
                 kx,
                 ky,
-                cfg["siamese_epochs"],
-                cfg["siamese_pairs"],
-                cfg["margin"],
-                cfg["seed"],
+                cfg.siamese_epochs,
+                cfg.siamese_pairs,
+                cfg.margin,
+                cfg.seed,
                 device,
-                feature_dim=cfg["feature_dim"],
+                feature_dim=cfg.feature_dim,
                 precision=precision,
             )
         for e, loss in enumerate(losses[:-1]):
@@ -134,13 +135,13 @@ def train_nshot(config: dict, data: MaterialDataset, done: frozenset = frozenset
         knowledge_y=ky,
         siamese=siamese,
         device=device,
-        seed=cfg["seed"],
+        seed=cfg.seed,
         precision=precision,
         l2_default=l2,
-        epochs_finetune=cfg["finetune_steps"],
-        nk_epochs=cfg["nk_epochs"],
-        nk_steps=cfg.get("nk_steps", 0),  # older records: the epoch budget alone
-        nk_search_episodes=cfg.get("nk_search_episodes", 1),  # older records: one episode
+        epochs_finetune=cfg.finetune_steps,
+        nk_epochs=cfg.nk_epochs,
+        nk_steps=cfg.nk_steps,
+        nk_search_episodes=cfg.nk_search_episodes,
     )
     rows, metrics = evaluate(knowledge, tx, ty, cfg)
     with tempfile.TemporaryDirectory() as d:
@@ -165,43 +166,41 @@ L2_FILE = "knowledge_l2.json"  # the chosen L2, beside the knowledge model in th
 
 
 def knowledge_l2(
-    cfg: dict, kx: torch.Tensor, ky: torch.Tensor, n_classes: int, device, precision: str
+    cfg: NShotTrial, kx: torch.Tensor, ky: torch.Tensor, n_classes: int, device, precision: str
 ) -> tuple[float, dict[str, float]]:
     """The config's fixed ``l2``, or the best of ``l2_grid`` on the knowledge set (``kx, ky`` only),
     with the search's record as metrics: ``l2search_heldout`` (the held-out samples) and
     ``l2search_acc_<value>`` (each value's held-out accuracy), so a report can judge the pick."""
-    grid = cfg.get("l2_grid") or []
+    grid = cfg.l2_grid
     if not grid:
-        return float(cfg["l2"]), {}
+        return float(cfg.l2), {}
     best, scores = search_l2(
         kx,
         ky,
         n_classes,
         grid,
-        cfg["l2_epochs"],
-        cfg["knowledge_lr"],
-        cfg["seed"],
+        cfg.l2_epochs,
+        cfg.knowledge_lr,
+        cfg.seed,
         device,
-        feature_dim=cfg["feature_dim"],
+        feature_dim=cfg.feature_dim,
         precision=precision,
     )
-    held = holdout_rows(ky, L2_HOLDOUT, cfg["seed"])[1].numel()
+    held = holdout_rows(ky, L2_HOLDOUT, cfg.seed)[1].numel()
     return best, {"l2search_heldout": held, **{f"l2search_acc_{v:g}": a for v, a in scores.items()}}
 
 
-def variants(cfg: dict) -> list[tuple[str, str, dict]]:
+def variants(cfg: NShotTrial) -> list[tuple[str, str, dict]]:
     """(label, method, hyperparameters) of everything a trial scores: each method with its
-    defaults, and a searched method's best knobs (``cfg["tuned"]``) as ``<method>-tuned``."""
-    return [(m, m, {}) for m in cfg["methods"]] + [
-        (f"{m}-tuned", m, dict(hp)) for m, hp in cfg.get("tuned", {}).items()
-    ]
+    defaults, and a searched method's best knobs (``cfg.tuned``) as ``<method>-tuned``."""
+    return [(m, m, {}) for m in cfg.methods] + [(f"{m}-tuned", m, dict(hp)) for m, hp in cfg.tuned.items()]
 
 
 def evaluate(
     knowledge: KnowledgeContext,
     tx: torch.Tensor,
     ty: np.ndarray,
-    cfg: dict,
+    cfg: NShotTrial,
     scored: list[tuple[str, str, dict]] | None = None,
 ):
     """Every method x shot x run on the same draws; returns (rows, summary metrics).
@@ -213,7 +212,7 @@ def evaluate(
     scored = variants(cfg) if scored is None else scored
     rows = []
     fits: dict[str, list] = {}  # label -> (steps, final loss, capped) of each OL-FCL fit
-    draws = run_draws(ty, cfg["seed"], cfg["split"], cfg["runs"])
+    draws = run_draws(ty, cfg.seed, cfg.split, cfg.runs)
     # Embed the task set once per frozen net; every support and query set is a subset.
     nets = {"knowledge": knowledge.model, "siamese": knowledge.siamese}
     feats = {}
@@ -222,9 +221,9 @@ def evaluate(
             h = embed_frozen(net, tx, "h", knowledge.device)
             with torch.no_grad():  # u = fcl(h) in eval mode: one CNN pass serves both
                 feats[(tag, "h")], feats[(tag, "u")] = h, net.eval().fcl(h)
-    s0 = ol_prior(knowledge.model.ol.weight)[2] if cfg["s_factors"] else None  # Fig. 5's computed s
+    s0 = ol_prior(knowledge.model.ol.weight)[2] if cfg.s_factors else None  # Fig. 5's computed s
     for r, perms in enumerate(draws):
-        for n in cfg["shots"]:
+        for n in cfg.shots:
             s, sy, q, qy = (torch.from_numpy(a) for a in support_query(perms, n))
             sx, qx = rows_of(tx, s), rows_of(tx, q)
             for (tag, part), f in feats.items():
@@ -232,8 +231,8 @@ def evaluate(
                 remember_features(knowledge, tag, part, qx, f[q])
             for label, name, hp in scored:
                 rows.append(("method", label, n, r, 1.0, _score(name, knowledge, sx, sy, qx, qy, r, fits, label, **hp)))
-            if cfg["s_factors"] and n == cfg["shots"][0]:
-                for f in cfg["s_factors"]:
+            if cfg.s_factors and n == cfg.shots[0]:
+                for f in cfg.s_factors:
                     acc = _score("OL-mean", knowledge, sx, sy, qx, qy, r, s=s0 * f)
                     rows.append(("s_factor", "OL-mean", n, r, f, acc))
                 # Fig. 5's green cross: OL-mean at OL's default strength s = N * l2 / 2.
@@ -242,7 +241,7 @@ def evaluate(
                 rows.append(("s_default", "OL-mean", n, r, s_default / s0, acc))
     metrics = {}
     for name, _, _ in scored:
-        for n in cfg["shots"]:
+        for n in cfg.shots:
             accs = np.array([a for kind, m, k, _, _, a in rows if kind == "method" and m == name and k == n])
             metrics[f"acc_{name}_{n}shot"] = float(accs.mean())
             if len(accs) > 1:  # one run says nothing about spread
@@ -283,22 +282,22 @@ def _score(name, knowledge, sx, sy, qx, qy, run: int, fits: dict | None = None, 
     return float((pred == qy).float().mean())
 
 
-def _restore(cfg: dict, device, need_siamese: bool):
+def _restore(cfg: NShotTrial, device, need_siamese: bool):
     ckpt = tune.get_checkpoint()
     if ckpt is None:
         return None, None, None
     with ckpt.as_directory() as d:
         state = load_knowledge(Path(d), device)
         chosen = Path(d) / L2_FILE
-        l2 = float(json.loads(chosen.read_text())["l2"]) if chosen.is_file() else cfg.get("l2")
+        l2 = float(json.loads(chosen.read_text())["l2"]) if chosen.is_file() else cfg.l2
     if l2 is None:  # a searched L2 whose choice was not kept: train again
         return None, None, None
-    model = knowledge_net(state["model"], cfg["feature_dim"]).to(device)
+    model = knowledge_net(state["model"], cfg.feature_dim).to(device)
     siamese = None
     if need_siamese:
         if state["siamese"] is None:
             return None, None, None
-        siamese = knowledge_net(state["siamese"], cfg["feature_dim"]).to(device)
+        siamese = knowledge_net(state["siamese"], cfg.feature_dim).to(device)
         siamese.eval()
     return model.eval(), siamese, float(l2)
 

@@ -24,6 +24,7 @@ import ray
 import torch
 from ray import tune
 
+from tactile_tune.configs import NShotTrial
 from tactile_tune.data.materials import MaterialDataset
 from tactile_tune.files import atomic_write, make_dir
 from tactile_tune.methods.base import KnowledgeContext
@@ -37,58 +38,57 @@ CPU = torch.device("cpu")
 _KNOWLEDGE_KEYS = ("split", "knowledge_epochs", "knowledge_lr", "l2", "feature_dim")
 
 
-def is_search_trial(cfg: dict) -> bool:
-    return "searched" in cfg
+def is_search_trial(wire: dict) -> bool:
+    return "searched" in wire
 
 
 def train_nshot_search(
     config: dict, data: MaterialDataset, inner: dict | None = None, done: frozenset = frozenset()
 ) -> None:
-    cfg = config["trial"]
-    if not is_search_trial(cfg):  # the confirmation phase: the real protocol
+    if not is_search_trial(config["trial"]):  # the confirmation phase: the real protocol
         return train_nshot(config, data, done)
-    cfg = complete_spec(cfg, tune.get_context().get_trial_id())
-    if cfg["key"] in done:
+    cfg = NShotTrial.from_wire(complete_spec(config["trial"], tune.get_context().get_trial_id()))
+    if cfg.key in done:
         return
-    device = trial_device(cfg)
+    device = trial_device(cfg.threads)
     metrics = score_knobs(cfg, data, inner, device)
     tune.report(
         {"epoch": 1, **metrics, "node": ray.get_runtime_context().get_node_id(), "device": device_label(device)}
     )
 
 
-def score_knobs(cfg: dict, data: MaterialDataset, inner: dict, device: torch.device = CPU) -> dict[str, float]:
-    """``val_acc`` and ``val_acc_<n>shot`` of ``cfg["method"]`` with its knobs, on the
+def score_knobs(cfg: NShotTrial, data: MaterialDataset, inner: dict, device: torch.device = CPU) -> dict[str, float]:
+    """``val_acc`` and ``val_acc_<n>shot`` of ``cfg.method`` with its knobs, on the
     inner-validation episodes; the data of every other class is never read."""
-    know, val = inner_split(len(data.classes), cfg["split"])
+    know, val = inner_split(len(data.classes), cfg.split)
     X = shared_tensor(data.X)
     kx, ky = class_rows(X, data.y, know)
-    model = tactnet2(len(know), feature_dim=cfg["feature_dim"])
+    model = tactnet2(len(know), feature_dim=cfg.feature_dim)
     model.load_state_dict(inner)
     knowledge = KnowledgeContext(
         model=model.to(device).eval(),
         knowledge_x=kx,
         knowledge_y=torch.from_numpy(ky),
         device=device,
-        seed=cfg["split"],
-        l2_default=cfg["l2"],
-        epochs_finetune=cfg["finetune_steps"],
-        nk_epochs=cfg["nk_epochs"],
+        seed=cfg.split,
+        l2_default=cfg.l2,
+        epochs_finetune=cfg.finetune_steps,
+        nk_epochs=cfg.nk_epochs,
     )
     vx, vy = class_rows(X, data.y, val)
-    method = cfg["method"]
-    hp = {k: cfg[k] for k in cfg["knobs"]}
+    method = cfg.method
+    hp = cfg.knob_values()
     # The episodes: run_draws of the inner-validation classes, seeded by INNER_SEED, not the
     # trial's seed, so every trial is scored on the same draws with the same method seeds.
-    _, metrics = evaluate(
-        knowledge, vx, vy, {**cfg, "seed": INNER_SEED, "s_factors": []}, scored=[(method, method, hp)]
-    )
-    per_n = {f"{INNER_METRIC}_{n}shot": metrics[f"acc_{method}_{n}shot"] for n in cfg["shots"]}
+    _, metrics = evaluate(knowledge, vx, vy, cfg.but(seed=INNER_SEED, s_factors=[]), scored=[(method, method, hp)])
+    per_n = {f"{INNER_METRIC}_{n}shot": metrics[f"acc_{method}_{n}shot"] for n in cfg.shots}
     return {INNER_METRIC: float(np.mean(list(per_n.values()))), **per_n}
 
 
 def inner_knowledge(data: MaterialDataset, cfg: dict, cache_dir: Path) -> dict:
     """The inner-knowledge TactNet-II's state_dict: trained once, then read from the cache.
+
+    ``cfg`` is the search's base (``Search.base``): the knowledge settings every trial shares.
 
     The cache file is keyed by the data's fingerprint and every knowledge setting, written
     atomically, and read with ``torch.load(weights_only=True)``; a damaged one is retrained.

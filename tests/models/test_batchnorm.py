@@ -8,6 +8,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from tactile_tune.configs import GloveTrial
 from tactile_tune.frames import random_selection
 from tactile_tune.methods.knowledge import _recalibrate
 from tactile_tune.models.registry import create_model
@@ -68,10 +69,11 @@ def test_glove_precise_bn_is_the_old_pass(tiny_bundle):
     net = create_model("resnet10_v1", n_classes=4, n_frames=2, dropout=0.2)
     old, new = copy.deepcopy(net), copy.deepcopy(net)
     cfg = {"seed": 1, "n_frames": 2, "batch_size": 5}  # several batches, the last one short
+    trial = GloveTrial.of(arch="resnet10_v1", lr=1e-3, epochs=3, dropout=0.2, lr_period=1e3, **cfg)
     torch.manual_seed(5)  # the same dropout masks in both passes: the network drops before a BatchNorm
     _old_precise_bn(old, b, x, cfg, 2, "cpu")
     torch.manual_seed(5)
-    precise_bn(new, b, x, cfg, 2, "cpu")
+    precise_bn(new, b, x, trial, 2, "cpu")
     _same_statistics(old, new)
     assert not torch.equal(_bns(new)[0].running_var, _bns(net)[0].running_var)  # it did recompute
 

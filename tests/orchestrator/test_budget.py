@@ -101,7 +101,7 @@ def test_the_first_rate_is_one_real_epoch_of_the_cheapest_trial(tiny_bundle, mon
     from tactile_tune.search_spaces.base import TrialSpec
     from tactile_tune.trainables import glove
 
-    base = {"lr": 1e-3, "batch_size": 4, "epochs": 2, "dropout": 0.0, "seed": 0, "threads": 1, "precision": "fp32"}
+    base = {"lr": 1e-3, "batch_size": 4, "epochs": 2, "dropout": 0.0, "lr_period": 1e3, "seed": 0, "precision": "fp32"}
     cheap = TrialSpec("k/cheap", "s", 0, "r", {**base, "arch": "resnet10_v1", "n_frames": 1})
     dear = TrialSpec("k/dear", "s", 0, "r", {**base, "arch": "resnet18", "n_frames": 2})
     timed = []

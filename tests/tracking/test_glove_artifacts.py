@@ -15,7 +15,17 @@ from tactile_tune import checkpoints as ck
 from tactile_tune.tracking.glove_artifacts import GloveArtifacts, glove_datasets, plot_confusion
 
 CLASSES = ("a", "b", "c")
-CFG = {"arch": "resnet10_v1", "n_frames": 1, "dropout": 0.2, "key": "glove_grid/lr/lr=0.1/repeat=0"}
+CFG = {
+    "arch": "resnet10_v1",
+    "lr": 0.1,
+    "epochs": 1,
+    "batch_size": 8,
+    "dropout": 0.2,
+    "n_frames": 1,
+    "lr_period": 1000.0,
+    "seed": 0,
+    "key": "glove_grid/lr/lr=0.1/repeat=0",
+}
 PNG = b"\x89PNG\r\n\x1a\n"
 
 

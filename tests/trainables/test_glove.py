@@ -12,7 +12,8 @@ import torch
 from torch import nn
 
 from tactile_tune.checkpoints import CONFUSION_FILE, PER_CLASS_FILE, load_glove_state
-from tactile_tune.trainables.glove import evaluate, lr_factor, precise_bn, train_glove, trial_precision
+from tactile_tune.configs import GloveTrial
+from tactile_tune.trainables.glove import evaluate, lr_factor, precise_bn, train_glove
 
 
 class Oracle(nn.Module):
@@ -37,7 +38,9 @@ def _per_class(b) -> int:
     return len(b.pools["test"].anchors) // b.n_classes
 
 
-CFG = {"seed": 0, "n_frames": 2, "batch_size": 8}
+CFG = GloveTrial.of(
+    arch="resnet10_v1", lr=1e-3, epochs=1, batch_size=8, dropout=0.1, n_frames=2, lr_period=1000.0, seed=0
+)
 
 
 def test_a_network_that_is_always_right_scores_one_and_fills_the_confusion_diagonal(tiny_bundle):
@@ -63,7 +66,7 @@ def test_only_the_asked_parts_are_scored_and_one_frame_copies_the_random_metrics
         Constant(b.n_classes),
         b,
         torch.from_numpy(b.x),
-        {**CFG, "n_frames": 1},
+        CFG.but(n_frames=1),
         "cpu",
         keep_confusion=False,
         parts=("val",),
@@ -91,7 +94,7 @@ def test_precise_bn_sets_the_running_statistics_to_the_training_frames(tiny_bund
     net.bn.running_mean.fill_(5.0)
     net.bn.running_var.fill_(100.0)  # stale statistics, far from the data's
     # 256 samples cover all 16 training anchors, in one batch at N = 1: the exact statistics.
-    precise_bn(net, b, torch.from_numpy(b.x), {"seed": 3, "n_frames": 1, "batch_size": 64}, 0, "cpu")
+    precise_bn(net, b, torch.from_numpy(b.x), CFG.but(seed=3, n_frames=1, batch_size=64), 0, "cpu")
     train = torch.from_numpy(b.x[b.pools["train"].anchors])
     assert net.bn.running_mean.item() == pytest.approx(train.mean().item(), rel=1e-5)
     assert net.bn.running_var.item() == pytest.approx(train.var().item(), rel=1e-4)
@@ -140,6 +143,7 @@ def test_paper_schedule():
 
 
 def test_records_from_before_the_option_ran_fp32_or_fp16():
-    assert trial_precision({}) == "fp32"
-    assert trial_precision({"amp": True}) == "fp16"
-    assert trial_precision({"precision": "bf16", "amp": True}) == "bf16"
+    wire = {k: v for k, v in CFG.to_wire().items() if k != "precision"}
+    assert GloveTrial.from_wire(wire).requested_precision() == "fp32"
+    assert GloveTrial.from_wire({**wire, "amp": True}).requested_precision() == "fp16"
+    assert GloveTrial.from_wire({**wire, "precision": "bf16", "amp": True}).requested_precision() == "bf16"

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from tactile_tune.configs import NShotTrial
 from tactile_tune.data.materials_synth import generate_materials
 from tactile_tune.search_spaces.nshot_search import search_plan
 from tactile_tune.trainables.nshot_search import inner_knowledge, score_knobs
@@ -33,17 +34,18 @@ def test_a_trial_never_reads_a_task_class(materials, tmp_path):
     torch.set_num_threads(1)
     cfg = {**_plan({"method": "OL-mean"}).search.base, "knowledge_epochs": 1, "steps": 10, "s": 1.0}
     task, _ = draw_split(0, 36)
-    clean = score_knobs(cfg, materials, inner_knowledge(materials, cfg, tmp_path))
+    trial = NShotTrial.from_wire({**cfg, "seed": 0})  # a searched trial's seed is its own
+    clean = score_knobs(trial, materials, inner_knowledge(materials, cfg, tmp_path))
     assert 0.0 <= clean["val_acc"] <= 1.0
     assert clean["val_acc"] == pytest.approx(np.mean([clean["val_acc_1shot"], clean["val_acc_2shot"]]))
 
     hidden = _poisoned(materials, task)
     inner = inner_knowledge(hidden, cfg, tmp_path)
     assert all(torch.isfinite(v).all() for v in inner.values() if v.is_floating_point())
-    assert score_knobs(cfg, hidden, inner) == clean
+    assert score_knobs(trial, hidden, inner) == clean
 
     seen = _poisoned(materials, inner_split(36)[1])  # the control: a class a trial does read
-    assert score_knobs(cfg, seen, inner_knowledge(seen, cfg, tmp_path)) != clean
+    assert score_knobs(trial, seen, inner_knowledge(seen, cfg, tmp_path)) != clean
 
 
 def test_the_inner_network_is_trained_once_and_read_back(materials, tmp_path):
