@@ -23,6 +23,8 @@ import threading
 import time
 from pathlib import Path
 
+from targets import measure, verdict
+
 CMD = [sys.executable, "-m", "tactile_tune.cli", "run", "glove_grid", "--profile", "quick", "--study", "nframes"]
 
 
@@ -52,7 +54,7 @@ def _workers() -> list[int]:
     return out
 
 
-def measure(concurrent: int) -> dict:
+def sweep_memory(concurrent: int) -> dict:
     with tempfile.TemporaryDirectory() as d:
         cache = Path.cwd() / ".tactile_tune"
         if cache.exists():
@@ -91,7 +93,7 @@ def measure(concurrent: int) -> dict:
 
 
 def main() -> None:
-    one, two = measure(1), measure(2)
+    one, two = sweep_memory(1), sweep_memory(2)
     mb = 1024**2
     print(
         "| max concurrent | wall s | driver RSS MB | driver PSS MB | worker RSS MB | worker PSS MB "
@@ -107,6 +109,11 @@ def main() -> None:
         f"all workers' PSS, 2 concurrent / 1: {two['workers_pss_sum'] / one['workers_pss_sum']:.2f}x; "
         f"wall, 1 / 2 concurrent: {one['wall_s'] / two['wall_s']:.2f}x"
     )
+    for n, r in ((1, one), (2, two)):
+        measure(f"quick nframes study, {n} trial(s) at once: driver peak RSS", r["driver_rss"] / mb, "MB")
+        measure(f"quick nframes study, {n} trial(s) at once: all workers' peak PSS", r["workers_pss_sum"] / mb, "MB")
+    measure("all workers' peak PSS, 2 trials at once / 1", two["workers_pss_sum"] / one["workers_pss_sum"], "x")
+    verdict()
 
 
 if __name__ == "__main__":

@@ -22,10 +22,11 @@ import time
 import numpy as np
 import torch
 from tactnet_throughput import quick_knowledge
+from targets import measure, verdict
 
 from tactile_tune.methods.base import embed_frozen
 from tactile_tune.methods.knowledge import train_knowledge, train_siamese
-from tactile_tune.runtime import autocast
+from tactile_tune.runtime import autocast, native_bf16
 
 
 def main() -> None:
@@ -34,6 +35,10 @@ def main() -> None:
     ap.add_argument("--cache", default=".tactile_tune")
     a = ap.parse_args()
     torch.set_num_threads(1)
+    if not native_bf16(torch.device("cpu")):  # auto trains nshot in fp32 here; emulated bf16 is slow
+        print("bf16 is emulated on this CPU (no AVX512-BF16, no AMX tiles): nothing to compare")
+        verdict()
+        return
     cfg, know, kx, ky = quick_knowledge(a.cache)
     n, cpu = kx.shape[0], torch.device("cpu")
     pairs = 2000
@@ -104,6 +109,8 @@ def main() -> None:
     for name, size in sizes.items():
         fp32, bf16 = (size / float(np.median(times[name, p])) for p in ("fp32", "bf16"))
         print(f"| {name} | {size} | {fp32:.0f} | {bf16:.0f} | {bf16 / fp32:.2f}x |")
+        measure(f"TactNet-II {name}: bf16 / fp32 samples/s", bf16 / fp32, "x")
+    verdict()
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 from step_flops import matmul_rate
+from targets import measure, verdict
 from torch.utils.flop_counter import FlopCounterMode
 
 from tactile_tune.checkpoints import build_model
@@ -33,7 +34,7 @@ from tactile_tune.data.glove_synth import synthetic_dataset
 from tactile_tune.frames import random_selection
 from tactile_tune.glove_bundle import prepare_bundle
 from tactile_tune.models.registry import create_model
-from tactile_tune.runtime import autocast
+from tactile_tune.runtime import autocast, native_bf16
 from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU, precise_bn, train_epoch
 
 CPU = torch.device("cpu")
@@ -130,6 +131,11 @@ def main() -> None:
         f"matmul 2048^2, 1 thread: fp32 {ceiling['fp32'] / 1e9:.1f} GFLOP/s, bf16 "
         f"{ceiling['bf16'] / 1e9:.1f} GFLOP/s ({ceiling['bf16'] / ceiling['fp32']:.2f}x)"
     )
+    measure("matmul 2048^2, 1 thread: bf16 / fp32", ceiling["bf16"] / ceiling["fp32"], "x")
+    if not native_bf16(CPU):  # auto trains in fp32 here; a bf16 step emulated takes minutes
+        print("bf16 is emulated on this CPU (no AVX512-BF16, no AMX tiles): the steps and scoring are not compared")
+        verdict()
+        return
     print(
         "| network | N | fp32 samples/s | bf16 samples/s | bf16 / fp32 | fp32 of ceiling | "
         "bf16 of ceiling | scoring fp32 /s | scoring bf16 /s |"
@@ -146,12 +152,17 @@ def main() -> None:
             f"{frac['fp32']:.2f} | {frac['bf16']:.2f} | {score['fp32']:.0f} | {score['bf16']:.0f} |",
             flush=True,
         )
+        measure(f"{arch} N={n} training step: bf16 / fp32 samples/s", rate["bf16"] / rate["fp32"], "x")
     f = faithfulness(a.epochs, Path(a.cache))
     print(
         f"bf16 scoring of a ResNet10-v1 trained {a.epochs} epochs: test top-1 fp32 {100 * f['top1_fp32']:.2f}%, "
         f"bf16 {100 * f['top1_bf16']:.2f}%, predictions agree on {100 * f['agree']:.2f}% of "
         f"{f['samples']} test samples"
     )
+    measure(
+        f"ResNet10-v1 after {a.epochs} epochs: test predictions bf16 and fp32 scoring agree on", 100 * f["agree"], "%"
+    )
+    verdict()
 
 
 if __name__ == "__main__":

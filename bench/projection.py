@@ -29,9 +29,10 @@ import time
 
 import torch
 import torch.nn.functional as F
+from targets import measure, verdict
 
 from tactile_tune.models.registry import create_model
-from tactile_tune.runtime import autocast
+from tactile_tune.runtime import autocast, native_bf16
 from tactile_tune.search_spaces import glove_grid
 from tactile_tune.trainables.glove import CHANNELS_LAST_ON_CPU, GLOVE_BF16_MAX_EPOCHS
 
@@ -118,7 +119,11 @@ def main() -> None:
     # Every network the walked plans train (the architecture study names them), none left out.
     archs = sorted({t.config["arch"] for p in profiles for t in glove_grid.plan("all", p, {}, 1).trials})
     tables = {}
-    for precision in ("fp32", "bf16"):
+    # Without a native bf16 path auto trains in fp32, and an emulated bf16 step takes minutes.
+    native = native_bf16(CPU)
+    if not native:
+        print("bf16 is emulated on this CPU (no AVX512-BF16, no AMX tiles): fp32 only, which auto trains here")
+    for precision in ("fp32", "bf16") if native else ("fp32",):
         table = tables[precision] = {}
         for arch in archs:
             for n in (1, 7):
@@ -128,16 +133,18 @@ def main() -> None:
                     f"{table[(arch, n)][1]:.1f} samples/s (1 thread)",
                     flush=True,
                 )
-    for precision in ("fp32", "bf16", "auto"):
+    for precision in ("fp32", "bf16", "auto") if native else ("fp32",):
         for profile in profiles:
             trials, seconds = project(profile, tables, precision)
             wall = seconds / cores
+            measure(f"{profile} grid ({trials} trials), {precision}: wall on {cores} cores", wall / 60, "min")
             print(
                 f"{precision} {profile}: {trials} trials, {seconds / 3600:,.1f} h of one thread; on this "
                 f"{cores}-core machine with {cores} trials at once: {wall / 60:,.1f} min = "
                 f"{wall / 3600:,.1f} h = {wall / 86400:,.1f} days",
                 flush=True,
             )
+    verdict()
 
 
 if __name__ == "__main__":

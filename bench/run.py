@@ -1,13 +1,15 @@
 """Run the performance checks and keep what they measured as data.
 
 Each script named in :data:`CHECKS` measures one or more performance targets against a baseline
-measured in the same run (``targets.check``). This runs them one after another, each in a fresh
-process with its default arguments, on this machine as it is, and writes one JSON file: the
-machine (CPU model and the flags that decide torch's kernels), the versions, and per script its
-exit status, wall seconds and checks. ``bench/tables.py`` turns such files into the tables of
+measured in the same run (``targets.check``); each named in :data:`MEASURES` measures numbers
+the code and the docs decide by, with no target (``targets.measure``). This runs the checks (or
+the scripts ``--only`` names, of either list) one after another, each in a fresh process with
+its default arguments, on this machine as it is, and writes one JSON file: the machine (CPU
+model and the flags that decide torch's kernels), the versions, and per script its exit status,
+wall seconds, checks and measurements. ``bench/tables.py`` turns such files into the tables of
 ``docs/benchmarks.md``.
 
-    python bench/run.py [--only train_throughput,system_metrics] [--out bench/results/FILE.json]
+    python bench/run.py [--only train_throughput,projection] [--out bench/results/FILE.json]
 
 Run it alone on the machine: the ratios hold on a busy machine better than seconds do, but two
 benchmarks at once share the cores.
@@ -38,6 +40,9 @@ CHECKS = (
     "fixed_costs",
     "orchestration",
 )
+# The measurements without a target, cheapest first; run with --only (memory runs the quick
+# nframes study twice, precision trains a ResNet10-v1 for three epochs).
+MEASURES = ("projection", "nshot_precision", "step_flops", "precision", "memory")
 FLAGS = ("avx2", "avx512f", "avx512_bf16", "amx_tile", "amx_bf16")
 
 
@@ -56,39 +61,50 @@ def versions() -> dict:
 
 
 def run_one(name: str, work: Path) -> dict:
+    """Run one script in a fresh process; its exit status, wall seconds, checks and measures."""
     out = work / f"{name}.json"
     env = {**os.environ, "BENCH_TARGETS_JSON": str(out)}
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, str(HERE / f"{name}.py")], env=env, capture_output=True, text=True)
     wall = time.perf_counter() - t0
-    checks = json.loads(out.read_text()) if out.exists() else []
+    written = json.loads(out.read_text()) if out.exists() else {}
+    checks, measures = written.get("checks", []), written.get("measures", [])
     tail = (proc.stdout + proc.stderr).strip().splitlines()[-3:]
-    return {"rc": proc.returncode, "wall_s": round(wall, 1), "checks": checks, **({} if checks else {"tail": tail})}
+    return {
+        "kind": "measures" if name in MEASURES else "checks",
+        "rc": proc.returncode,
+        "wall_s": round(wall, 1),
+        "checks": checks,
+        "measures": measures,
+        **({} if checks or measures else {"tail": tail}),
+    }
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--only", help="comma-separated names from CHECKS (default: all)")
+    ap.add_argument("--only", help="comma-separated names from CHECKS or MEASURES (default: every check)")
     ap.add_argument("--out", type=Path, help="the JSON file (default: bench/results/<UTC time>.json)")
     a = ap.parse_args()
     names = CHECKS if not a.only else tuple(n.strip() for n in a.only.split(","))
-    unknown = [n for n in names if n not in CHECKS]
+    unknown = [n for n in names if n not in (*CHECKS, *MEASURES)]
     if unknown:
-        sys.exit(f"unknown check {unknown[0]!r}; known: {', '.join(CHECKS)}")
+        sys.exit(f"unknown benchmark {unknown[0]!r}; known: {', '.join((*CHECKS, *MEASURES))}")
     started = dt.datetime.now(dt.UTC)
     out = a.out or HERE / "results" / f"{started:%Y-%m-%dT%H%M}Z.json"
     record = {"started": started.isoformat(timespec="seconds"), "machine": machine(), "versions": versions()}
     record["scripts"] = {}
+    out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as work:
         for name in names:
             print(f"{name} ...", flush=True)
             record["scripts"][name] = res = run_one(name, Path(work))
+            out.write_text(json.dumps(record, indent=1) + "\n")  # after each: a stopped run keeps what it measured
             for c in res["checks"]:
                 print(f"  {c['target']} {c['op']} {c['limit']:g}: {c['value']:.3f} {'met' if c['met'] else 'NOT met'}")
-            if not res["checks"]:
-                print(f"  no check written (exit {res['rc']}): {' | '.join(res['tail'])}")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(record, indent=1) + "\n")
+            for m in res["measures"]:
+                print(f"  {m['what']}: {m['value']:.4g} {m['unit']}")
+            if "tail" in res:
+                print(f"  nothing written (exit {res['rc']}): {' | '.join(res['tail'])}")
     print(f"wrote {out}")
 
 

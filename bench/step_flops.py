@@ -29,6 +29,7 @@ import time
 
 import torch
 import torch.nn.functional as F
+from targets import measure, verdict
 from torch.utils.flop_counter import FlopCounterMode
 
 from tactile_tune.models.registry import create_model
@@ -121,6 +122,7 @@ def main() -> None:
     torch.manual_seed(0)
     peak = matmul_rate()
     print(f"matmul 2048^2 float32, 1 thread: {peak / 1e9:.1f} GFLOP/s (the ceiling below)")
+    measure("matmul 2048^2 fp32, 1 thread", peak / 1e9, "GFLOP/s")
     print(
         "| model | N | GFLOP per step | samples/s | achieved GFLOP/s | fraction of matmul | "
         "channels_last / default | compiled / default |"
@@ -140,6 +142,7 @@ def main() -> None:
         if not a.no_compile and arch in ("resnet10_v1", "tactnet2") and n == 1:
             m3, _, _ = _inputs(arch, n, a.batch)
             comp = f"{samples_per_s(torch.compile(m3), x, y, a.seconds) / base:.2f}x"
+        measure(f"{arch}{f' N={n}' if arch != 'tactnet2' else ''} training step: of the matmul rate", rate / peak, "")
         print(
             f"| {arch} | {n if arch != 'tactnet2' else '-'} | {flops / 1e9:.2f} | {base:.1f} | "
             f"{rate / 1e9:.1f} | {rate / peak:.2f} | {cl} | {comp} |",
@@ -150,6 +153,8 @@ def main() -> None:
         f"resnet10_v1 N=1, aggregate: 2 trials x 1 thread {two_by_one:.1f} samples/s, "
         f"1 trial x 2 threads {one_by_two:.1f} samples/s ({two_by_one / one_by_two:.2f}x)"
     )
+    measure("resnet10_v1 N=1: 2 trials x 1 thread / 1 trial x 2 threads", two_by_one / one_by_two, "x")
+    verdict()
 
 
 if __name__ == "__main__":

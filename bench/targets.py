@@ -5,8 +5,12 @@ A missed target prints ``NOT met`` and the script exits with status 1, so a
 benchmark run says plainly whether its targets hold.  No unit test times
 anything: a test on a shared 2-core machine would fail by chance.
 
-With ``BENCH_TARGETS_JSON`` set to a path, :func:`verdict` also writes the checks there as
-JSON (``bench/run.py`` sets it for each script it runs, and keeps the results as data).
+A script that measures without a target (a projection, a ratio the code decides by) calls
+:func:`measure` for each number a table reports, then :func:`verdict` too.
+
+With ``BENCH_TARGETS_JSON`` set to a path, :func:`verdict` also writes the checks and the
+measurements there as JSON (``bench/run.py`` sets it for each script it runs, and keeps the
+results as data).
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ import sys
 
 _OPS = {"<=": operator.le, ">=": operator.ge, "<": operator.lt}
 _checks: list[dict] = []
+_measures: list[dict] = []
 
 
 def check(what: str, value: float, op: str, limit: float) -> bool:
@@ -28,12 +33,20 @@ def check(what: str, value: float, op: str, limit: float) -> bool:
     return ok
 
 
+def measure(what: str, value: float, unit: str) -> float:
+    """Print ``measured WHAT: VALUE UNIT`` and remember it."""
+    print(f"measured {what}: {value:.4g} {unit}")
+    _measures.append({"what": what, "value": float(value), "unit": unit})
+    return value
+
+
 def verdict() -> None:
-    """Write the checks where ``BENCH_TARGETS_JSON`` says; exit with status 1 when one was missed."""
+    """Write the checks and measurements where ``BENCH_TARGETS_JSON`` says; exit with status 1
+    when a check was missed."""
     path = os.environ.get("BENCH_TARGETS_JSON")
     if path:
         with open(path, "w") as f:
-            json.dump(_checks, f, indent=1)
+            json.dump({"checks": _checks, "measures": _measures}, f, indent=1)
     missed = [c["target"] for c in _checks if not c["met"]]
     if missed:
         print(f"{len(missed)} target(s) not met: {', '.join(missed)}")

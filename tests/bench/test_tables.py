@@ -1,5 +1,6 @@
-"""The benchmarks as data: the targets' checks written as JSON, the document's table generated
-from the results files, and the table in docs/benchmarks.md the one the files give."""
+"""The benchmarks as data: the targets' checks and the measurements written as JSON, the
+document's tables generated from the results files, and the tables in docs/benchmarks.md the
+ones the files give."""
 
 from __future__ import annotations
 
@@ -24,19 +25,23 @@ tables = _module("tables")
 
 def test_the_checks_are_written_as_json_and_a_miss_exits_1(tmp_path):
     script = (
-        "from targets import check, verdict\n"
+        "from targets import check, measure, verdict\n"
         "check('ratio', 0.97, '>=', 0.95)\n"
         "check('lag s', 7.0, '<', 5.0)\n"
+        "measure('speed-up', 1.5, 'x')\n"
         "verdict()\n"
     )
     out = tmp_path / "checks.json"
     env = {"BENCH_TARGETS_JSON": str(out), "PYTHONPATH": str(ROOT / "bench")}
     proc = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True)
     assert proc.returncode == 1 and "1 target(s) not met: lag s" in proc.stdout
-    assert json.loads(out.read_text()) == [
-        {"target": "ratio", "op": ">=", "limit": 0.95, "value": 0.97, "met": True},
-        {"target": "lag s", "op": "<", "limit": 5.0, "value": 7.0, "met": False},
-    ]
+    assert json.loads(out.read_text()) == {
+        "checks": [
+            {"target": "ratio", "op": ">=", "limit": 0.95, "value": 0.97, "met": True},
+            {"target": "lag s", "op": "<", "limit": 5.0, "value": 7.0, "met": False},
+        ],
+        "measures": [{"what": "speed-up", "value": 1.5, "unit": "x"}],
+    }
 
 
 def _run(started: str, cpu: str, scripts: dict) -> dict:
@@ -62,6 +67,28 @@ def _check(what: str, value: float, met: bool) -> dict:
     return {"target": what, "op": ">=", "limit": 0.8, "value": value, "met": met}
 
 
-def test_the_document_holds_the_table_the_results_give():
+def test_measurements_show_their_latest_value_in_their_own_table():
+    def measured(started, value):
+        res = {"kind": "measures", "rc": 0, "checks": [], "measures": [{"what": "w", "value": value, "unit": "min"}]}
+        return _run(started, "cpu", {"projection": res})
+
+    runs = [measured("2026-12-01T10:00:00+00:00", 30.5), measured("2026-12-02T10:00:00+00:00", 58.25)]
+    table = tables.render_measures(runs)
+    assert "| `projection` | w | 58.25 min | 2026-12-02T10:00 |" in table and "30.5" not in table
+    assert "projection" not in tables.render(runs)  # no target: not a row of the targets' table
+    broken = _run("2026-12-03T10:00:00+00:00", "cpu", {"memory": {"kind": "measures", "rc": 1, "measures": []}})
+    assert "nothing written (exit 1)" in tables.render_measures([broken])
+    why = {"kind": "measures", "rc": 0, "measures": [], "tail": ["bf16 is emulated on this CPU"]}
+    skipped = _run("2026-12-03T10:00:00+00:00", "cpu", {"precision": why})
+    assert "| not measured: bf16 is emulated on this CPU |" in tables.render_measures([skipped])
+    big = _run(
+        "2026-12-03T10:00:00+00:00",
+        "cpu",
+        {"p": {"kind": "measures", "rc": 0, "measures": [{"what": "paper", "value": 269_212.4, "unit": "min"}]}},
+    )
+    assert "| 269,212 min |" in tables.render_measures([big])
+
+
+def test_the_document_holds_the_tables_the_results_give():
     doc = (ROOT / "docs" / "benchmarks.md").read_text()
-    assert tables.replace_block(doc, tables.render(tables.load())) == doc, "run python bench/tables.py --write"
+    assert tables.render_doc(doc, tables.load()) == doc, "run python bench/tables.py --write"
