@@ -120,8 +120,13 @@ def _check_config(spec, space: Space | None) -> None:
     for key, kind in kinds.items():
         if key in spec and not _is(spec[key], kind):
             raise InputError(f"{key}={spec[key]!r} is not {kind.__name__}")
+    if spec["seed"] < 0:
+        raise InputError(f"seed={spec['seed']} is out of range: must be >= 0")
     if space is not None:
-        space.check_settings({k: str(spec[k]) for k in settable if k in spec})  # the same checks as --set
+        # The same checks as --set, but for the trial's identity: a recorded seed is the trial's
+        # own (a search's draw, or a confirmation's from trials.BEST_SEED_BASE), not the base
+        # seed --set seed gives a grid, whose range it need not keep.
+        space.check_settings({k: str(spec[k]) for k in settable if k in spec and k not in IDENTITY})
         for key, check in FLAG_KEYS.get(space.name, {}).items():
             if key in spec:
                 check(key, spec[key])

@@ -8,6 +8,7 @@ import pytest
 from tactile_tune.errors import InputError
 from tactile_tune.orchestrator import rerun as rerun_module
 from tactile_tune.search_spaces import glove_grid, nshot
+from tactile_tune.trials import BEST_SEED_BASE
 
 GLOVE = glove_grid.plan("lr", "smoke", {}).trials[0]
 NSHOT = nshot.plan("smoke").trials[0]
@@ -51,6 +52,7 @@ DAMAGED = [
     ("glove_grid", lambda s: s.update(dropout=2.0), "dropout=2.0 is out of range: must be <= 0.99"),
     ("glove_grid", lambda s: s.update(arch="vgg16"), "unknown model 'vgg16'"),
     ("glove_grid", lambda s: s.update(seed=None), "seed=None is not int"),
+    ("glove_grid", lambda s: s.update(seed=-1), "seed=-1 is out of range: must be >= 0"),
     ("nshot", lambda s: s.pop("feature_dim"), "key 'feature_dim' is missing"),
     ("nshot", lambda s: s.update(knowledge_lr=0), "knowledge_lr=0 is out of range: must be > 0"),
     ("nshot", lambda s: s.update(precision="fp16"), "unknown precision 'fp16'"),
@@ -76,3 +78,12 @@ def test_a_config_that_is_not_json_is_refused(monkeypatch, tmp_path):
 def test_the_configs_a_sweep_records_pass(trial):
     spec = _spec(trial)
     assert rerun_module._recorded_config("trial", json.dumps(spec), trial.key.split("/")[0]) == spec
+
+
+def test_a_searched_or_confirmation_trial_passes_with_its_own_seed():
+    """A searched trial's seed is drawn below trials.BEST_SEED_BASE, a confirmation's counts from
+    it: both above the range of --set seed, the grid's base, and both rerun."""
+    best = glove_grid.best_trials({**GLOVE.wire(), "value": "lr=0.01"}, 1)[0]
+    for spec in ({**_spec(GLOVE), "seed": BEST_SEED_BASE - 1}, best.wire()):
+        assert spec["seed"] > glove_grid.SETTABLE["seed"][2]
+        assert rerun_module._recorded_config("trial", json.dumps(spec), "glove_grid") == spec
