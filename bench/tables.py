@@ -35,18 +35,26 @@ def _machine(m: dict) -> str:
     return f"{m['cpu']} ({m['cores']} cores; {flags})"
 
 
-def render(runs: list[dict]) -> str:
-    """One row per (script, target): its latest value, whether it met the target, when and where."""
+def _latest(runs: list[dict], kind: str, name: str) -> tuple[dict, dict]:
+    """Of every script of ``kind`` ("checks" or "measures"): its rows by (script, row's ``name``),
+    each the latest of its runs; and the scripts that never wrote a row, with their latest run."""
     latest: dict[tuple[str, str], tuple[dict, dict]] = {}
     failed: dict[str, tuple[dict, dict]] = {}
     for run in runs:
         for script, res in run["scripts"].items():
-            if res.get("kind", "checks") != "checks":
+            if res.get("kind", "checks") != kind:
                 continue
-            for c in res["checks"]:
-                latest[(script, c["target"])] = (run, c)
-            if not res["checks"]:
+            for row in res.get(kind, []):
+                latest[(script, row[name])] = (run, row)
+            if not res.get(kind):
                 failed[script] = (run, res)
+    wrote = {script for script, _ in latest}
+    return latest, {script: f for script, f in failed.items() if script not in wrote}
+
+
+def render(runs: list[dict]) -> str:
+    """One row per (script, target): its latest value, whether it met the target, when and where."""
+    latest, failed = _latest(runs, "checks", "target")
     if not latest and not failed:
         return "No results yet: `python bench/run.py`, then `python bench/tables.py --write`."
     lines = ["| script | target | measured | met | run (UTC) | machine |", "|---|---|---|---|---|---|"]
@@ -57,26 +65,16 @@ def render(runs: list[dict]) -> str:
             f"{run['started'][:16]} | {_machine(run['machine'])} |"
         )
     for script, (run, res) in sorted(failed.items()):
-        if not any(s == script for s, _ in latest):
-            lines.append(
-                f"| `{script}` | no check written (exit {res['rc']}) | | | {run['started'][:16]} | "
-                f"{_machine(run['machine'])} |"
-            )
+        lines.append(
+            f"| `{script}` | no check written (exit {res['rc']}) | | | {run['started'][:16]} | "
+            f"{_machine(run['machine'])} |"
+        )
     return "\n".join(lines)
 
 
 def render_measures(runs: list[dict]) -> str:
     """One row per (script, measurement): its latest value, when and where."""
-    latest: dict[tuple[str, str], tuple[dict, dict]] = {}
-    failed: dict[str, tuple[dict, dict]] = {}
-    for run in runs:
-        for script, res in run["scripts"].items():
-            if res.get("kind", "checks") != "measures":
-                continue
-            for m in res["measures"]:
-                latest[(script, m["what"])] = (run, m)
-            if not res["measures"]:
-                failed[script] = (run, res)
+    latest, failed = _latest(runs, "measures", "what")
     if not latest and not failed:
         return "No results yet: `python bench/run.py --only projection`, then `python bench/tables.py --write`."
     lines = ["| script | measurement | value | run (UTC) | machine |", "|---|---|---|---|---|"]
@@ -86,12 +84,11 @@ def render_measures(runs: list[dict]) -> str:
                 value = f"{_value(m['value'])} {m['unit']}".rstrip()
                 lines.append(f"| `{script}` | {what} | {value} | {run['started'][:16]} | {_machine(run['machine'])} |")
     for script, (run, res) in sorted(failed.items()):
-        if not any(s == script for s, _ in latest):
-            if res["rc"] == 0 and res.get("tail"):  # a script that had nothing to measure here says why
-                why = f"not measured: {res['tail'][-1]}"
-            else:
-                why = f"nothing written (exit {res['rc']})"
-            lines.append(f"| `{script}` | {why} | | {run['started'][:16]} | {_machine(run['machine'])} |")
+        if res["rc"] == 0 and res.get("tail"):  # a script that had nothing to measure here says why
+            why = f"not measured: {res['tail'][-1]}"
+        else:
+            why = f"nothing written (exit {res['rc']})"
+        lines.append(f"| `{script}` | {why} | | {run['started'][:16]} | {_machine(run['machine'])} |")
     return "\n".join(lines)
 
 
